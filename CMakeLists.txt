@@ -1,0 +1,50 @@
+cmake_minimum_required(VERSION 3.25)
+project(plies VERSION 0.1.0 LANGUAGES C CXX)
+
+# ---- options (all PLIES_-prefixed) ------------------------------------------
+option(PLIES_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(PLIES_BUILD_BENCH "Build the Google Benchmark binaries" ON)
+option(PLIES_NATIVE "Compile for this machine's CPU (-march=native)" ON)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+find_program(PLIES_CCACHE ccache)
+if(PLIES_CCACHE)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${PLIES_CCACHE})
+  set(CMAKE_C_COMPILER_LAUNCHER ${PLIES_CCACHE})
+endif()
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(PliesHelpers)
+
+# ---- dependencies: one find_package each, all from Debian packages ---------
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(CLI11 2.1 REQUIRED CONFIG)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+
+# ---- the folders, in dependency order (DESIGN.md's table) -------------------
+add_subdirectory(src)
+add_subdirectory(datasets)
+add_subdirectory(models)
+add_subdirectory(train)
+add_subdirectory(infer)
+add_subdirectory(policy)
+add_subdirectory(cli)
+if(PLIES_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()
+if(PLIES_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,65 @@
+// plies import reskin-dir|csv: recordings on disk -> a plies dataset file.
+#include <cstdio>
+
+#include "cli/commands.hpp"
+#include "datasets/importers.hpp"
+#include "src/hdf5_store.hpp"
+
+namespace plies::cli {
+
+static void report(const Dataset& ds, const std::string& out) {
+  std::printf("wrote %s: %zu episodes, %zu readings, %zu channels, %zu classes, %g Hz\n", out.c_str(),
+              ds.num_episodes(), ds.num_readings(), ds.num_channels(), ds.num_classes(), ds.rate_hz);
+}
+
+void add_import(CLI::App& app) {
+  auto* imp = app.add_subcommand("import", "Import recordings into a plies dataset (HDF5)");
+  imp->require_subcommand(1);
+
+  {
+    auto* sub = imp->add_subcommand("reskin-dir",
+                                    "The reference work's layout: DIR/<class>/<episode>/reskin_data_cmd.csv\n"
+                                    "(no header; 15 magnetometer columns, label = layers + 1, one more column)");
+    auto dir = std::make_shared<std::string>();
+    auto out = std::make_shared<std::string>();
+    auto opt = std::make_shared<ReskinDirOptions>();
+    sub->add_option("DIR", *dir, "Folder with one folder per class")->required();
+    sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->required();
+    sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(CLI::PositiveNumber);
+    sub->add_option("--file", opt->file_name, "Episode file name inside each episode folder")->capture_default_str();
+    sub->callback([=] {
+      const Dataset ds = import_reskin_dir(*dir, *opt);
+      write_dataset(ds, *out);
+      report(ds, *out);
+    });
+  }
+  {
+    auto* sub = imp->add_subcommand("csv",
+                                    "One CSV per episode (header row) plus a labels file mapping file name to label.\n"
+                                    "Example: plies import csv ../shared/data/eflesh/slip --labels "
+                                    "../shared/data/eflesh/slip/labels.csv --label-column slip -o slip.h5");
+    auto dir = std::make_shared<std::string>();
+    auto out = std::make_shared<std::string>();
+    auto opt = std::make_shared<CsvDirOptions>();
+    sub->add_option("DIR", *dir, "Folder of episode CSV files")->required();
+    sub->add_option("--labels", opt->labels_file, "CSV with a header: file name column and label column")
+        ->required();
+    sub->add_option("--label-column", opt->label_column, "Column of the labels file holding the label")->required();
+    sub->add_option("--file-column", opt->file_column, "Column of the labels file naming the episode file")
+        ->capture_default_str();
+    sub->add_option("--channels", opt->channel_patterns,
+                    "Glob patterns over header names to keep as channels (e.g. 'b1_*'); default: all")
+        ->delimiter(',');
+    sub->add_option("--classes", opt->classes, "Class names in order (comma-separated); other labels are errors")
+        ->delimiter(',');
+    sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(CLI::PositiveNumber);
+    sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->required();
+    sub->callback([=] {
+      const Dataset ds = import_csv_dir(*dir, *opt);
+      write_dataset(ds, *out);
+      report(ds, *out);
+    });
+  }
+}
+
+}  // namespace plies::cli

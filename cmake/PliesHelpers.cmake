@@ -1,0 +1,35 @@
+# Shared CMake helpers for plies targets.
+
+# Warnings and CPU flags for a plies target (target-scoped, never global).
+function(plies_target_defaults target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wno-unused-parameter)
+  if(PLIES_NATIVE)
+    target_compile_options(${target} PRIVATE -march=native)
+  endif()
+  target_include_directories(${target} PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>)
+endfunction()
+
+# plies_add_library(NAME ALIAS SOURCES... [DEPS ...])
+#   add_library(plies_NAME) with alias plies::NAME.
+function(plies_add_library name)
+  cmake_parse_arguments(A "" "" "SOURCES;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
+  add_library(plies_${name} STATIC ${A_SOURCES})
+  add_library(plies::${name} ALIAS plies_${name})
+  plies_target_defaults(plies_${name})
+  target_link_libraries(plies_${name} PUBLIC ${A_PUBLIC_DEPS} PRIVATE ${A_PRIVATE_DEPS})
+endfunction()
+
+# plies_add_test(NAME SOURCES... [DEPS ...]): one GoogleTest binary, registered
+# with CTest. Tests run from the source root so they can find ../shared.
+function(plies_add_test name)
+  cmake_parse_arguments(A "" "" "SOURCES;DEPS" ${ARGN})
+  add_executable(${name} ${A_SOURCES})
+  plies_target_defaults(${name})
+  target_link_libraries(${name} PRIVATE ${A_DEPS} GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    PLIES_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    PLIES_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+    PLIES_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  include(GoogleTest)
+  gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
+endfunction()

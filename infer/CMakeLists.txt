@@ -1,0 +1,1 @@
+# infer: filled by later issues

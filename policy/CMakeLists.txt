@@ -1,0 +1,1 @@
+# policy: filled by later issues

@@ -1,0 +1,29 @@
+// Atomic output: write to a temporary file beside the target, then rename.
+// A killed or failed write leaves no partial file and never damages an
+// existing one (rename(2) is atomic within a file system).
+#pragma once
+
+#include <string>
+
+namespace plies {
+
+class AtomicOutput {
+ public:
+  // `target` is the final path; the temporary lives in the same directory.
+  explicit AtomicOutput(std::string target);
+  ~AtomicOutput();  // removes the temporary unless commit() succeeded
+  AtomicOutput(const AtomicOutput&) = delete;
+  AtomicOutput& operator=(const AtomicOutput&) = delete;
+
+  const std::string& temp_path() const { return temp_; }
+  const std::string& target() const { return target_; }
+  // fsyncs the temporary and renames it onto the target. Throws plies::Error.
+  void commit();
+
+ private:
+  std::string target_;
+  std::string temp_;
+  bool committed_ = false;
+};
+
+}  // namespace plies

@@ -1,0 +1,43 @@
+// CSV input with errors that name file, line and column. The whole file is
+// read at once and split in place; numbers parse with std::from_chars (no
+// locale, no allocation per cell).
+#pragma once
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace plies {
+
+class CsvFile {
+ public:
+  // Reads `path`; throws plies::Error if it cannot be read. Blank lines are
+  // skipped; CR LF and LF line ends are accepted; `delim` separates cells.
+  // Cells are not quoted in the recordings plies reads; a quoted cell is
+  // taken literally between its quotes (no embedded delimiters).
+  explicit CsvFile(std::string path, char delim = ',');
+
+  const std::string& path() const { return path_; }
+  std::size_t rows() const { return rows_.size(); }
+  // Cells of row r (0-based) and that row's 1-based line number in the file.
+  const std::vector<std::string_view>& row(std::size_t r) const { return rows_[r]; }
+  std::size_t line(std::size_t r) const { return lines_[r]; }
+
+  // Parses cell (r, c) as a finite float/double/integer, or throws
+  // "<path>:<line>: column <c+1> (<name>): '<cell>' is not a number".
+  float number_f(std::size_t r, std::size_t c, std::string_view column_name = {}) const;
+  double number(std::size_t r, std::size_t c, std::string_view column_name = {}) const;
+  long long integer(std::size_t r, std::size_t c, std::string_view column_name = {}) const;
+
+  // "<path>:<line>: " prefix for messages about row r.
+  std::string where(std::size_t r) const;
+
+ private:
+  [[noreturn]] void bad_cell(std::size_t r, std::size_t c, std::string_view column_name, const char* what) const;
+  std::string path_;
+  std::string text_;
+  std::vector<std::vector<std::string_view>> rows_;
+  std::vector<std::size_t> lines_;
+};
+
+}  // namespace plies

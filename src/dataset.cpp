@@ -1,0 +1,113 @@
+#include "src/dataset.hpp"
+
+#include <cmath>
+#include <cstdio>
+
+#include "src/error.hpp"
+
+namespace plies {
+
+std::string MetaColumn::text(std::size_t e) const {
+  if (!is_numeric) return texts.at(e);
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%g", numbers.at(e));
+  return buf;
+}
+
+const MetaColumn* Dataset::meta(const std::string& name) const {
+  for (const auto& m : episode_meta)
+    if (m.name == name) return &m;
+  return nullptr;
+}
+
+void Dataset::add_episode(const float* rows, std::size_t n, int32_t label, const double* times,
+                          const int32_t* row_labels) {
+  if (episode_offsets.empty()) episode_offsets.push_back(0);
+  readings.insert(readings.end(), rows, rows + n * num_channels());
+  episode_offsets.push_back(episode_offsets.back() + int64_t(n));
+  labels.push_back(label);
+  if (times) timestamps.insert(timestamps.end(), times, times + n);
+  if (row_labels) reading_labels.insert(reading_labels.end(), row_labels, row_labels + n);
+}
+
+void Dataset::validate(const std::string& where) const {
+  const std::size_t C = num_channels(), K = num_classes(), E = num_episodes();
+  if (C == 0) throw Error(where + ": no channels");
+  if (K == 0) throw Error(where + ": no classes");
+  if (!(rate_hz > 0.0) || !std::isfinite(rate_hz))
+    throw Error(where + ": rate_hz must be a positive number, got " + std::to_string(rate_hz));
+  if (episode_offsets.size() != E + 1)
+    throw Error(where + ": episode_offsets has " + std::to_string(episode_offsets.size()) +
+                " entries, expected episodes + 1 = " + std::to_string(E + 1));
+  if (episode_offsets.front() != 0) throw Error(where + ": episode_offsets[0] must be 0");
+  for (std::size_t e = 0; e < E; ++e) {
+    if (episode_offsets[e + 1] <= episode_offsets[e])
+      throw Error(where + ": episode " + std::to_string(e) + " is empty or offsets are not increasing");
+    if (labels[e] < 0 || std::size_t(labels[e]) >= K)
+      throw Error(where + ": episode " + std::to_string(e) + " has label " + std::to_string(labels[e]) +
+                  ", expected 0.." + std::to_string(K - 1));
+  }
+  const std::size_t N = num_readings();
+  if (readings.size() != N * C)
+    throw Error(where + ": readings hold " + std::to_string(readings.size()) + " values, expected " +
+                std::to_string(N) + " x " + std::to_string(C));
+  for (std::size_t i = 0; i < readings.size(); ++i)
+    if (!std::isfinite(readings[i]))
+      throw Error(where + ": reading " + std::to_string(i / C) + " channel " + channels[i % C] +
+                  " is not finite");
+  if (!timestamps.empty() && timestamps.size() != N)
+    throw Error(where + ": timestamps have " + std::to_string(timestamps.size()) + " entries, expected " +
+                std::to_string(N));
+  if (!reading_labels.empty()) {
+    if (reading_labels.size() != N)
+      throw Error(where + ": reading_labels have " + std::to_string(reading_labels.size()) +
+                  " entries, expected " + std::to_string(N));
+    for (std::size_t i = 0; i < N; ++i)
+      if (reading_labels[i] != kUnlabelled && (reading_labels[i] < 0 || std::size_t(reading_labels[i]) >= K))
+        throw Error(where + ": reading " + std::to_string(i) + " has label " + std::to_string(reading_labels[i]));
+  }
+  if (!groups.empty() && groups.size() != E)
+    throw Error(where + ": groups have " + std::to_string(groups.size()) + " entries, expected " + std::to_string(E));
+  for (const auto& m : episode_meta) {
+    const std::size_t n = m.is_numeric ? m.numbers.size() : m.texts.size();
+    if (n != E)
+      throw Error(where + ": metadata column '" + m.name + "' has " + std::to_string(n) + " entries, expected " +
+                  std::to_string(E));
+  }
+}
+
+ClassCounts count_classes(const Dataset& ds) {
+  ClassCounts c;
+  c.episodes.assign(ds.num_classes(), 0);
+  c.readings.assign(ds.num_classes(), 0);
+  for (std::size_t e = 0; e < ds.num_episodes(); ++e) {
+    ++c.episodes[std::size_t(ds.labels[e])];
+    for (auto i = std::size_t(ds.episode_offsets[e]); i < std::size_t(ds.episode_offsets[e + 1]); ++i) {
+      const int32_t y = ds.reading_label(i, e);
+      if (y >= 0) ++c.readings[std::size_t(y)];
+    }
+  }
+  return c;
+}
+
+ChannelStats channel_stats(const Dataset& ds) {
+  const std::size_t C = ds.num_channels(), N = ds.num_readings();
+  ChannelStats s;
+  s.mean.assign(C, 0.0);
+  s.std.assign(C, 0.0);
+  if (N == 0) return s;
+  // Two passes in double: readings sit at up to ~1e4 uT with changes of a few
+  // uT, so a one-pass sum of squares would cancel catastrophically.
+  for (std::size_t i = 0; i < N; ++i)
+    for (std::size_t c = 0; c < C; ++c) s.mean[c] += ds.readings[i * C + c];
+  for (auto& m : s.mean) m /= double(N);
+  for (std::size_t i = 0; i < N; ++i)
+    for (std::size_t c = 0; c < C; ++c) {
+      const double d = ds.readings[i * C + c] - s.mean[c];
+      s.std[c] += d * d;
+    }
+  for (auto& v : s.std) v = std::sqrt(v / double(N));
+  return s;
+}
+
+}  // namespace plies

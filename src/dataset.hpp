@@ -1,0 +1,91 @@
+// The dataset: every reading of every episode, in memory, as stored on disk
+// (docs/dataset-format.md). Channel count, class count and rate are data,
+// never constants: the same code serves 15-channel ReSkin at 400 Hz, a
+// 30-channel two-board recording at 100 Hz and 3- to 9-channel sensor sets.
+//
+// Dimension letters used across plies:
+//   N readings (all episodes concatenated), C channels, E episodes, K classes.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace plies {
+
+// One per-episode metadata column (cloth, layers, file name, split, ...).
+// Numeric columns hold `numbers`, text columns hold `texts`; exactly one is
+// filled, with E entries.
+struct MetaColumn {
+  std::string name;
+  bool is_numeric = false;
+  std::vector<double> numbers;
+  std::vector<std::string> texts;
+
+  // The value of episode e as text (numbers printed with %g).
+  std::string text(std::size_t e) const;
+};
+
+// Per-reading label meaning "not part of the labelled segment" (approach,
+// release). Classifiers train and test on readings with a label >= 0.
+inline constexpr int32_t kUnlabelled = -1;
+
+struct Dataset {
+  std::vector<std::string> classes;   // [K] class names, index = class id
+  std::vector<std::string> channels;  // [C] channel names
+  double rate_hz = 0.0;               // nominal sampling rate
+  std::string source;                 // provenance, e.g. "simulated: plies simulate --seed 1"
+
+  std::vector<float> readings;           // [N, C] row-major, float32
+  std::vector<int64_t> episode_offsets;  // [E+1]; episode e is rows offsets[e] .. offsets[e+1]-1
+  std::vector<int32_t> labels;           // [E] class id of each episode
+
+  // Optional arrays: empty when absent.
+  std::vector<double> timestamps;        // [N] seconds since the episode's start
+  std::vector<int32_t> reading_labels;   // [N] class id or kUnlabelled
+  std::vector<int64_t> groups;           // [E] CV group id; absent = one group per episode
+  std::vector<MetaColumn> episode_meta;  // per-episode columns
+
+  std::size_t num_channels() const { return channels.size(); }
+  std::size_t num_classes() const { return classes.size(); }
+  std::size_t num_episodes() const { return labels.size(); }
+  std::size_t num_readings() const { return episode_offsets.empty() ? 0 : std::size_t(episode_offsets.back()); }
+  std::size_t episode_length(std::size_t e) const {
+    return std::size_t(episode_offsets[e + 1] - episode_offsets[e]);
+  }
+  const float* reading(std::size_t i) const { return readings.data() + i * num_channels(); }
+  // The label of reading i: its per-reading label if stored, else its episode's.
+  int32_t reading_label(std::size_t i, std::size_t episode) const {
+    return reading_labels.empty() ? labels[episode] : reading_labels[i];
+  }
+  // The CV group of episode e.
+  int64_t group(std::size_t e) const { return groups.empty() ? int64_t(e) : groups[e]; }
+  // The metadata column of that name, or nullptr.
+  const MetaColumn* meta(const std::string& name) const;
+  bool is_simulated() const { return source.rfind("simulated", 0) == 0; }
+
+  // Appends one episode; `rows` is [n, C] row-major. Optional per-reading
+  // arrays, when given, must have n entries (and be given for every episode).
+  void add_episode(const float* rows, std::size_t n, int32_t label,
+                   const double* times = nullptr, const int32_t* row_labels = nullptr);
+
+  // Checks every invariant (shapes, offsets monotone, labels in range,
+  // finite readings). Throws plies::Error("<where>: <what>").
+  void validate(const std::string& where) const;
+};
+
+// Per-class counts: episodes and labelled readings.
+struct ClassCounts {
+  std::vector<std::size_t> episodes;  // [K]
+  std::vector<std::size_t> readings;  // [K] readings with that label
+};
+ClassCounts count_classes(const Dataset& ds);
+
+// Per-channel mean and standard deviation (population) over all readings,
+// accumulated in double.
+struct ChannelStats {
+  std::vector<double> mean, std;  // [C]
+};
+ChannelStats channel_stats(const Dataset& ds);
+
+}  // namespace plies

@@ -1,0 +1,274 @@
+// HDF5 C API rather than the C++ wrapper: explicit about every type and
+// layout, and error handling stays ours (the library's own error printing is
+// switched off and each failure becomes one plies::Error line).
+#include "src/hdf5_store.hpp"
+
+#include <hdf5.h>
+
+#include <cstring>
+#include <filesystem>
+#include <memory>
+#include <vector>
+
+#include "src/atomic_file.hpp"
+#include "src/error.hpp"
+
+namespace plies {
+namespace {
+
+// RAII for an hid_t with its close function.
+class Handle {
+ public:
+  Handle(hid_t id, herr_t (*close)(hid_t)) : id_(id), close_(close) {}
+  ~Handle() {
+    if (id_ >= 0) close_(id_);
+  }
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+  operator hid_t() const { return id_; }
+  bool ok() const { return id_ >= 0; }
+
+ private:
+  hid_t id_;
+  herr_t (*close_)(hid_t);
+};
+
+void silence_hdf5() {
+  static const bool once = [] {
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    return true;
+  }();
+  (void)once;
+}
+
+// ---------------------------------------------------------------- writing
+
+class Writer {
+ public:
+  Writer(hid_t file, const std::string& path) : file_(file), path_(path) {}
+
+  template <class T>
+  void array(hid_t where, const char* name, hid_t type, const T* data, std::vector<hsize_t> dims) {
+    Handle space(H5Screate_simple(int(dims.size()), dims.data(), nullptr), H5Sclose);
+    Handle set(H5Dcreate2(where, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
+    if (!set.ok() || H5Dwrite(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0) fail(name);
+  }
+
+  void strings(hid_t where, const char* name, const std::vector<std::string>& v, bool attribute) {
+    Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
+    H5Tset_size(type, H5T_VARIABLE);
+    H5Tset_cset(type, H5T_CSET_UTF8);
+    std::vector<const char*> ptrs;
+    for (const auto& s : v) ptrs.push_back(s.c_str());
+    const hsize_t n = v.size();
+    Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose);
+    if (attribute) {
+      Handle a(H5Acreate2(where, name, type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+      if (!a.ok() || H5Awrite(a, type, ptrs.data()) < 0) fail(name);
+    } else {
+      Handle d(H5Dcreate2(where, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
+      if (!d.ok() || H5Dwrite(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, ptrs.data()) < 0) fail(name);
+    }
+  }
+
+  void string_attr(const char* name, const std::string& s) {
+    Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
+    H5Tset_size(type, H5T_VARIABLE);
+    H5Tset_cset(type, H5T_CSET_UTF8);
+    Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+    Handle a(H5Acreate2(file_, name, type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+    const char* p = s.c_str();
+    if (!a.ok() || H5Awrite(a, type, &p) < 0) fail(name);
+  }
+
+  template <class T>
+  void scalar_attr(const char* name, hid_t type, T value) {
+    Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+    Handle a(H5Acreate2(file_, name, type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+    if (!a.ok() || H5Awrite(a, type, &value) < 0) fail(name);
+  }
+
+  [[noreturn]] void fail(const char* what) { throw Error(path_ + ": cannot write '" + what + "'"); }
+
+ private:
+  hid_t file_;
+  const std::string& path_;
+};
+
+// ---------------------------------------------------------------- reading
+
+class Reader {
+ public:
+  Reader(hid_t file, const std::string& path) : file_(file), path_(path) {}
+
+  bool has(const char* name) const { return H5Lexists(file_, name, H5P_DEFAULT) > 0; }
+
+  // Reads a numeric array, converting to T's native type; checks the rank.
+  template <class T>
+  std::vector<T> array(const char* name, hid_t mem_type, int rank, std::vector<hsize_t>* dims_out = nullptr) {
+    Handle set(H5Dopen2(file_, name, H5P_DEFAULT), H5Dclose);
+    if (!set.ok()) throw Error(path_ + ": missing dataset '" + name + "' (is this a plies dataset?)");
+    Handle space(H5Dget_space(set), H5Sclose);
+    const int r = H5Sget_simple_extent_ndims(space);
+    if (r != rank)
+      throw Error(path_ + ": '" + name + "' has rank " + std::to_string(r) + ", expected " + std::to_string(rank));
+    std::vector<hsize_t> dims(static_cast<std::size_t>(rank), 0);
+    H5Sget_simple_extent_dims(space, dims.data(), nullptr);
+    hsize_t total = 1;
+    for (auto d : dims) total *= d;
+    std::vector<T> out(total);
+    if (total && H5Dread(set, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) < 0)
+      throw Error(path_ + ": cannot read '" + name + "' as " + typeid(T).name());
+    if (dims_out) *dims_out = dims;
+    return out;
+  }
+
+  std::vector<std::string> strings(hid_t obj, const char* name, bool attribute) {
+    Handle h(attribute ? H5Aopen(obj, name, H5P_DEFAULT) : H5Dopen2(obj, name, H5P_DEFAULT),
+             attribute ? H5Aclose : H5Dclose);
+    if (!h.ok()) throw Error(path_ + ": missing " + (attribute ? "attribute '" : "dataset '") + name + "'");
+    Handle ftype(attribute ? H5Aget_type(h) : H5Dget_type(h), H5Tclose);
+    if (H5Tget_class(ftype) != H5T_STRING)
+      throw Error(path_ + ": '" + name + "' holds " + "non-string data, expected strings");
+    Handle space(attribute ? H5Aget_space(h) : H5Dget_space(h), H5Sclose);
+    const hssize_t n = H5Sget_simple_extent_npoints(space);
+    std::vector<std::string> out;
+    if (H5Tis_variable_str(ftype) > 0) {
+      Handle mtype(H5Tcopy(H5T_C_S1), H5Tclose);
+      H5Tset_size(mtype, H5T_VARIABLE);
+      H5Tset_cset(mtype, H5Tget_cset(ftype));
+      std::vector<char*> ptrs(std::size_t(n), nullptr);
+      const herr_t rc = attribute ? H5Aread(h, mtype, ptrs.data())
+                                  : H5Dread(h, mtype, H5S_ALL, H5S_ALL, H5P_DEFAULT, ptrs.data());
+      if (rc < 0) throw Error(path_ + ": cannot read strings '" + name + "'");
+      for (char* p : ptrs) out.emplace_back(p ? p : "");
+      H5Dvlen_reclaim(mtype, space, H5P_DEFAULT, ptrs.data());
+    } else {  // fixed-length strings, as some tools write them
+      const std::size_t len = H5Tget_size(ftype);
+      std::vector<char> buf(std::size_t(n) * len);
+      const herr_t rc = attribute ? H5Aread(h, ftype, buf.data())
+                                  : H5Dread(h, ftype, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data());
+      if (rc < 0) throw Error(path_ + ": cannot read strings '" + name + "'");
+      for (hssize_t i = 0; i < n; ++i) {
+        const char* p = buf.data() + std::size_t(i) * len;
+        out.emplace_back(p, strnlen(p, len));
+      }
+    }
+    return out;
+  }
+
+  bool has_attr(const char* name) const { return H5Aexists(file_, name) > 0; }
+
+  template <class T>
+  T scalar_attr(const char* name, hid_t mem_type) {
+    Handle a(H5Aopen(file_, name, H5P_DEFAULT), H5Aclose);
+    if (!a.ok()) throw Error(path_ + ": missing attribute '" + name + "' (is this a plies dataset?)");
+    T v{};
+    if (H5Aread(a, mem_type, &v) < 0) throw Error(path_ + ": cannot read attribute '" + name + "'");
+    return v;
+  }
+
+ private:
+  hid_t file_;
+  const std::string& path_;
+};
+
+}  // namespace
+
+void write_dataset(const Dataset& ds, const std::string& path) {
+  silence_hdf5();
+  ds.validate(path);
+  AtomicOutput out(path);
+  {
+    Handle file(H5Fcreate(out.temp_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+    if (!file.ok()) throw Error(path + ": cannot create file");
+    Writer w(file, path);
+    const hsize_t N = ds.num_readings(), C = ds.num_channels(), E = ds.num_episodes();
+    // Contiguous, uncompressed: readings are the bulk and are read whole, so
+    // this is the fastest layout for both plies and h5py.
+    w.array(file, "readings", H5T_NATIVE_FLOAT, ds.readings.data(), {N, C});
+    w.array(file, "episode_offsets", H5T_NATIVE_INT64, ds.episode_offsets.data(), {E + 1});
+    w.array(file, "labels", H5T_NATIVE_INT32, ds.labels.data(), {E});
+    if (!ds.timestamps.empty()) w.array(file, "timestamps", H5T_NATIVE_DOUBLE, ds.timestamps.data(), {N});
+    if (!ds.reading_labels.empty())
+      w.array(file, "reading_labels", H5T_NATIVE_INT32, ds.reading_labels.data(), {N});
+    if (!ds.groups.empty()) w.array(file, "groups", H5T_NATIVE_INT64, ds.groups.data(), {E});
+    if (!ds.episode_meta.empty()) {
+      Handle g(H5Gcreate2(file, "episodes", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+      if (!g.ok()) w.fail("episodes");
+      for (const auto& m : ds.episode_meta) {
+        if (m.is_numeric)
+          w.array(g, m.name.c_str(), H5T_NATIVE_DOUBLE, m.numbers.data(), {E});
+        else
+          w.strings(g, m.name.c_str(), m.texts, false);
+      }
+    }
+    w.strings(file, "classes", ds.classes, true);
+    w.strings(file, "channels", ds.channels, true);
+    w.scalar_attr("rate_hz", H5T_NATIVE_DOUBLE, ds.rate_hz);
+    w.string_attr("format", kDatasetFormat);
+    w.scalar_attr("format_version", H5T_NATIVE_INT, kDatasetFormatVersion);
+    w.string_attr("source", ds.source);
+    if (H5Fflush(file, H5F_SCOPE_GLOBAL) < 0) throw Error(path + ": cannot flush");
+  }
+  out.commit();
+}
+
+Dataset read_dataset(const std::string& path) {
+  silence_hdf5();
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) throw Error(path + ": no such file");
+  if (H5Fis_hdf5(path.c_str()) <= 0) throw Error(path + ": not an HDF5 file");
+  Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  if (!file.ok()) throw Error(path + ": cannot open HDF5 file (truncated or damaged?)");
+  Reader r(file, path);
+  Dataset ds;
+  if (r.has_attr("format_version")) {
+    const int v = r.scalar_attr<int>("format_version", H5T_NATIVE_INT);
+    if (v > kDatasetFormatVersion)
+      throw Error(path + ": dataset format version " + std::to_string(v) + " is newer than this plies reads (" +
+                  std::to_string(kDatasetFormatVersion) + "); upgrade plies");
+  }
+  ds.classes = r.strings(file, "classes", true);
+  ds.channels = r.strings(file, "channels", true);
+  ds.rate_hz = r.scalar_attr<double>("rate_hz", H5T_NATIVE_DOUBLE);
+  if (r.has_attr("source")) {
+    auto s = r.strings(file, "source", true);
+    if (!s.empty()) ds.source = s[0];
+  }
+  std::vector<hsize_t> dims;
+  ds.readings = r.array<float>("readings", H5T_NATIVE_FLOAT, 2, &dims);
+  if (dims[1] != ds.channels.size())
+    throw Error(path + ": readings have " + std::to_string(dims[1]) + " columns but " +
+                std::to_string(ds.channels.size()) + " channel names");
+  ds.episode_offsets = r.array<int64_t>("episode_offsets", H5T_NATIVE_INT64, 1);
+  ds.labels = r.array<int32_t>("labels", H5T_NATIVE_INT32, 1);
+  if (r.has("timestamps")) ds.timestamps = r.array<double>("timestamps", H5T_NATIVE_DOUBLE, 1);
+  if (r.has("reading_labels")) ds.reading_labels = r.array<int32_t>("reading_labels", H5T_NATIVE_INT32, 1);
+  if (r.has("groups")) ds.groups = r.array<int64_t>("groups", H5T_NATIVE_INT64, 1);
+  if (r.has("episodes")) {
+    Handle g(H5Gopen2(file, "episodes", H5P_DEFAULT), H5Gclose);
+    hsize_t n = 0;
+    H5Gget_num_objs(g, &n);
+    for (hsize_t i = 0; i < n; ++i) {
+      char name[256];
+      H5Gget_objname_by_idx(g, i, name, sizeof name);
+      Handle set(H5Dopen2(g, name, H5P_DEFAULT), H5Dclose);
+      Handle type(H5Dget_type(set), H5Tclose);
+      MetaColumn m;
+      m.name = name;
+      if (H5Tget_class(type) == H5T_STRING) {
+        m.texts = r.strings(g, name, false);
+      } else {
+        m.is_numeric = true;
+        const std::string full = std::string("episodes/") + name;
+        m.numbers = r.array<double>(full.c_str(), H5T_NATIVE_DOUBLE, 1);
+      }
+      ds.episode_meta.push_back(std::move(m));
+    }
+  }
+  ds.validate(path);
+  return ds;
+}
+
+}  // namespace plies

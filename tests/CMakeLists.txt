@@ -1,0 +1,3 @@
+add_subdirectory(src)
+add_subdirectory(datasets)
+add_subdirectory(cli)

@@ -1,0 +1,43 @@
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "src/csv.hpp"
+#include "src/error.hpp"
+
+using namespace plies;
+
+static std::string write_tmp(const std::string& name, const std::string& text) {
+  const auto p = std::filesystem::temp_directory_path() / name;
+  std::ofstream(p, std::ios::binary) << text;
+  return p.string();
+}
+
+TEST(Csv, ParsesCrLfBlankLinesAndNumbers) {
+  CsvFile f(write_tmp("plies_csv_ok.csv", "a,b\r\n1.5,-2e3\r\n\r\n +7 , 3\n"));
+  ASSERT_EQ(f.rows(), 3u);
+  EXPECT_EQ(f.row(0)[1], "b");
+  EXPECT_FLOAT_EQ(f.number_f(1, 1), -2000.f);
+  EXPECT_EQ(f.line(2), 4u);
+  EXPECT_EQ(f.integer(2, 0), 7);
+}
+
+TEST(Csv, ErrorsNameFileLineAndColumn) {
+  CsvFile f(write_tmp("plies_csv_bad.csv", "x,y\n1,abc\n2,nan\n3\n"));
+  try {
+    f.number_f(1, 1, "y");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("plies_csv_bad.csv:2: column 2 (y): 'abc' is not a number"), std::string::npos)
+        << e.what();
+  }
+  try {
+    f.number(2, 1);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(":3: column 2: 'nan' is not finite"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(f.number(3, 1), Error);
+  EXPECT_THROW(CsvFile("/nonexistent/plies.csv"), Error);
+}

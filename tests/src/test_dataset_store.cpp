@@ -1,0 +1,137 @@
+// The HDF5 dataset store: round trip, atomic writes, rejection of bad files.
+#include <gtest/gtest.h>
+#include <hdf5.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "src/error.hpp"
+#include "src/hdf5_store.hpp"
+
+namespace fs = std::filesystem;
+using namespace plies;
+
+namespace {
+
+fs::path temp_dir() {
+  auto d = fs::temp_directory_path() / ("plies_test_store_" + std::to_string(::getpid()));
+  fs::create_directories(d);
+  return d;
+}
+
+Dataset small_dataset(std::size_t channels, std::size_t classes) {
+  Dataset ds;
+  for (std::size_t c = 0; c < channels; ++c) ds.channels.push_back("ch" + std::to_string(c));
+  for (std::size_t k = 0; k < classes; ++k) ds.classes.push_back("class " + std::to_string(k));
+  ds.rate_hz = 400;
+  ds.source = "test";
+  std::vector<float> rows;
+  for (int e = 0; e < 5; ++e) {
+    const std::size_t n = 3 + std::size_t(e);
+    rows.resize(n * channels);
+    for (std::size_t i = 0; i < rows.size(); ++i) rows[i] = float(e * 1000 + int(i)) * 0.5f;
+    ds.add_episode(rows.data(), n, int32_t(std::size_t(e) % classes));
+  }
+  ds.episode_meta.push_back({"cloth", false, {}, {"gray", "white", "gray", "x", "y"}});
+  ds.episode_meta.push_back({"height_mm", true, {0.5, -1.0, 2.0, 0.0, 1.25}, {}});
+  return ds;
+}
+
+}  // namespace
+
+class StoreTest : public ::testing::TestWithParam<std::pair<int, int>> {};
+
+TEST_P(StoreTest, RoundTripKeepsEverything) {
+  const auto [C, K] = GetParam();
+  Dataset ds = small_dataset(std::size_t(C), std::size_t(K));
+  ds.groups = {0, 0, 1, 1, 2};
+  ds.timestamps.resize(ds.num_readings());
+  for (std::size_t i = 0; i < ds.timestamps.size(); ++i) ds.timestamps[i] = double(i) / 400.0;
+  ds.reading_labels.assign(ds.num_readings(), kUnlabelled);
+  ds.reading_labels[4] = 1 % K;
+  const auto path = (temp_dir() / "rt.h5").string();
+  write_dataset(ds, path);
+  const Dataset back = read_dataset(path);
+  EXPECT_EQ(back.channels, ds.channels);
+  EXPECT_EQ(back.classes, ds.classes);
+  EXPECT_EQ(back.rate_hz, ds.rate_hz);
+  EXPECT_EQ(back.source, ds.source);
+  EXPECT_EQ(back.readings, ds.readings);
+  EXPECT_EQ(back.episode_offsets, ds.episode_offsets);
+  EXPECT_EQ(back.labels, ds.labels);
+  EXPECT_EQ(back.groups, ds.groups);
+  EXPECT_EQ(back.timestamps, ds.timestamps);
+  EXPECT_EQ(back.reading_labels, ds.reading_labels);
+  ASSERT_EQ(back.episode_meta.size(), 2u);
+  ASSERT_NE(back.meta("cloth"), nullptr);
+  EXPECT_EQ(back.meta("cloth")->texts, ds.episode_meta[0].texts);
+  ASSERT_NE(back.meta("height_mm"), nullptr);
+  EXPECT_EQ(back.meta("height_mm")->numbers, ds.episode_meta[1].numbers);
+}
+
+// The same code serves 15-channel ReSkin, 30-channel two-board and 3..9-channel sets.
+INSTANTIATE_TEST_SUITE_P(ChannelsAndClasses, StoreTest,
+                         ::testing::Values(std::pair{15, 4}, std::pair{30, 2}, std::pair{3, 3}, std::pair{9, 5}));
+
+TEST(Store, FailedWriteLeavesExistingFileIntact) {
+  const auto path = (temp_dir() / "keep.h5").string();
+  Dataset good = small_dataset(15, 4);
+  write_dataset(good, path);
+  Dataset bad = small_dataset(15, 4);
+  bad.readings[7] = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(write_dataset(bad, path), Error);
+  EXPECT_EQ(read_dataset(path).readings, good.readings);
+  for (const auto& e : fs::directory_iterator(fs::path(path).parent_path()))
+    EXPECT_EQ(e.path().filename().string().find(".tmp."), std::string::npos) << e.path();
+}
+
+TEST(Store, InvalidDatasetIsNotWritten) {
+  const auto path = (temp_dir() / "never.h5").string();
+  fs::remove(path);
+  Dataset ds = small_dataset(3, 2);
+  ds.labels[1] = 7;  // out of range
+  EXPECT_THROW(write_dataset(ds, path), Error);
+  EXPECT_FALSE(fs::exists(path));
+}
+
+TEST(Store, RejectsNonHdf5AndTruncatedFiles) {
+  const auto dir = temp_dir();
+  const auto text = (dir / "text.h5").string();
+  std::ofstream(text) << "not hdf5\n";
+  try {
+    read_dataset(text);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("text.h5: not an HDF5 file"), std::string::npos) << e.what();
+  }
+  const auto full = (dir / "full.h5").string();
+  write_dataset(small_dataset(15, 4), full);
+  const auto cut = (dir / "cut.h5").string();
+  fs::copy_file(full, cut, fs::copy_options::overwrite_existing);
+  fs::resize_file(cut, fs::file_size(full) / 2);
+  EXPECT_THROW(read_dataset(cut), Error);
+  EXPECT_THROW(read_dataset((dir / "missing.h5").string()), Error);
+}
+
+TEST(Store, RejectsHdf5WithoutPliesSchema) {
+  const auto path = (temp_dir() / "foreign.h5").string();
+  hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  H5Fclose(f);
+  try {
+    read_dataset(path);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("foreign.h5"), std::string::npos);
+  }
+}
+
+TEST(Dataset, CountsAndStats) {
+  Dataset ds = small_dataset(2, 2);
+  const auto counts = count_classes(ds);
+  EXPECT_EQ(counts.episodes, (std::vector<std::size_t>{3, 2}));
+  EXPECT_EQ(counts.readings[0] + counts.readings[1], ds.num_readings());
+  const auto st = channel_stats(ds);
+  double m = 0;
+  for (std::size_t i = 0; i < ds.num_readings(); ++i) m += ds.readings[i * 2];
+  EXPECT_NEAR(st.mean[0], m / double(ds.num_readings()), 1e-9);
+}
