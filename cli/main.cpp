@@ -2,6 +2,8 @@
 // Exit codes: 0 ok, 1 runtime failure (bad file, bad data), 2 usage error.
 #include <cstdio>
 #include <exception>
+#include <string>
+#include <utility>
 
 #include "cli/commands.hpp"
 #include "src/error.hpp"
@@ -16,6 +18,19 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "plies 0.1.0");
   plies::cli::add_import(app);
   plies::cli::add_info(app);
+  // CLI11 reports a misspelt subcommand as "a subcommand is required"; name it instead.
+  if (argc > 1 && argv[1][0] != '-') {
+    std::string known;
+    bool found = false;
+    for (const auto* sub : std::as_const(app).get_subcommands({})) {
+      known += (known.empty() ? "" : ", ") + sub->get_name();
+      found |= sub->get_name() == argv[1];
+    }
+    if (!found) {
+      std::fprintf(stderr, "plies: unknown subcommand '%s' (known: %s)\n", argv[1], known.c_str());
+      return 2;
+    }
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

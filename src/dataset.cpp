@@ -51,10 +51,14 @@ void Dataset::validate(const std::string& where) const {
   if (readings.size() != N * C)
     throw Error(where + ": readings hold " + std::to_string(readings.size()) + " values, expected " +
                 std::to_string(N) + " x " + std::to_string(C));
-  for (std::size_t i = 0; i < readings.size(); ++i)
-    if (!std::isfinite(readings[i]))
-      throw Error(where + ": reading " + std::to_string(i / C) + " channel " + channels[i % C] +
-                  " is not finite");
+  // A branch-free pass first (it vectorises), then find the culprit only if needed.
+  bool all_finite = true;
+  for (const float v : readings) all_finite &= (v - v == 0.0f);
+  if (!all_finite)
+    for (std::size_t i = 0; i < readings.size(); ++i)
+      if (!std::isfinite(readings[i]))
+        throw Error(where + ": reading " + std::to_string(i / C) + " channel " + channels[i % C] +
+                    " is not finite");
   if (!timestamps.empty() && timestamps.size() != N)
     throw Error(where + ": timestamps have " + std::to_string(timestamps.size()) + " entries, expected " +
                 std::to_string(N));

@@ -4,6 +4,7 @@
 #include "src/hdf5_store.hpp"
 
 #include <hdf5.h>
+#include <sys/mman.h>
 
 #include <cstring>
 #include <filesystem>
@@ -32,6 +33,20 @@ class Handle {
   hid_t id_;
   herr_t (*close_)(hid_t);
 };
+
+// Fresh memory costs a page fault per 4 KiB page on first touch, and on
+// these VMs that fault, not the copy, dominates reading a big array (60 MB
+// of readings: ~160 ms of faults, ~4 ms of copying). Asking for transparent
+// huge pages before the first touch cuts the faults 512-fold. Harmless
+// where THP is off: the advice is ignored.
+template <class T>
+void reserve_huge(std::vector<T>& v, std::size_t n) {
+  v.reserve(n);
+  constexpr uintptr_t kHuge = uintptr_t(2) << 20;
+  const auto begin = (reinterpret_cast<uintptr_t>(v.data()) + kHuge - 1) & ~(kHuge - 1);
+  const auto end = (reinterpret_cast<uintptr_t>(v.data() + n)) & ~(kHuge - 1);
+  if (end > begin) ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+}
 
 void silence_hdf5() {
   static const bool once = [] {
@@ -116,7 +131,9 @@ class Reader {
     H5Sget_simple_extent_dims(space, dims.data(), nullptr);
     hsize_t total = 1;
     for (auto d : dims) total *= d;
-    std::vector<T> out(total);
+    std::vector<T> out;
+    reserve_huge(out, total);
+    out.resize(total);
     if (total && H5Dread(set, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) < 0)
       throw Error(path_ + ": cannot read '" + name + "' as " + typeid(T).name());
     if (dims_out) *dims_out = dims;

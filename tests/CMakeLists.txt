@@ -1,3 +1,7 @@
+# Tests mirror the source tree: tests/<folder> tests <folder>/.
 add_subdirectory(src)
 add_subdirectory(datasets)
+add_subdirectory(models)
+add_subdirectory(infer)
+add_subdirectory(train)
 add_subdirectory(cli)

@@ -1,0 +1,123 @@
+// Reading a plies dataset back from HDF5 against h5py reading the same file
+// into numpy, measured in the same run, and the floor (the bytes of
+// /readings over this machine's measured memcpy bandwidth: the file is in
+// the page cache, so a read is at best one copy).
+//
+//   bench_hdf5_read [--benchmark_repetitions=5]   (env PLIES_BENCH_READINGS, default 1,000,000)
+//
+// Counters: readings/s; h5py_ms (median of the peer's reads); x_vs_h5py
+// (h5py time / plies time, > 1 means plies is faster); floor_ms.
+#include <benchmark/benchmark.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "src/hdf5_store.hpp"
+#include "src/rng.hpp"
+
+namespace {
+
+std::size_t bench_readings() {
+  const char* s = std::getenv("PLIES_BENCH_READINGS");
+  return s ? std::size_t(std::atoll(s)) : 1'000'000;
+}
+
+// A 15-channel, 4-class dataset of `n` readings in episodes of 350, at ReSkin-like magnitudes.
+const std::string& bench_file() {
+  static const std::string path = [] {
+    const std::size_t n = bench_readings(), C = 15, L = 350;
+    plies::Dataset ds;
+    for (int chip = 0; chip < 5; ++chip)
+      for (const char* a : {"x", "y", "z"}) ds.channels.push_back("m" + std::to_string(chip) + "_" + a);
+    ds.classes = {"0 layers", "1 layer", "2 layers", "3 layers"};
+    ds.rate_hz = 400;
+    ds.source = "benchmark fixture";
+    plies::Rng rng(1);
+    std::vector<float> rows(L * C);
+    for (std::size_t done = 0; done < n;) {
+      const std::size_t len = std::min(L, n - done);
+      for (std::size_t i = 0; i < len * C; ++i) rows[i] = float(rng.normal(2000.0, 500.0));
+      ds.add_episode(rows.data(), len, int32_t(ds.num_episodes() % 4));
+      done += len;
+    }
+    const auto p = (std::filesystem::temp_directory_path() /
+                    ("plies_bench_read_" + std::to_string(::getpid()) + ".h5")).string();
+    plies::write_dataset(ds, p);
+    return p;
+  }();
+  return path;
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0.0 : v[v.size() / 2];
+}
+
+// The peer, run once per process: median seconds of h5py's reads.
+double h5py_seconds() {
+  static const double s = [] {
+    const std::string cmd = "/usr/bin/python3 " + std::string(PLIES_SOURCE_DIR) + "/bench/h5py_read.py " +
+                            bench_file() + " 15 2>/dev/null";
+    FILE* p = ::popen(cmd.c_str(), "r");
+    double v = 0.0;
+    char line[256];
+    while (p && std::fgets(line, sizeof line, p)) v = std::atof(line);
+    if (p) ::pclose(p);
+    return v;
+  }();
+  return s;
+}
+
+// Memcpy bandwidth over a buffer the size of /readings, in bytes/s.
+double copy_bandwidth(std::size_t bytes) {
+  std::vector<char> a(bytes, 1), b(bytes, 0);
+  std::vector<double> t;
+  for (int r = 0; r < 7; ++r) {
+    const auto t0 = std::chrono::steady_clock::now();
+    std::memcpy(b.data(), a.data(), bytes);
+    benchmark::DoNotOptimize(b.data());
+    t.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  return double(bytes) / median(t);
+}
+
+void BM_ReadDataset(benchmark::State& state) {
+  const std::string& path = bench_file();
+  const double peer = h5py_seconds();
+  std::vector<double> times;
+  std::size_t n = 0;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    plies::Dataset ds = plies::read_dataset(path);
+    times.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    n = ds.num_readings();
+    benchmark::DoNotOptimize(ds.readings.data());
+  }
+  const double ours = median(times);
+  const std::size_t bytes = n * 15 * sizeof(float);
+  state.SetItemsProcessed(int64_t(state.iterations() * n));
+  state.SetBytesProcessed(int64_t(state.iterations() * bytes));
+  state.counters["readings"] = double(n);
+  state.counters["plies_ms"] = ours * 1e3;
+  state.counters["h5py_ms"] = peer * 1e3;
+  state.counters["x_vs_h5py"] = peer > 0 ? peer / ours : 0.0;
+  state.counters["floor_ms"] = double(bytes) / copy_bandwidth(bytes) * 1e3;
+}
+BENCHMARK(BM_ReadDataset)->Unit(benchmark::kMillisecond)->MinTime(2.0)->UseRealTime();
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  std::filesystem::remove(bench_file());
+  return 0;
+}

@@ -1,0 +1,145 @@
+// End-to-end: `plies import` + `plies info` on the real recordings, exit
+// codes, one-line errors, no partial output, and h5py reading our file.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "tests/cli/cli_test_util.hpp"
+
+namespace fs = std::filesystem;
+using plies::test::fresh_dir;
+using plies::test::plies_bin;
+using plies::test::run;
+
+namespace {
+
+std::string slip_dir() { return plies::test::shared_dir() + "/data/eflesh/slip"; }
+
+std::string import_slip(const fs::path& out) {
+  return plies_bin() + " import csv " + slip_dir() + " --labels " + slip_dir() +
+         "/labels.csv --label-column slip -o " + out.string();
+}
+
+int count_lines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+}  // namespace
+
+TEST(Cli, ImportSlipThenInfoReportsTheRecordings) {
+  const auto out = fresh_dir("slip") / "slip.h5";
+  auto r = run(import_slip(out));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run(plies_bin() + " info " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("episodes   137"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("readings   41100"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("channels   30"), std::string::npos) << r.output;
+
+  r = run(plies_bin() + " info --json " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto j = nlohmann::json::parse(r.output);
+  EXPECT_EQ(j["episodes"], 137);
+  EXPECT_EQ(j["readings"], 41100);
+  EXPECT_EQ(j["channels"], 30);
+  EXPECT_EQ(j["rate_hz"], 100.0);
+  EXPECT_EQ(j["classes"][0]["episodes"], 34);
+  EXPECT_EQ(j["classes"][1]["episodes"], 103);
+  EXPECT_EQ(j["simulated"], false);
+  EXPECT_EQ(j["channel_stats"].size(), 30u);
+}
+
+// The file is plain HDF5: h5py (Debian's python3-h5py) reads it without plies.
+TEST(Cli, H5pyReadsPliesFile) {
+  const auto dir = fresh_dir("h5py");
+  const auto out = dir / "slip.h5";
+  ASSERT_EQ(run(import_slip(out)).exit_code, 0);
+  const auto script = dir / "check.py";
+  std::ofstream(script) << R"PY(
+import sys, csv, h5py, numpy as np
+f = h5py.File(sys.argv[1], "r")
+x, off, y = f["readings"][:], f["episode_offsets"][:], f["labels"][:]
+assert x.dtype == np.float32 and x.shape == (41100, 30), (x.dtype, x.shape)
+assert off.dtype == np.int64 and off.shape == (138,) and off[0] == 0 and off[-1] == 41100
+assert y.dtype == np.int32 and y.shape == (137,)
+assert np.bincount(y).tolist() == [34, 103]
+classes = [c.decode() if isinstance(c, bytes) else c for c in f.attrs["classes"]]
+channels = [c.decode() if isinstance(c, bytes) else c for c in f.attrs["channels"]]
+assert classes == ["0", "1"], classes
+assert channels[0] == "b0_m0_x" and len(channels) == 30
+assert float(f.attrs["rate_hz"]) == 100.0
+# values equal the source CSV of the third episode, cell for cell
+rows = list(csv.reader(open(sys.argv[2] + "/seq_002.csv")))[1:]
+ref = np.array(rows, dtype=np.float32)
+assert np.array_equal(x[off[2]:off[3]], ref), "episode 2 differs from seq_002.csv"
+files = [s.decode() if isinstance(s, bytes) else s for s in f["episodes/file"][:]]
+assert files[2] == "seq_002.csv"
+print("h5py ok")
+)PY";
+  const auto r = run("/usr/bin/python3 " + script.string() + " " + out.string() + " " + slip_dir());
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("h5py ok"), std::string::npos) << r.output;
+}
+
+TEST(Cli, UsageErrorsExitTwoWithOneLine) {
+  for (const std::string args : {"", "frobnicate", "info", "info a.h5 --bogus", "import csv",
+                                 "import csv DIR -o x.h5", "import reskin-dir"}) {
+    const auto r = run(plies_bin() + " " + args);
+    EXPECT_EQ(r.exit_code, 2) << "plies " << args << ": " << r.output;
+    EXPECT_EQ(count_lines(r.output), 1) << "plies " << args << ": " << r.output;
+  }
+}
+
+TEST(Cli, HelpListsSubcommandsAndExitsZero) {
+  auto r = run(plies_bin() + " --help");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.output.find("import"), std::string::npos);
+  EXPECT_NE(r.output.find("info"), std::string::npos);
+  r = run(plies_bin() + " import csv --help");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--label-column"), std::string::npos);
+}
+
+TEST(Cli, RuntimeErrorsExitOneAndLeaveNoFile) {
+  const auto dir = fresh_dir("bad");
+  // An episode with a non-numeric cell, next to a valid one.
+  std::ofstream(dir / "a.csv") << "x,y\n1,2\n";
+  std::ofstream(dir / "b.csv") << "x,y\n1,zz\n";
+  std::ofstream(dir / "labels.csv") << "file,k\na.csv,0\nb.csv,1\n";
+  const auto out = dir / "out.h5";
+  auto r = run(plies_bin() + " import csv " + dir.string() + " --labels " + (dir / "labels.csv").string() +
+               " --label-column k -o " + out.string());
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_EQ(count_lines(r.output), 1) << r.output;
+  EXPECT_NE(r.output.find("b.csv:2: column 2 (y): 'zz' is not a number"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+  for (const auto& e : fs::directory_iterator(dir))
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+
+  // A missing labels file and a non-dataset file are runtime errors too.
+  r = run(plies_bin() + " import csv " + dir.string() + " --labels " + (dir / "nope.csv").string() +
+          " --label-column k -o " + out.string());
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("nope.csv"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out));
+  r = run(plies_bin() + " info " + (dir / "a.csv").string());
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("a.csv: not an HDF5 file"), std::string::npos) << r.output;
+}
+
+TEST(Cli, FailedImportKeepsExistingOutput) {
+  const auto dir = fresh_dir("keep");
+  const auto out = dir / "slip.h5";
+  ASSERT_EQ(run(import_slip(out)).exit_code, 0);
+  const auto size = fs::file_size(out);
+  std::ofstream(dir / "a.csv") << "x\nnan\n";
+  std::ofstream(dir / "labels.csv") << "file,k\na.csv,0\n";
+  const auto r = run(plies_bin() + " import csv " + dir.string() + " --labels " + (dir / "labels.csv").string() +
+                     " --label-column k -o " + out.string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(fs::file_size(out), size);
+  EXPECT_EQ(run(plies_bin() + " info " + out.string()).exit_code, 0);
+}
