@@ -10,5 +10,14 @@ namespace plies::cli {
 
 void add_import(CLI::App& app);
 void add_info(CLI::App& app);
+void add_simulate(CLI::App& app);  // cmd_simulate.cpp
+void add_plot(CLI::App& app);      // cmd_plot.cpp
+void add_cv(CLI::App& app);
+void add_train(CLI::App& app);
+void add_evaluate(CLI::App& app);
+void add_predict(CLI::App& app);
+void add_export(CLI::App& app);    // cmd_export.cpp (deep: torchscript; any: native)
+void add_run(CLI::App& app);       // cmd_run.cpp (the 400 Hz engine loop)
+void add_sweep(CLI::App& app);     // cmd_sweep.cpp (issue 7)
 
 }  // namespace plies::cli

@@ -18,6 +18,15 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "plies 0.1.0");
   plies::cli::add_import(app);
   plies::cli::add_info(app);
+  plies::cli::add_simulate(app);
+  plies::cli::add_plot(app);
+  plies::cli::add_cv(app);
+  plies::cli::add_train(app);
+  plies::cli::add_evaluate(app);
+  plies::cli::add_predict(app);
+  plies::cli::add_export(app);
+  plies::cli::add_run(app);
+  plies::cli::add_sweep(app);
   // CLI11 reports a misspelt subcommand as "a subcommand is required"; name it instead.
   if (argc > 1 && argv[1][0] != '-') {
     std::string known;

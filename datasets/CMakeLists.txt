@@ -1,3 +1,6 @@
 plies_add_library(datasets
-  SOURCES importers.cpp
-  PUBLIC_DEPS plies::core)
+  SOURCES importers.cpp sequences.cpp simulator.cpp sim_physics.cpp
+  PUBLIC_DEPS plies::core
+  PRIVATE_DEPS nlohmann_json::nlohmann_json)
+# The cloth table the simulator reads unless --cloths names another.
+target_compile_definitions(plies_datasets PRIVATE PLIES_CLOTHS_JSON="${PROJECT_SOURCE_DIR}/datasets/cloths.json")

@@ -1,1 +1,15 @@
-# train: filled by later issues
+# train: cross-validation runner, fit/evaluate of the classical models.
+plies_add_library(train
+  SOURCES cv.cpp
+  PUBLIC_DEPS plies::models plies::infer plies::core)
+# Deep training and TorchScript export (the two LibTorch translation units of train/).
+plies_add_library(train_deep
+  SOURCES deep_trainer.cpp deep_eval.cpp fold.cpp torchscript_export.cpp
+  PUBLIC_DEPS plies::train plies::deep_net plies::datasets plies::core torch)
+# Ablation sweeps: threads on one machine, MPI (OpenMPI) across machines.
+# MPI headers stay in sweep_mpi.cpp.
+find_package(MPI REQUIRED COMPONENTS CXX)
+plies_add_library(sweep
+  SOURCES sweep.cpp sweep_mpi.cpp
+  PUBLIC_DEPS plies::train_deep plies::plot
+  PRIVATE_DEPS MPI::MPI_CXX)

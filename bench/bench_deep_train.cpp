@@ -1,0 +1,93 @@
+// Training throughput (readings per second) of plies' LibTorch trainer
+// against PyTorch for Python on the same model, batch, window and threads,
+// measured in the same run.
+//
+//   bench_deep_train [--benchmark_repetitions=3]
+//   env PLIES_BENCH_THREADS (default: all cores)
+//
+// The plies side runs train_deep() itself (one epoch, no validation) on a
+// synthetic 15-channel, 4-class dataset: batch assembly from episodes,
+// forward, class-weighted cross entropy, backward, clipping, Adam. The peer
+// (bench/pytorch_train.py) does the same per step. Counters: readings/s
+// (items_per_second), pytorch_rps, x_vs_pytorch (> 1: plies is faster).
+#include <benchmark/benchmark.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <thread>
+
+#include "models/deep_spec.hpp"
+#include "src/rng.hpp"
+#include "train/deep_trainer.hpp"
+
+namespace {
+
+int bench_threads() {
+  const char* s = std::getenv("PLIES_BENCH_THREADS");
+  return s ? std::atoi(s) : int(std::max(1u, std::thread::hardware_concurrency()));
+}
+
+plies::Dataset synthetic(std::size_t episodes, std::size_t length) {
+  plies::Dataset ds;
+  ds.classes = {"0 layers", "1 layer", "2 layers", "3 layers"};
+  for (int c = 0; c < 15; ++c) ds.channels.push_back("m" + std::to_string(c / 3) + "_" + "xyz"[c % 3]);
+  ds.rate_hz = 400;
+  ds.source = "benchmark fixture";
+  plies::Rng rng(0);
+  std::vector<float> rows(length * 15);
+  for (std::size_t e = 0; e < episodes; ++e) {
+    for (auto& v : rows) v = float(rng.normal(1000.0, 30.0));
+    ds.add_episode(rows.data(), length, int32_t(e % 4));
+  }
+  return ds;
+}
+
+double pytorch_rps(const plies::DeepArch& a, int batch, int window, int threads) {
+  char cmd[1024];
+  std::snprintf(cmd, sizeof cmd, "/usr/bin/python3 %s/bench/pytorch_train.py %s %d %d %d %d %d %d %d %d %d 20 2>&1",
+                PLIES_SOURCE_DIR, a.name().c_str(), a.conv, a.hidden, a.layers, a.kernel, a.channels, a.classes, batch,
+                window, threads);
+  FILE* p = ::popen(cmd, "r");
+  double v = 0;
+  char line[512];
+  while (p && std::fgets(line, sizeof line, p)) v = std::atof(line);
+  if (p) ::pclose(p);
+  return v;
+}
+
+void BM_TrainThroughput(benchmark::State& state, const char* spec_text) {
+  const int threads = bench_threads(), batch = 32, window = 128;
+  const auto ds = synthetic(40, 350);
+  const auto spec = plies::ModelSpec::parse(spec_text);
+  const auto arch = plies::deep_arch_from_spec(spec, 15, 4);
+  std::vector<std::size_t> eps(ds.num_episodes());
+  for (std::size_t i = 0; i < eps.size(); ++i) eps[i] = i;
+  plies::DeepTrainOptions o;
+  o.epochs = 1;
+  o.batch = batch;
+  o.window = window;
+  o.stride = 64;
+  o.val_frac = 0;
+  o.threads = threads;
+  o.progress = false;
+  plies::train_deep(ds, eps, arch, o, spec.str());  // warm-up: allocator, OpenBLAS threads
+  const double peer = pytorch_rps(arch, batch, window, threads);
+  double rps = 0;
+  for (auto _ : state) {
+    const auto m = plies::train_deep(ds, eps, arch, o, spec.str());
+    rps = m.training["readings_per_s"].get<double>();
+  }
+  state.counters["readings_per_s"] = rps;
+  state.counters["pytorch_rps"] = peer;
+  state.counters["x_vs_pytorch"] = peer > 0 ? rps / peer : 0;
+  state.counters["threads"] = threads;
+}
+BENCHMARK_CAPTURE(BM_TrainThroughput, cnn_lstm_4x256x2, "cnn-lstm:conv=4,hidden=256,rnn=2")
+    ->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
+BENCHMARK_CAPTURE(BM_TrainThroughput, gru_256x2, "gru:hidden=256,rnn=2")
+    ->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
+
+}  // namespace
+
+BENCHMARK_MAIN();

@@ -1,0 +1,54 @@
+// Simulator throughput: readings per second for a >= 1M-reading data set
+// (issue 3: "at least 1,000,000 readings in under a minute on this 2-core
+// machine"), and one grasp alone. Counters: items_per_second = readings/s,
+// x_realtime = readings/s over the sensor's 400 Hz.
+//   ./build/bench/bench_simulate --benchmark_repetitions=3
+#include <benchmark/benchmark.h>
+
+#include "datasets/simulator.hpp"
+
+namespace {
+
+const plies::SimConfig& config() {
+  static const plies::SimConfig cfg = plies::load_sim_config();
+  return cfg;
+}
+
+// Arguments: readings, threads (0 = all cores).
+void BM_SimulateDataset(benchmark::State& state) {
+  plies::SimOptions opt;
+  opt.readings = state.range(0);
+  opt.threads = int(state.range(1));
+  opt.progress = false;
+  std::size_t n = 0;
+  for (auto _ : state) {
+    plies::Dataset ds = plies::simulate_dataset(config(), opt);
+    n = ds.num_readings();
+    benchmark::DoNotOptimize(ds.readings.data());
+  }
+  state.SetItemsProcessed(int64_t(n) * state.iterations());
+  state.counters["readings"] = double(n);
+  state.counters["x_realtime"] =
+      benchmark::Counter(double(n) * double(state.iterations()) / 400.0, benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_SimulateDataset)->Args({1'000'000, 0})->Args({1'000'000, 1})->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1);
+
+// One 2-layer grasp episode (~1,900 readings), single thread.
+void BM_SimulateGrasp(benchmark::State& state) {
+  plies::GraspSpec g;
+  g.layers_pinched = 2;
+  std::size_t n = 0;
+  uint64_t i = 0;
+  for (auto _ : state) {
+    plies::Rng rng(plies::derive_seed(1, i++));
+    auto s = plies::simulate_grasp(config(), g, rng);
+    n += s.size();
+    benchmark::DoNotOptimize(s.readings.data());
+  }
+  state.SetItemsProcessed(int64_t(n));
+}
+BENCHMARK(BM_SimulateGrasp)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

@@ -1,0 +1,108 @@
+// plies cv --model SPEC data.h5 [--folds N] [--scheme ...] [--json FILE] [--report DIR]
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "cli/commands.hpp"
+#include "cli/deep_options.hpp"
+#include "models/classical.hpp"
+#include "src/atomic_file.hpp"
+#include "src/error.hpp"
+#include "src/hdf5_store.hpp"
+#include "src/plot.hpp"
+#include "train/cv.hpp"
+#include "train/fold.hpp"
+
+namespace plies::cli {
+
+static void write_text(const std::string& path, const std::string& text) {
+  AtomicOutput out(path);
+  {
+    std::ofstream f(out.temp_path(), std::ios::trunc);
+    f << text;
+    f.flush();
+    if (!f) throw Error(path + ": write failed");
+  }
+  out.commit();
+}
+
+static std::vector<std::vector<double>> rows_of(const std::vector<double>& m, std::size_t K) {
+  std::vector<std::vector<double>> r(K);
+  for (std::size_t t = 0; t < K; ++t) r[t].assign(m.begin() + long(t * K), m.begin() + long((t + 1) * K));
+  return r;
+}
+
+void add_cv(CLI::App& app) {
+  auto* sub = app.add_subcommand(
+      "cv",
+      "Cross-validate a model (classical or deep) with episode-grouped splits (no reading of a test episode reaches\n"
+      "training or the scaler). Prints balanced accuracy (mean +- std over folds) at reading and episode\n"
+      "(mode vote) level, the average normalised confusion matrix and per-class accuracy.\n"
+      "Examples:\n"
+      "  plies cv --model knn:k=10,weights=distance data.h5 --folds 100 --scheme paper\n"
+      "  plies cv --model knn data.h5 --scheme group-kfold --folds 5 --group-column cloth --json cv.json\n"
+      "  plies cv --model knn:k=10,weights=distance data.h5 --report reports/knn\n"
+      "  plies cv --model cnn-lstm:conv=4,hidden=256,rnn=2 data.h5 --scheme stratified-group-kfold --folds 5");
+  auto data = std::make_shared<std::string>();
+  auto opt = std::make_shared<CvOptions>();
+  auto scheme = std::make_shared<std::string>("paper");
+  auto folds = std::make_shared<std::size_t>(0);
+  auto json = std::make_shared<std::string>();
+  auto report = std::make_shared<std::string>();
+  auto deep = std::make_shared<DeepTrainOptions>();
+  sub->add_option("--model", opt->spec,
+                  "Model SPEC: knn[:k=5,weights=uniform|distance,algorithm=auto|brute|tree], svm, logreg, forest,\n"
+                  "mlp, cnn, lstm, bilstm, gru, cnn-lstm, cnn-gru (docs/deep-models.md)")
+      ->required();
+  sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
+  sub->add_option("--folds", *folds, "Folds (paper: random splits); default 100 for paper, 5 otherwise");
+  sub->add_option("--scheme", *scheme, "paper | group-kfold | stratified-group-kfold")->capture_default_str();
+  sub->add_option("--train-frac", opt->split.train_frac, "paper: fraction of each class's episodes (groups) to train on")
+      ->capture_default_str();
+  sub->add_option("--seed", opt->split.seed, "Seed of the splits and the models")->capture_default_str();
+  sub->add_option("--group-column", opt->group_column,
+                  "Group episodes by: episode (default), groups (stored), or a per-episode metadata column");
+  sub->add_option("--threads", opt->threads, "Worker threads (folds run in parallel); 0 = all cores")
+      ->capture_default_str();
+  sub->add_option("--json", *json, "Write the full result as JSON to FILE");
+  sub->add_option("--report", *report, "Write report.md, cv.json and confusion heatmaps (PNG) into DIR");
+  add_deep_train_options(sub, *deep, false);
+  sub->callback([=] {
+    opt->split.scheme = parse_split_scheme(*scheme);
+    opt->split.folds = *folds ? *folds : (opt->split.scheme == SplitScheme::Paper ? 100 : 5);
+    check_model_spec(opt->spec);
+    if (opt->threads < 0) throw UsageError("--threads must be >= 0");
+    const Dataset ds = read_dataset(*data);
+    if (is_deep_spec(opt->spec)) {
+      deep->progress = opt->progress;
+      const int threads = opt->threads;
+      const std::string spec = opt->spec;
+      opt->fold_fn = [&ds, spec, threads, deep](const Split& s, uint64_t seed) {
+        return run_fold(ds, spec, s, seed, threads, *deep).eval;
+      };
+    }
+    CvResult r = run_cv(ds, *opt);
+    r.data = *data;
+    const std::string md = cv_markdown(r);
+    std::fputs(md.c_str(), stdout);
+    const auto j = cv_json(r);
+    if (!json->empty()) write_text(*json, j.dump(2) + "\n");
+    if (!report->empty()) {
+      std::error_code ec;
+      std::filesystem::create_directories(*report, ec);
+      if (ec) throw Error(*report + ": cannot create report folder (" + ec.message() + ")");
+      const std::size_t K = ds.num_classes();
+      const std::string tag = r.simulated ? " [SIMULATED]" : "";
+      plot::write_heatmap(*report + "/confusion.png", rows_of(r.confusion, K), ds.classes, ds.classes,
+                          r.options.spec + ": readings, mean of " + std::to_string(r.folds.size()) + " folds" + tag);
+      plot::write_heatmap(*report + "/confusion_episode.png", rows_of(r.episode_confusion, K), ds.classes,
+                          ds.classes, r.options.spec + ": episodes (mode vote)" + tag);
+      write_text(*report + "/cv.json", j.dump(2) + "\n");
+      write_text(*report + "/report.md",
+                 md + "\n![reading-level confusion](confusion.png)\n\n![episode-level confusion](confusion_episode.png)\n");
+      std::printf("\nreport: %s/report.md\n", report->c_str());
+    }
+  });
+}
+
+}  // namespace plies::cli

@@ -1,0 +1,91 @@
+// plies evaluate model data.h5 [--json FILE]
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "cli/commands.hpp"
+#include "src/atomic_file.hpp"
+#include "src/error.hpp"
+#include "src/hdf5_store.hpp"
+#include "train/cv.hpp"
+#include "train/deep_eval.hpp"
+
+namespace plies::cli {
+
+void add_evaluate(CLI::App& app) {
+  auto* sub = app.add_subcommand(
+      "evaluate",
+      "Evaluate a trained model (classical or deep) on every labelled reading of a dataset: balanced accuracy at\n"
+      "reading and episode (mode vote) level, normalised confusion matrix, per-class accuracy.\n"
+      "Example:\n"
+      "  plies evaluate knn.plies test.h5 --json eval.json");
+  auto model = std::make_shared<std::string>();
+  auto data = std::make_shared<std::string>();
+  auto json = std::make_shared<std::string>();
+  sub->add_option("MODEL", *model, "Model file from 'plies train'")->required();
+  sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
+  sub->add_option("--json", *json, "Write the result as JSON to FILE");
+  sub->callback([=] {
+    const ModelFile mf = read_model_file(*model);
+    const Dataset ds = read_dataset(*data);
+    std::vector<std::size_t> all(ds.num_episodes());
+    for (std::size_t e = 0; e < all.size(); ++e) all[e] = e;
+    Evaluation ev;
+    std::string spec;
+    if (mf.kind == "deep") {  // streamed from each grasp's onset, as the engine does
+      const DeepModel m = deep_model_from_file(mf);
+      check_deep_model_matches(m, ds, *model, *data);
+      ev = evaluate_deep(m, ds, all);
+      spec = m.spec;
+    } else {
+      const ClassicalModel m = load_classical_model(*model);
+      check_model_matches(m, ds, *model, *data);
+      ev = evaluate_classical(m, ds, all);
+      spec = m.spec;
+    }
+    const std::size_t K = ds.num_classes();
+    std::printf("# %s on %s%s\n\n", spec.c_str(), data->c_str(), ds.is_simulated() ? "  [SIMULATED DATA]" : "");
+    std::printf("balanced accuracy %.3f (readings, %lld), %.3f (episodes, mode vote, %lld)\n\n",
+                ev.reading.balanced_accuracy(), static_cast<long long>(ev.reading.total()),
+                ev.episode.balanced_accuracy(), static_cast<long long>(ev.episode.total()));
+    std::printf("%s\n", confusion_markdown(ev.reading.normalised(), ds.classes).c_str());
+    std::printf("| class | readings correct / total | accuracy |\n|---|---|---|\n");
+    const auto rec = ev.reading.recall();
+    for (std::size_t k = 0; k < K; ++k)
+      std::printf("| %s | %lld / %lld | %.3f |\n", ds.classes[k].c_str(), static_cast<long long>(ev.reading.at(k, k)),
+                  static_cast<long long>(ev.reading.support(k)), rec[k]);
+    if (!json->empty()) {
+      nlohmann::json j;
+      j["model"] = *model;
+      j["spec"] = spec;
+      j["data"] = *data;
+      j["simulated"] = ds.is_simulated();
+      j["classes"] = ds.classes;
+      auto level = [&](const ConfusionMatrix& c) {
+        nlohmann::json l;
+        l["balanced_accuracy"] = c.balanced_accuracy();
+        l["accuracy"] = c.accuracy();
+        l["confusion_counts"] = nlohmann::json::array();
+        const auto nm = c.normalised();
+        l["confusion_normalised"] = nlohmann::json::array();
+        for (std::size_t t = 0; t < K; ++t) {
+          l["confusion_counts"].push_back(std::vector<int64_t>(c.counts.begin() + long(t * K), c.counts.begin() + long((t + 1) * K)));
+          l["confusion_normalised"].push_back(std::vector<double>(nm.begin() + long(t * K), nm.begin() + long((t + 1) * K)));
+        }
+        return l;
+      };
+      j["reading"] = level(ev.reading);
+      j["episode"] = level(ev.episode);
+      AtomicOutput out(*json);
+      {
+        std::ofstream f(out.temp_path(), std::ios::trunc);
+        f << j.dump(2) << "\n";
+        f.flush();
+        if (!f) throw Error(*json + ": write failed");
+      }
+      out.commit();
+    }
+  });
+}
+
+}  // namespace plies::cli

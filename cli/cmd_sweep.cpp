@@ -1,0 +1,92 @@
+// plies sweep CONFIG|--preset NAME data.h5 -o DIR: ablation grids, resumable,
+// in parallel on this machine or across machines under mpirun.
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <set>
+
+#include "cli/commands.hpp"
+#include "src/atomic_file.hpp"
+#include "src/error.hpp"
+#include "src/hdf5_store.hpp"
+#include "train/sweep.hpp"
+
+namespace plies::cli {
+
+void add_sweep(CLI::App& app) {
+  auto* sub = app.add_subcommand(
+      "sweep",
+      "Run an ablation grid: every model cell x CV fold x seed is one job. Jobs run in parallel on this\n"
+      "machine's cores, or across machines under MPI (rank 0 hands jobs out as ranks ask and gathers rows).\n"
+      "Each finished job is appended to DIR/results.jsonl at once: a killed sweep rerun with the same DIR\n"
+      "runs only the missing jobs; a failed job is recorded with its error and the sweep goes on.\n"
+      "Writes DIR/report.md (mean +- std over folds and seeds, reading and episode level, beside the\n"
+      "reference work's figure), DIR/results.csv and DIR/bars.png. Config format: docs/sweeps.md.\n"
+      "Examples:\n"
+      "  plies sweep --preset table3.5 --quick data.h5 -o sweeps/depth\n"
+      "  plies sweep docs/sweeps/hidden.json data.h5 -o sweeps/hidden\n"
+      "  mpirun -np 8 --hostfile hosts plies sweep docs/sweeps/hidden.json /shared/data.h5 -o /shared/sweep");
+  auto config = std::make_shared<std::string>();
+  auto data = std::make_shared<std::string>();
+  auto preset = std::make_shared<std::string>();
+  auto quick = std::make_shared<bool>(false);
+  auto opt = std::make_shared<SweepRunOptions>();
+  auto folds = std::make_shared<std::size_t>(0);
+  auto epochs = std::make_shared<int>(0);
+  auto dry = std::make_shared<bool>(false);
+  sub->add_option("ARGS", *config, "CONFIG.json then DATA.h5 (or only DATA.h5 with --preset)")->expected(1);
+  sub->add_option("DATA", *data, "Dataset file (.h5)");
+  sub->add_option("--preset", *preset, "table3.4 | table3.5 | table3.6: the reference work's grids");
+  sub->add_flag("--quick", *quick, "Shrink a preset (2 folds, 1 seed, 6 epochs): for the main job");
+  sub->add_option("-o,--output", opt->out_dir, "Folder for results.jsonl and the report")->required();
+  sub->add_option("--workers", opt->workers, "Jobs at once in this process (0 = cores / threads-per-job)")
+      ->capture_default_str();
+  sub->add_option("--threads-per-job", opt->threads_per_job, "Intra-op threads of each job")->capture_default_str();
+  sub->add_option("--max-jobs", opt->max_jobs, "Run at most N new jobs, then stop (rerun to continue)");
+  sub->add_option("--folds", *folds, "Override the config's folds");
+  sub->add_option("--epochs", *epochs, "Override the config's epochs for deep cells");
+  sub->add_flag("--dry-run", *dry, "List the jobs (and which are done) without running any");
+  sub->add_flag("-q,--quiet", [opt](std::int64_t) { opt->progress = false; }, "No progress bar");
+  sub->callback([=] {
+    // Positional forms: "CONFIG DATA" or, with --preset, "DATA".
+    std::string cfg_path = *config, data_path = *data;
+    if (!preset->empty()) {
+      if (!data_path.empty()) throw UsageError("sweep: give --preset or a CONFIG file, not both");
+      data_path = cfg_path;
+      cfg_path.clear();
+    }
+    if (data_path.empty()) throw UsageError("sweep: missing DATA (usage: plies sweep CONFIG DATA -o DIR)");
+    if (*quick && preset->empty()) throw UsageError("--quick shrinks a --preset; edit the config file instead");
+    SweepConfig c = preset->empty() ? SweepConfig::from_file(cfg_path) : SweepConfig::preset(*preset, *quick);
+    if (*folds) c.split.folds = *folds;
+    if (*epochs) c.train.epochs = *epochs;
+    if (opt->threads_per_job < 1) throw UsageError("--threads-per-job must be at least 1");
+    if (*dry) {
+      std::filesystem::create_directories(opt->out_dir);
+      std::set<std::string> done;
+      for (const auto& r : read_sweep_rows(opt->out_dir)) done.insert(r.value("job", ""));
+      for (const auto& j : sweep_jobs(c))
+        std::printf("%s %s\n", done.count(j.id(c)) ? "done" : "todo", j.id(c).c_str());
+      return;
+    }
+    const Dataset ds = read_dataset(data_path);
+    bool root = true;
+    std::vector<nlohmann::json> rows =
+        launched_by_mpi() ? run_sweep_mpi(ds, c, *opt, root) : run_sweep(ds, c, *opt);
+    if (!root) return;
+    {
+      AtomicOutput out((std::filesystem::path(opt->out_dir) / "config.json").string());
+      std::ofstream(out.temp_path()) << c.to_json().dump(2) << "\n";
+      out.commit();
+    }
+    write_sweep_report(c, rows, opt->out_dir, data_path, ds.is_simulated());
+    const std::size_t total = sweep_jobs(c).size();
+    std::size_t failed = 0;
+    for (const auto& r : rows) failed += r.value("status", "") != "ok";
+    std::fputs(sweep_markdown(c, rows, ds.is_simulated()).c_str(), stdout);
+    std::printf("\n%zu of %zu jobs have rows (%zu failed); report: %s/report.md\n", rows.size(), total, failed,
+                opt->out_dir.c_str());
+  });
+}
+
+}  // namespace plies::cli

@@ -1,0 +1,94 @@
+// plies train --model SPEC data.h5 [--train-frac 0.95] -o model
+#include <cstdio>
+
+#include "cli/commands.hpp"
+#include "cli/deep_options.hpp"
+#include "models/deep_spec.hpp"
+#include "models/classical.hpp"
+#include "src/error.hpp"
+#include "src/hdf5_store.hpp"
+#include "train/cv.hpp"
+#include "train/deep_eval.hpp"
+#include "train/fold.hpp"
+
+namespace plies::cli {
+
+void add_train(CLI::App& app) {
+  auto* sub = app.add_subcommand(
+      "train",
+      "Train a model (classical or deep) on a per-class random train-frac of the episodes (the scaler is fitted on those\n"
+      "only), report held-out accuracy on the rest, and write the native model file.\n"
+      "Examples:\n"
+      "  plies train --model knn:k=10,weights=distance data.h5 -o knn.plies\n"
+      "  plies train --model knn data.h5 --train-frac 1 -o knn_all.plies\n"
+      "  plies train --model cnn-lstm:conv=4,hidden=256,rnn=2 data.h5 -o cnn_lstm.plies --epochs 30 \\\n"
+      "      --checkpoint cnn_lstm.ckpt --resume --metrics cnn_lstm.jsonl");
+  auto spec = std::make_shared<std::string>();
+  auto data = std::make_shared<std::string>();
+  auto out = std::make_shared<std::string>();
+  auto frac = std::make_shared<double>(0.95);
+  auto seed = std::make_shared<uint64_t>(0);
+  auto threads = std::make_shared<int>(1);
+  auto deep = std::make_shared<DeepTrainOptions>();
+  sub->add_option("--model", *spec, "Model SPEC, e.g. knn:k=10,weights=distance")->required();
+  sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
+  sub->add_option("-o,--output", *out, "Model file to write")->required();
+  sub->add_option("--train-frac", *frac, "Fraction of each class's episodes to train on (1 = all)")
+      ->capture_default_str();
+  sub->add_option("--seed", *seed, "Seed of the split and the model")->capture_default_str();
+  sub->add_option("--threads", *threads, "Threads for fitting (deep models: intra-op threads, default all cores)")
+      ->capture_default_str();
+  add_deep_train_options(sub, *deep, true);
+  sub->callback([=] {
+    const ModelSpec ms = ModelSpec::parse(*spec);
+    check_model_spec(*spec);
+    if (!(*frac > 0.0 && *frac <= 1.0)) throw UsageError("--train-frac must be in (0, 1]");
+    const Dataset ds = read_dataset(*data);
+    Split split;
+    const auto sizes = labelled_sizes(ds);
+    if (*frac >= 1.0) {
+      for (std::size_t e = 0; e < ds.num_episodes(); ++e)
+        if (sizes[e]) split.train.push_back(e);
+    } else {
+      SplitOptions so;
+      so.scheme = SplitScheme::Paper;
+      so.folds = 1;
+      so.train_frac = *frac;
+      so.seed = *seed;
+      split = make_splits(ds.labels, episode_groups(ds, ""), sizes, ds.classes, so)[0];
+    }
+    if (is_deep_model(ms.name)) {
+      DeepTrainOptions o = *deep;
+      o.seed = *seed;
+      o.threads = sub->count("--threads") ? *threads : 0;
+      const DeepArch arch = deep_arch_from_spec(ms, int(ds.num_channels()), int(ds.num_classes()));
+      const DeepModel m = train_deep(ds, split.train, arch, o, ms.str());
+      std::printf("trained %s on %zu episodes: %d epochs, best validation balanced accuracy %.3f (epoch %d)%s\n",
+                  m.spec.c_str(), split.train.size(), m.training.value("epochs_run", 0),
+                  m.training.value("best_val_bacc", -1.0), m.training.value("best_epoch", 0),
+                  ds.is_simulated() ? "  [SIMULATED DATA]" : "");
+      if (!split.test.empty()) {
+        const Evaluation ev = evaluate_deep(m, ds, split.test);
+        std::printf("held out %zu episodes: balanced accuracy %.3f (readings), %.3f (episodes, mode vote)\n",
+                    split.test.size(), ev.reading.balanced_accuracy(), ev.episode.balanced_accuracy());
+      }
+      save_deep_model(m, *out);
+      std::printf("wrote %s\n", out->c_str());
+      return;
+    }
+    const ClassicalModel m = fit_classical_model(ds, split.train, *spec, *seed, *threads);
+    std::size_t n_train = 0;
+    for (auto e : split.train) n_train += sizes[e];
+    std::printf("trained %s on %zu episodes (%zu readings)%s\n", m.spec.c_str(), split.train.size(), n_train,
+                ds.is_simulated() ? "  [SIMULATED DATA]" : "");
+    if (!split.test.empty()) {
+      const Evaluation ev = evaluate_classical(m, ds, split.test);
+      std::printf("held out %zu episodes: balanced accuracy %.3f (readings), %.3f (episodes, mode vote)\n",
+                  split.test.size(), ev.reading.balanced_accuracy(), ev.episode.balanced_accuracy());
+    }
+    save_classical_model(m, *out);
+    std::printf("wrote %s\n", out->c_str());
+  });
+}
+
+}  // namespace plies::cli

@@ -1,0 +1,33 @@
+// Training options of the deep models, shared by `plies train` and `plies cv`.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+#include "train/deep_trainer.hpp"
+
+namespace plies::cli {
+
+// Adds --epochs, --batch, --lr, --window, --stride, --patience, --val-frac,
+// --clip, --weight-decay, --no-balance under a "Deep models" group; with
+// `checkpointing`, also --checkpoint, --resume and --metrics.
+inline void add_deep_train_options(CLI::App* sub, DeepTrainOptions& o, bool checkpointing) {
+  const std::string g = "Deep models (mlp, cnn, lstm, bilstm, gru, cnn-lstm, cnn-gru)";
+  sub->add_option("--epochs", o.epochs, "Maximum epochs")->capture_default_str()->group(g);
+  sub->add_option("--batch", o.batch, "Windows per batch")->capture_default_str()->group(g);
+  sub->add_option("--lr", o.lr, "Adam learning rate (cosine-annealed to lr/20)")->capture_default_str()->group(g);
+  sub->add_option("--window", o.window, "Readings per training window")->capture_default_str()->group(g);
+  sub->add_option("--stride", o.stride, "Readings between window starts")->capture_default_str()->group(g);
+  sub->add_option("--patience", o.patience, "Epochs without a better validation score before stopping")
+      ->capture_default_str()->group(g);
+  sub->add_option("--val-frac", o.val_frac, "Share of each class's training episodes held out for early stopping")
+      ->capture_default_str()->group(g);
+  sub->add_option("--clip", o.clip, "Gradient L2-norm clip (0 = off)")->capture_default_str()->group(g);
+  sub->add_option("--weight-decay", o.weight_decay, "Adam weight decay")->capture_default_str()->group(g);
+  sub->add_flag("--no-balance{false}", o.balanced, "Unweighted loss (default: inverse class frequency)")->group(g);
+  if (!checkpointing) return;
+  sub->add_option("--checkpoint", o.checkpoint, "Checkpoint FILE after every epoch")->group(g);
+  sub->add_flag("--resume", o.resume, "Continue from --checkpoint if it exists")->group(g);
+  sub->add_option("--metrics", o.metrics_log, "Write one JSON line per epoch to FILE")->group(g);
+}
+
+}  // namespace plies::cli

@@ -1,0 +1,92 @@
+#include "infer/classical.hpp"
+
+#include "infer/forest_predictor.hpp"
+#include "infer/knn_predictor.hpp"
+#include "infer/logreg_predictor.hpp"
+#include "infer/svm_predictor.hpp"
+#include "src/error.hpp"
+
+namespace plies {
+
+void ClassicalPredictor::predict_proba_batch(const float* Z, std::size_t n, float* P) const {
+  const std::size_t C = num_features(), K = num_classes();
+  for (std::size_t i = 0; i < n; ++i) predict_proba(Z + i * C, P + i * K);
+}
+
+void ClassicalPredictor::predict_batch(const float* Z, std::size_t n, int* out) const {
+  const std::size_t C = num_features();
+  for (std::size_t i = 0; i < n; ++i) out[i] = predict(Z + i * C);
+}
+
+int ClassicalPredictor::predict(const float* z) const noexcept {
+  // Stack scratch keeps this allocation-free; a model with more classes must
+  // override predict().
+  constexpr std::size_t kMaxK = 256;
+  const std::size_t K = num_classes();
+  float p[kMaxK];
+  if (K > kMaxK || K == 0) return 0;
+  predict_proba(z, p);
+  int best = 0;
+  for (std::size_t c = 1; c < K; ++c)
+    if (p[c] > p[std::size_t(best)]) best = int(c);
+  return best;
+}
+
+static bool is_classical_kind(const std::string& kind) {
+  return kind == "knn" || kind == "svm" || kind == "logreg" || kind == "forest";
+}
+
+std::unique_ptr<ClassicalPredictor> load_classical_predictor(const ModelFile& m) {
+  if (m.kind == "knn") return KnnPredictor::load(m);
+  if (m.kind == "svm") return load_svm_predictor(m);
+  if (m.kind == "logreg") return load_logreg_predictor(m);
+  if (m.kind == "forest") return load_forest_predictor(m);
+  throw Error((m.path.empty() ? std::string("model") : m.path) + ": a " + m.kind +
+              " model, expected a classical model (knn, svm, logreg, forest)");
+}
+
+void save_classical_model(const ClassicalModel& m, const std::string& path) {
+  if (!m.predictor) throw Error(path + ": no fitted predictor to save");
+  const std::size_t C = m.predictor->num_features(), K = m.predictor->num_classes();
+  if (m.scaler.mean.size() != C || m.scaler.scale.size() != C)
+    throw Error(path + ": scaler has " + std::to_string(m.scaler.mean.size()) + " channels, the model " +
+                std::to_string(C));
+  ModelFile f;
+  f.kind = m.predictor->kind();
+  f.config["family"] = "classical";
+  f.config["spec"] = m.spec;
+  f.config["classes"] = m.classes;
+  f.config["channels"] = m.channels;
+  f.put_f32("scaler.mean", m.scaler.mean.data(), {int64_t(C)});
+  f.put_f32("scaler.scale", m.scaler.scale.data(), {int64_t(C)});
+  m.predictor->save(f);
+  if (m.classes.size() != K)
+    throw Error(path + ": " + std::to_string(m.classes.size()) + " class names for a " + std::to_string(K) +
+                "-class model");
+  write_model_file(f, path);
+}
+
+ClassicalModel load_classical_model(const std::string& path) {
+  const ModelFile f = read_model_file(path);
+  if (!is_classical_kind(f.kind) || f.config.value("family", std::string()) != "classical")
+    throw Error(path + ": a " + f.kind + " model, expected a classical model (knn, svm, logreg, forest)");
+  ClassicalModel m;
+  try {
+    m.spec = f.config.at("spec").get<std::string>();
+    m.classes = f.config.at("classes").get<std::vector<std::string>>();
+    m.channels = f.config.at("channels").get<std::vector<std::string>>();
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(path + ": model config lacks spec, classes or channels (" + e.what() + ")");
+  }
+  const int64_t C = int64_t(m.channels.size());
+  m.scaler.mean = f.get_f32("scaler.mean", {C});
+  m.scaler.scale = f.get_f32("scaler.scale", {C});
+  m.predictor = load_classical_predictor(f);
+  if (m.predictor->num_features() != m.channels.size() || m.predictor->num_classes() != m.classes.size())
+    throw Error(path + ": the " + f.kind + " predictor has " + std::to_string(m.predictor->num_features()) +
+                " channels and " + std::to_string(m.predictor->num_classes()) + " classes, the file names " +
+                std::to_string(m.channels.size()) + " and " + std::to_string(m.classes.size()));
+  return m;
+}
+
+}  // namespace plies

@@ -1,0 +1,139 @@
+#include "infer/deep_model.hpp"
+
+#include "src/error.hpp"
+
+namespace plies {
+namespace {
+
+const std::pair<DeepKind, const char*> kKindNames[] = {
+    {DeepKind::Mlp, "mlp"},   {DeepKind::Cnn, "cnn"},         {DeepKind::Lstm, "lstm"},
+    {DeepKind::BiLstm, "bilstm"}, {DeepKind::Gru, "gru"},     {DeepKind::CnnLstm, "cnn-lstm"},
+    {DeepKind::CnnGru, "cnn-gru"}};
+
+}  // namespace
+
+bool parse_deep_kind(const std::string& name, DeepKind& out) {
+  for (const auto& [k, n] : kKindNames)
+    if (name == n) {
+      out = k;
+      return true;
+    }
+  return false;
+}
+
+std::string DeepArch::name() const {
+  for (const auto& [k, n] : kKindNames)
+    if (k == kind) return n;
+  return "?";
+}
+
+nlohmann::json DeepArch::to_json() const {
+  return {{"arch", name()},   {"channels", channels}, {"classes", classes}, {"conv", conv},
+          {"kernel", kernel}, {"hidden", hidden},     {"layers", layers},   {"dropout", dropout},
+          {"window", window}};
+}
+
+DeepArch DeepArch::from_json(const nlohmann::json& j, const std::string& where) {
+  DeepArch a;
+  auto get_int = [&](const char* key, int lo, int hi) {
+    if (!j.contains(key) || !j[key].is_number_integer())
+      throw Error(where + ": architecture field '" + key + "' is missing or not an integer");
+    const int v = j[key].get<int>();
+    if (v < lo || v > hi)
+      throw Error(where + ": architecture field '" + key + "' = " + std::to_string(v) + ", expected " +
+                  std::to_string(lo) + ".." + std::to_string(hi));
+    return v;
+  };
+  if (!j.contains("arch") || !j["arch"].is_string() || !parse_deep_kind(j["arch"].get<std::string>(), a.kind))
+    throw Error(where + ": unknown or missing deep architecture name");
+  a.channels = get_int("channels", 1, 1 << 16);
+  a.classes = get_int("classes", 2, 1 << 16);
+  a.conv = get_int("conv", 0, 64);
+  a.kernel = get_int("kernel", 1, 1024);
+  a.hidden = get_int("hidden", 1, 1 << 16);
+  a.layers = get_int("layers", 0, 64);
+  a.window = get_int("window", 1, 1 << 20);
+  a.dropout = j.value("dropout", 0.0f);
+  return a;
+}
+
+std::vector<std::pair<std::string, std::vector<int64_t>>> DeepArch::weight_shapes() const {
+  std::vector<std::pair<std::string, std::vector<int64_t>>> w;
+  const int64_t H = hidden, C = channels, K = classes;
+  int64_t in = C;
+  if (kind == DeepKind::Mlp) {
+    for (int i = 0; i < layers; ++i) {
+      const auto p = "mlp" + std::to_string(i);
+      w.push_back({p + ".weight", {H, in}});
+      w.push_back({p + ".bias", {H}});
+      in = H;
+    }
+  }
+  if (has_conv()) {
+    for (int i = 0; i < conv; ++i) {
+      const auto p = "conv" + std::to_string(i);
+      w.push_back({p + ".weight", {H, in, kernel}});
+      w.push_back({p + ".bias", {H}});
+      in = H;
+    }
+  }
+  if (has_rnn()) {
+    const int64_t G = gates();
+    for (int l = 0; l < layers; ++l) {
+      for (const char* dir : bidirectional() ? std::vector<const char*>{"", "_reverse"} : std::vector<const char*>{""}) {
+        const auto s = "_l" + std::to_string(l) + dir;
+        w.push_back({"rnn.weight_ih" + s, {G * H, in}});
+        w.push_back({"rnn.weight_hh" + s, {G * H, H}});
+        w.push_back({"rnn.bias_ih" + s, {G * H}});
+        w.push_back({"rnn.bias_hh" + s, {G * H}});
+      }
+      in = bidirectional() ? 2 * H : H;
+    }
+  }
+  w.push_back({"head.weight", {K, in}});
+  w.push_back({"head.bias", {K}});
+  return w;
+}
+
+const std::vector<float>& DeepModel::weight(const std::string& name) const {
+  const auto it = weights.find(name);
+  if (it == weights.end()) throw Error("deep model: missing weight '" + name + "'");
+  return it->second;
+}
+
+ModelFile deep_model_to_file(const DeepModel& m) {
+  ModelFile f;
+  f.kind = "deep";
+  f.config = {{"spec", m.spec},       {"classes", m.classes}, {"channels", m.channels},
+              {"arch", m.arch.to_json()}, {"training", m.training}};
+  const auto C = int64_t(m.scaler.mean.size());
+  f.put_f32("scaler.mean", m.scaler.mean.data(), {C});
+  f.put_f32("scaler.scale", m.scaler.scale.data(), {C});
+  for (const auto& [name, shape] : m.arch.weight_shapes()) f.put_f32(name, m.weight(name).data(), shape);
+  return f;
+}
+
+DeepModel deep_model_from_file(const ModelFile& f) {
+  const std::string& where = f.path.empty() ? std::string("deep model") : f.path;
+  if (f.kind != "deep") throw Error(where + ": a " + f.kind + " model, expected a deep model");
+  DeepModel m;
+  if (!f.config.contains("arch")) throw Error(where + ": no architecture in the model file");
+  m.arch = DeepArch::from_json(f.config["arch"], where);
+  m.spec = f.config.value("spec", m.arch.name());
+  m.classes = f.config.value("classes", std::vector<std::string>{});
+  m.channels = f.config.value("channels", std::vector<std::string>{});
+  if (int(m.classes.size()) != m.arch.classes || int(m.channels.size()) != m.arch.channels)
+    throw Error(where + ": class or channel names do not match the architecture's sizes");
+  m.training = f.config.value("training", nlohmann::json::object());
+  const int64_t C = m.arch.channels;
+  m.scaler.mean = f.get_f32("scaler.mean", {C});
+  m.scaler.scale = f.get_f32("scaler.scale", {C});
+  for (const auto& [name, shape] : m.arch.weight_shapes()) m.weights[name] = f.get_f32(name, shape);
+  return m;
+}
+
+void save_deep_model(const DeepModel& m, const std::string& path) { write_model_file(deep_model_to_file(m), path); }
+
+DeepModel load_deep_model(const std::string& path) { return deep_model_from_file(read_model_file(path, "deep")); }
+
+}  // namespace plies

@@ -1,0 +1,96 @@
+/* A 400 Hz controller loop in plain C over the plies C API: copy this.
+ *
+ *   controller MODEL [SECONDS]
+ *
+ * Reads (here: synthesises) one ReSkin reading every 2.5 ms on an absolute
+ * deadline (clock_nanosleep TIMER_ABSTIME, so lateness never accumulates),
+ * pushes it into the engine, votes the mode over the last 160 predictions and
+ * counts deadline misses. It asks for SCHED_FIFO and locked memory first
+ * (without them a busy machine delays wake-ups by milliseconds; it runs on
+ * regardless). A real controller replaces read_sensor() with its
+ * serial read and act() with its gripper command.
+ */
+#define _POSIX_C_SOURCE 200809L
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sched.h>
+#include <sys/mman.h>
+#include <time.h>
+
+#include "infer/plies_infer.h"
+
+#define RATE_HZ 400
+#define VOTE_M 160
+
+static void read_sensor(float* r, int C, long t) {
+  for (int c = 0; c < C; ++c) r[c] = 1000.0f + 40.0f * (float)sin(0.02 * (double)t + c) + (float)(c * 10);
+}
+
+static long long ns_of(const struct timespec* ts) { return (long long)ts->tv_sec * 1000000000LL + ts->tv_nsec; }
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    fprintf(stderr, "usage: controller MODEL [SECONDS]\n");
+    return 2;
+  }
+  const double seconds = argc > 2 ? atof(argv[2]) : 2.0;
+  plies_engine* e = plies_open(argv[1]);
+  if (!e) {
+    fprintf(stderr, "controller: %s\n", plies_last_error());
+    return 1;
+  }
+  const int C = plies_channels(e), K = plies_classes(e);
+  float reading[256], proba[PLIES_MAX_CLASSES];
+  int votes[VOTE_M], counts[PLIES_MAX_CLASSES];
+  int nvotes = 0, head = 0, misses = 0;
+  long long worst_ns = 0;
+  if (C > 256) {
+    fprintf(stderr, "controller: %d channels, this example holds 256\n", C);
+    plies_close(e);
+    return 1;
+  }
+  memset(counts, 0, sizeof counts);
+  struct sched_param sp;
+  memset(&sp, 0, sizeof sp);
+  sp.sched_priority = 80;
+  if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0 || mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
+    fprintf(stderr, "controller: no SCHED_FIFO / mlockall (not privileged?): running without\n");
+  printf("model %s: %d channels, %d classes, window %d\n", plies_kind(e), C, K, plies_window(e));
+
+  const long period_ns = 1000000000L / RATE_HZ, ticks = (long)(seconds * RATE_HZ);
+  struct timespec next, now;
+  clock_gettime(CLOCK_MONOTONIC, &next);
+  plies_reset(e); /* grasp onset */
+  for (long t = 0; t < ticks; ++t) {
+    next.tv_nsec += period_ns;
+    if (next.tv_nsec >= 1000000000L) {
+      next.tv_nsec -= 1000000000L;
+      next.tv_sec += 1;
+    }
+    read_sensor(reading, C, t);
+    const int k = plies_push(e, reading, C, proba, PLIES_MAX_CLASSES);
+    if (k >= 0) {
+      if (nvotes == VOTE_M) --counts[votes[head]];
+      else ++nvotes;
+      votes[head] = k;
+      ++counts[k];
+      head = (head + 1) % VOTE_M;
+    } else if (k == PLIES_BAD_WIDTH) {
+      fprintf(stderr, "controller: reading of the wrong width\n");
+    }
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    const long long late = ns_of(&now) - ns_of(&next);
+    if (late > 0) ++misses; /* the work overran this period's deadline */
+    if (late + period_ns > worst_ns) worst_ns = late + period_ns;
+    clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, NULL);
+  }
+  int mode = 0;
+  for (int c = 1; c < K; ++c)
+    if (counts[c] > counts[mode]) mode = c;
+  printf("%ld readings, %d deadline misses; vote over the last %d: %s\n", ticks, misses, nvotes,
+         nvotes ? plies_class_name(e, mode) : "(none)");
+  plies_close(e);
+  return 0;
+}

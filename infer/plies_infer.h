@@ -1,0 +1,78 @@
+/* plies_infer.h: the C API of the plies real-time inference engine.
+ *
+ * For controllers written in C, or reached through an FFI (Python ctypes,
+ * Rust, Julia...). Link libplies_infer (C++ inside; link with a C++ linker or
+ * add -lstdc++ -lm -lpthread).
+ *
+ *   plies_engine* e = plies_open("cnn_lstm.plies");
+ *   if (!e) { fprintf(stderr, "%s\n", plies_last_error()); return 1; }
+ *   int C = plies_channels(e), K = plies_classes(e);
+ *   float proba[PLIES_MAX_CLASSES];
+ *   plies_reset(e);                                   // at grasp onset
+ *   for (;;) {                                        // every reading, 400 Hz
+ *     int k = plies_push(e, reading, C, proba, K);    // class, or < 0
+ *     if (k >= 0) act_on(k, proba);
+ *   }
+ *   plies_close(e);
+ *
+ * Full example: infer/examples/controller.c.
+ *
+ * Return codes of plies_push:
+ *   >= 0                  the predicted class (0 .. K-1); proba[0..K) filled
+ *   PLIES_INVALID (-1)    the reading holds NaN or Inf: no prediction, state untouched
+ *   PLIES_BAD_WIDTH (-2)  n != plies_channels(e): refused, state untouched
+ *   PLIES_BAD_ARG (-3)    e or reading is NULL, or proba_cap < K with proba non-NULL
+ *
+ * Timing: plies_open allocates every buffer; plies_reset and plies_push never
+ * allocate, lock or block, so they are safe in a real-time loop.
+ *
+ * Threads:
+ *   - one engine serves one thread at a time (push/reset mutate its state);
+ *     use one engine per thread, never the same engine from two threads at once;
+ *   - plies_open_shared(e) makes a second engine that shares e's read-only
+ *     deep weights (its own state): open the model once, give each thread its own
+ *     engine. Close every engine; the weights go with the last one. Classical
+ *     models (knn, svm, ...) give each engine its own predictor copy;
+ *   - plies_last_error() is per thread.
+ */
+#ifndef PLIES_INFER_H
+#define PLIES_INFER_H
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define PLIES_MAX_CLASSES 32
+#define PLIES_INVALID (-1)
+#define PLIES_BAD_WIDTH (-2)
+#define PLIES_BAD_ARG (-3)
+
+typedef struct plies_engine plies_engine;
+
+/* Loads a native model file (deep or classical). NULL on failure: see
+ * plies_last_error(). precision: "fp32" (NULL means fp32), "bf16" or "int8"
+ * weights for deep models. */
+plies_engine* plies_open(const char* path);
+plies_engine* plies_open_precision(const char* path, const char* precision);
+/* A new engine over the same loaded weights, with its own (reset) state. */
+plies_engine* plies_open_shared(const plies_engine* e);
+void plies_close(plies_engine* e); /* NULL is fine */
+
+int plies_channels(const plies_engine* e);            /* C: floats per reading */
+int plies_classes(const plies_engine* e);             /* K */
+const char* plies_class_name(const plies_engine* e, int k); /* NULL if out of range */
+const char* plies_kind(const plies_engine* e);        /* "cnn-lstm", "knn", ... */
+int plies_window(const plies_engine* e);              /* bilstm's trailing window, 0 for streaming models */
+
+void plies_reset(plies_engine* e);
+/* reading: n raw floats; proba: NULL or room for proba_cap >= K floats. */
+int plies_push(plies_engine* e, const float* reading, int n, float* proba, int proba_cap);
+
+/* The last error of this thread ("" if none). */
+const char* plies_last_error(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* PLIES_INFER_H */

@@ -1,0 +1,303 @@
+#include "infer/stream_kernels.hpp"
+
+#include <cmath>
+#include <cstring>
+#include <string>
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#define PLIES_AVX512 1
+#else
+#define PLIES_AVX512 0
+#endif
+
+namespace plies::stream {
+
+// Packed layout: rows in panels of kRows; inside a panel, for each chunk of
+// kLanes columns, the kRows rows' chunks follow each other. One GEMV then
+// reads the whole matrix as a single sequential stream.
+//   offset(m, n) = ((m / kRows * (Np / kLanes) + n / kLanes) * kRows + m % kRows) * kLanes + n % kLanes
+namespace {
+constexpr std::size_t kRows = 8;
+
+inline std::size_t offset(std::size_t m, std::size_t n, std::size_t Np) {
+  return ((m / kRows * (Np / kLanes) + n / kLanes) * kRows + m % kRows) * kLanes + n % kLanes;
+}
+
+inline uint16_t to_bf16(float f) {  // round to nearest even (finite weights)
+  uint32_t u;
+  std::memcpy(&u, &f, 4);
+  u += 0x7fffu + ((u >> 16) & 1u);
+  return uint16_t(u >> 16);
+}
+inline float from_bf16(uint16_t h) {
+  const uint32_t u = uint32_t(h) << 16;
+  float f;
+  std::memcpy(&f, &u, 4);
+  return f;
+}
+}  // namespace
+
+const char* precision_name(Precision p) {
+  switch (p) {
+    case Precision::F32: return "fp32";
+    case Precision::BF16: return "bf16";
+    case Precision::I8: return "int8";
+  }
+  return "?";
+}
+
+bool parse_precision(const char* s, Precision& out) {
+  const std::string v = s ? s : "";
+  if (v == "fp32" || v == "f32") out = Precision::F32;
+  else if (v == "bf16") out = Precision::BF16;
+  else if (v == "int8" || v == "i8") out = Precision::I8;
+  else return false;
+  return true;
+}
+
+bool have_avx512() { return PLIES_AVX512 != 0; }
+
+PackedMatrix PackedMatrix::pack(const float* W, std::size_t M, std::size_t N, std::size_t ld, const float* b,
+                                Precision p) {
+  PackedMatrix A;
+  A.M = M;
+  A.N = N;
+  A.Np = round_up(N, kLanes);
+  A.precision = p;
+  const std::size_t Mp = round_up(M, kRows), total = Mp * A.Np;
+  A.bias = Aligned<float>(Mp);
+  for (std::size_t m = 0; m < M; ++m) A.bias[m] = b ? b[m] : 0.0f;
+  if (p == Precision::F32) {
+    A.f32 = Aligned<float>(total);
+    for (std::size_t m = 0; m < M; ++m)
+      for (std::size_t n = 0; n < N; ++n) A.f32[offset(m, n, A.Np)] = W[m * ld + n];
+  } else if (p == Precision::BF16) {
+    A.bf16 = Aligned<uint16_t>(total);
+    for (std::size_t m = 0; m < M; ++m)
+      for (std::size_t n = 0; n < N; ++n) A.bf16[offset(m, n, A.Np)] = to_bf16(W[m * ld + n]);
+  } else {
+    A.i8 = Aligned<int8_t>(total);
+    A.scale = Aligned<float>(Mp);
+    for (std::size_t m = 0; m < M; ++m) {
+      float amax = 0;
+      for (std::size_t n = 0; n < N; ++n) amax = std::fmax(amax, std::fabs(W[m * ld + n]));
+      const float s = amax > 0 ? amax / 127.0f : 1.0f;
+      A.scale[m] = s;
+      for (std::size_t n = 0; n < N; ++n)
+        A.i8[offset(m, n, A.Np)] = int8_t(std::lrint(std::fmin(127.0f, std::fmax(-127.0f, W[m * ld + n] / s))));
+    }
+  }
+  return A;
+}
+
+std::size_t PackedMatrix::weight_bytes() const {
+  return f32.size() * 4 + bf16.size() * 2 + i8.size() + scale.size() * 4 + bias.size() * 4;
+}
+
+float PackedMatrix::at(std::size_t m, std::size_t n) const {
+  const std::size_t o = offset(m, n, Np);
+  switch (precision) {
+    case Precision::F32: return f32[o];
+    case Precision::BF16: return from_bf16(bf16[o]);
+    case Precision::I8: return float(i8[o]) * scale[m];
+  }
+  return 0;
+}
+
+void gemv_ref(const PackedMatrix& A, const float* x, float* y) noexcept {
+  for (std::size_t m = 0; m < A.M; ++m) {
+    double s = A.bias[m];
+    for (std::size_t n = 0; n < A.N; ++n) s += double(A.at(m, n)) * double(x[n]);
+    y[m] = float(s);
+  }
+}
+
+namespace {
+
+#if PLIES_AVX512
+inline __m512 load_w(const float* p) { return _mm512_load_ps(p); }
+inline __m512 load_w(const uint16_t* p) {
+  return _mm512_castsi512_ps(
+      _mm512_slli_epi32(_mm512_cvtepu16_epi32(_mm256_load_si256(reinterpret_cast<const __m256i*>(p))), 16));
+}
+inline __m512 load_w(const int8_t* p) {
+  return _mm512_cvtepi32_ps(_mm512_cvtepi8_epi32(_mm_load_si128(reinterpret_cast<const __m128i*>(p))));
+}
+
+// One panel of kRows rows: 8 independent FMA chains over the sequential stream.
+template <class W>
+void gemv_avx512(const W* w, std::size_t M, std::size_t Np, const float* scale, const float* bias, const float* x,
+                 float* y) noexcept {
+  const std::size_t chunks = Np / kLanes;
+  for (std::size_t m0 = 0; m0 < M; m0 += kRows) {
+    const W* p = w + m0 * Np;
+    __m512 a0 = _mm512_setzero_ps(), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0;
+    for (std::size_t c = 0; c < chunks; ++c, p += kRows * kLanes) {
+      const __m512 xv = _mm512_loadu_ps(x + c * kLanes);
+      a0 = _mm512_fmadd_ps(load_w(p + 0 * kLanes), xv, a0);
+      a1 = _mm512_fmadd_ps(load_w(p + 1 * kLanes), xv, a1);
+      a2 = _mm512_fmadd_ps(load_w(p + 2 * kLanes), xv, a2);
+      a3 = _mm512_fmadd_ps(load_w(p + 3 * kLanes), xv, a3);
+      a4 = _mm512_fmadd_ps(load_w(p + 4 * kLanes), xv, a4);
+      a5 = _mm512_fmadd_ps(load_w(p + 5 * kLanes), xv, a5);
+      a6 = _mm512_fmadd_ps(load_w(p + 6 * kLanes), xv, a6);
+      a7 = _mm512_fmadd_ps(load_w(p + 7 * kLanes), xv, a7);
+    }
+    float r[kRows] = {_mm512_reduce_add_ps(a0), _mm512_reduce_add_ps(a1), _mm512_reduce_add_ps(a2),
+                      _mm512_reduce_add_ps(a3), _mm512_reduce_add_ps(a4), _mm512_reduce_add_ps(a5),
+                      _mm512_reduce_add_ps(a6), _mm512_reduce_add_ps(a7)};
+    const std::size_t rows = M - m0 < kRows ? M - m0 : kRows;
+    for (std::size_t i = 0; i < rows; ++i) y[m0 + i] = (scale ? r[i] * scale[m0 + i] : r[i]) + bias[m0 + i];
+  }
+}
+#else
+inline float load_w1(const float* p) { return *p; }
+inline float load_w1(const uint16_t* p) { return from_bf16(*p); }
+inline float load_w1(const int8_t* p) { return float(*p); }
+
+template <class W>
+void gemv_portable(const W* w, std::size_t M, std::size_t Np, const float* scale, const float* bias, const float* x,
+                   float* y) noexcept {
+  const std::size_t chunks = Np / kLanes;
+  for (std::size_t m0 = 0; m0 < M; m0 += kRows) {
+    float acc[kRows][kLanes] = {};
+    const W* p = w + m0 * Np;
+    for (std::size_t c = 0; c < chunks; ++c)
+      for (std::size_t r = 0; r < kRows; ++r, p += kLanes)
+        for (std::size_t l = 0; l < kLanes; ++l) acc[r][l] += load_w1(p + l) * x[c * kLanes + l];
+    const std::size_t rows = M - m0 < kRows ? M - m0 : kRows;
+    for (std::size_t i = 0; i < rows; ++i) {
+      float s = 0;
+      for (std::size_t l = 0; l < kLanes; ++l) s += acc[i][l];
+      y[m0 + i] = (scale ? s * scale[m0 + i] : s) + bias[m0 + i];
+    }
+  }
+}
+#endif
+
+}  // namespace
+
+void gemv(const PackedMatrix& A, const float* x, float* y) noexcept {
+#if PLIES_AVX512
+#define PLIES_GEMV gemv_avx512
+#else
+#define PLIES_GEMV gemv_portable
+#endif
+  switch (A.precision) {
+    case Precision::F32: PLIES_GEMV(A.f32.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
+    case Precision::BF16: PLIES_GEMV(A.bf16.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
+    case Precision::I8: PLIES_GEMV(A.i8.data(), A.M, A.Np, A.scale.data(), A.bias.data(), x, y); break;
+  }
+#undef PLIES_GEMV
+}
+
+// ---- activations -------------------------------------------------------------
+
+void sigmoid_ref(float* v, std::size_t n) noexcept {
+  for (std::size_t i = 0; i < n; ++i) v[i] = float(1.0 / (1.0 + std::exp(-double(v[i]))));
+}
+void tanh_ref(float* v, std::size_t n) noexcept {
+  for (std::size_t i = 0; i < n; ++i) v[i] = float(std::tanh(double(v[i])));
+}
+void relu(float* v, std::size_t n) noexcept {
+  for (std::size_t i = 0; i < n; ++i) v[i] = v[i] > 0.0f ? v[i] : 0.0f;
+}
+
+namespace {
+#if PLIES_AVX512
+// exp(x) for x in [-88, 88]: x = k ln2 + r, |r| <= ln2/2, Cephes' degree-6
+// polynomial for exp(r), then scale by 2^k.
+inline __m512 exp512(__m512 x) {
+  x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-88.0f)), _mm512_set1_ps(88.0f));
+  const __m512 k = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504088896341f)),
+                                        _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m512 r = _mm512_fnmadd_ps(k, _mm512_set1_ps(0.693359375f), x);
+  r = _mm512_fnmadd_ps(k, _mm512_set1_ps(-2.12194440e-4f), r);
+  __m512 p = _mm512_set1_ps(1.9875691500e-4f);
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.3981999507e-3f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(8.3334519073e-3f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(4.1665795894e-2f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.6666665459e-1f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(5.0000001201e-1f));
+  p = _mm512_fmadd_ps(_mm512_mul_ps(p, r), r, _mm512_add_ps(r, _mm512_set1_ps(1.0f)));
+  return _mm512_scalef_ps(p, k);
+}
+inline __m512 sigmoid512(__m512 x) {
+  const __m512 one = _mm512_set1_ps(1.0f);
+  return _mm512_div_ps(one, _mm512_add_ps(one, exp512(_mm512_sub_ps(_mm512_setzero_ps(), x))));
+}
+inline __m512 tanh512(__m512 x) {  // 2 sigmoid(2x) - 1
+  const __m512 two = _mm512_set1_ps(2.0f);
+  return _mm512_fmsub_ps(two, sigmoid512(_mm512_mul_ps(two, x)), _mm512_set1_ps(1.0f));
+}
+template <class F>
+inline void map512(float* v, std::size_t n, F f) noexcept {
+  std::size_t i = 0;
+  for (; i + kLanes <= n; i += kLanes) _mm512_storeu_ps(v + i, f(_mm512_loadu_ps(v + i)));
+  if (i < n) {
+    const __mmask16 m = __mmask16((1u << (n - i)) - 1u);
+    _mm512_mask_storeu_ps(v + i, m, f(_mm512_maskz_loadu_ps(m, v + i)));
+  }
+}
+#endif
+}  // namespace
+
+void sigmoid(float* v, std::size_t n) noexcept {
+#if PLIES_AVX512
+  map512(v, n, sigmoid512);
+#else
+  for (std::size_t i = 0; i < n; ++i) v[i] = 1.0f / (1.0f + std::exp(-v[i]));
+#endif
+}
+
+void tanh(float* v, std::size_t n) noexcept {
+#if PLIES_AVX512
+  map512(v, n, tanh512);
+#else
+  for (std::size_t i = 0; i < n; ++i) v[i] = std::tanh(v[i]);
+#endif
+}
+
+void lstm_cell(float* g, float* c, float* h, std::size_t H) noexcept {
+  sigmoid(g, 2 * H);      // i, f
+  tanh(g + 2 * H, H);     // g
+  sigmoid(g + 3 * H, H);  // o
+  const float *i = g, *f = g + H, *gg = g + 2 * H, *o = g + 3 * H;
+  for (std::size_t j = 0; j < H; ++j) {
+    c[j] = f[j] * c[j] + i[j] * gg[j];
+    h[j] = c[j];
+  }
+  tanh(h, H);
+  for (std::size_t j = 0; j < H; ++j) h[j] *= o[j];
+}
+
+void lstm_cell_ref(float* g, float* c, float* h, std::size_t H) noexcept {
+  sigmoid_ref(g, 2 * H);
+  tanh_ref(g + 2 * H, H);
+  sigmoid_ref(g + 3 * H, H);
+  for (std::size_t j = 0; j < H; ++j) {
+    c[j] = g[H + j] * c[j] + g[j] * g[2 * H + j];
+    h[j] = g[3 * H + j] * float(std::tanh(double(c[j])));
+  }
+}
+
+void gru_cell(float* gi, float* gh, float* h, std::size_t H) noexcept {
+  for (std::size_t j = 0; j < 2 * H; ++j) gi[j] += gh[j];
+  sigmoid(gi, 2 * H);  // r, z
+  float *r = gi, *z = gi + H, *n = gi + 2 * H;
+  for (std::size_t j = 0; j < H; ++j) n[j] += r[j] * gh[2 * H + j];
+  tanh(n, H);
+  for (std::size_t j = 0; j < H; ++j) h[j] = (1.0f - z[j]) * n[j] + z[j] * h[j];
+}
+
+void gru_cell_ref(float* gi, float* gh, float* h, std::size_t H) noexcept {
+  for (std::size_t j = 0; j < H; ++j) {
+    const double r = 1.0 / (1.0 + std::exp(-(double(gi[j]) + gh[j])));
+    const double z = 1.0 / (1.0 + std::exp(-(double(gi[H + j]) + gh[H + j])));
+    const double n = std::tanh(double(gi[2 * H + j]) + r * gh[2 * H + j]);
+    h[j] = float((1.0 - z) * n + z * h[j]);
+  }
+}
+
+}  // namespace plies::stream

@@ -1,0 +1,116 @@
+#include "src/metrics.hpp"
+
+#include <cmath>
+#include <cstdio>
+
+#include "src/error.hpp"
+
+namespace plies {
+
+void ConfusionMatrix::add(int truth, int predicted, int64_t n) {
+  if (truth < 0 || predicted < 0 || std::size_t(truth) >= K || std::size_t(predicted) >= K)
+    throw Error("confusion matrix: class pair (" + std::to_string(truth) + ", " + std::to_string(predicted) +
+                ") outside 0.." + std::to_string(K == 0 ? 0 : K - 1));
+  counts[std::size_t(truth) * K + std::size_t(predicted)] += n;
+}
+
+int64_t ConfusionMatrix::support(std::size_t t) const {
+  int64_t s = 0;
+  for (std::size_t p = 0; p < K; ++p) s += at(t, p);
+  return s;
+}
+
+int64_t ConfusionMatrix::total() const {
+  int64_t s = 0;
+  for (auto v : counts) s += v;
+  return s;
+}
+
+ConfusionMatrix& ConfusionMatrix::operator+=(const ConfusionMatrix& o) {
+  if (o.K != K) throw Error("confusion matrix: adding a " + std::to_string(o.K) + "-class matrix to a " +
+                            std::to_string(K) + "-class one");
+  for (std::size_t i = 0; i < counts.size(); ++i) counts[i] += o.counts[i];
+  return *this;
+}
+
+double ConfusionMatrix::accuracy() const {
+  const int64_t t = total();
+  if (t == 0) return 0.0;
+  int64_t d = 0;
+  for (std::size_t k = 0; k < K; ++k) d += at(k, k);
+  return double(d) / double(t);
+}
+
+std::vector<double> ConfusionMatrix::recall() const {
+  std::vector<double> r(K, 0.0);
+  for (std::size_t k = 0; k < K; ++k) {
+    const int64_t s = support(k);
+    if (s > 0) r[k] = double(at(k, k)) / double(s);
+  }
+  return r;
+}
+
+double ConfusionMatrix::balanced_accuracy() const {
+  double sum = 0.0;
+  std::size_t n = 0;
+  for (std::size_t k = 0; k < K; ++k) {
+    const int64_t s = support(k);
+    if (s == 0) continue;
+    sum += double(at(k, k)) / double(s);
+    ++n;
+  }
+  return n ? sum / double(n) : 0.0;
+}
+
+std::vector<double> ConfusionMatrix::normalised() const {
+  std::vector<double> m(K * K, 0.0);
+  for (std::size_t t = 0; t < K; ++t) {
+    const int64_t s = support(t);
+    if (s == 0) continue;
+    for (std::size_t p = 0; p < K; ++p) m[t * K + p] = double(at(t, p)) / double(s);
+  }
+  return m;
+}
+
+std::vector<double> mean_matrix(const std::vector<std::vector<double>>& ms) {
+  if (ms.empty()) return {};
+  std::vector<double> out(ms[0].size(), 0.0);
+  for (const auto& m : ms) {
+    if (m.size() != out.size()) throw Error("mean_matrix: matrices of different sizes");
+    for (std::size_t i = 0; i < m.size(); ++i) out[i] += m[i];
+  }
+  for (auto& v : out) v /= double(ms.size());
+  return out;
+}
+
+MeanStd mean_std(const std::vector<double>& v) {
+  MeanStd r;
+  if (v.empty()) return r;
+  for (double x : v) r.mean += x;
+  r.mean /= double(v.size());
+  double ss = 0.0;
+  for (double x : v) ss += (x - r.mean) * (x - r.mean);
+  r.std = std::sqrt(ss / double(v.size()));
+  return r;
+}
+
+std::string confusion_markdown(const std::vector<double>& m, const std::vector<std::string>& classes, int digits) {
+  const std::size_t K = classes.size();
+  std::string s = "| true \\ predicted |";
+  for (std::size_t p = 0; p < K; ++p) s += " " + classes[p] + " |";
+  s += "\n|---|";
+  for (std::size_t p = 0; p < K; ++p) s += "---|";
+  s += "\n";
+  char buf[64];
+  for (std::size_t t = 0; t < K; ++t) {
+    s += "| " + classes[t] + " |";
+    for (std::size_t p = 0; p < K; ++p) {
+      std::snprintf(buf, sizeof buf, " %.*f |", digits, t * K + p < m.size() ? m[t * K + p] : 0.0);
+      s += buf;
+    }
+    s += "\n";
+  }
+  return s;
+}
+
+}  // namespace plies

@@ -1,0 +1,48 @@
+// Classification metrics as scikit-learn defines them.
+//   ConfusionMatrix: counts[t][p] for true class t, predicted p (K x K).
+//   balanced accuracy: mean recall over the classes present in the truth
+//     (sklearn.metrics.balanced_accuracy_score).
+//   normalised: each row divided by its sum (confusion_matrix(normalize='true')),
+//     a row without samples stays 0.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace plies {
+
+struct ConfusionMatrix {
+  std::size_t K = 0;
+  std::vector<int64_t> counts;  // [K, K] row-major: true x predicted
+
+  ConfusionMatrix() = default;
+  explicit ConfusionMatrix(std::size_t classes) : K(classes), counts(classes * classes, 0) {}
+
+  void add(int truth, int predicted, int64_t n = 1);  // throws Error if out of range
+  int64_t at(std::size_t t, std::size_t p) const { return counts[t * K + p]; }
+  int64_t support(std::size_t t) const;  // row sum
+  int64_t total() const;
+  ConfusionMatrix& operator+=(const ConfusionMatrix& o);
+
+  double accuracy() const;           // trace / total (0 if empty)
+  double balanced_accuracy() const;  // mean recall over rows with support
+  std::vector<double> recall() const;      // [K], 0 where a row has no samples
+  std::vector<double> normalised() const;  // [K, K] row-normalised
+};
+
+// Elementwise mean of several [K, K] normalised matrices (the CV average).
+std::vector<double> mean_matrix(const std::vector<std::vector<double>>& ms);
+
+// Mean and population std (numpy's default ddof=0).
+struct MeanStd {
+  double mean = 0.0, std = 0.0;
+};
+MeanStd mean_std(const std::vector<double>& v);
+
+// Markdown table in REFERENCE.md's Table 3.1 layout: rows "true \ predicted",
+// one column per class, values with `digits` decimals.
+std::string confusion_markdown(const std::vector<double>& m, const std::vector<std::string>& classes, int digits = 3);
+
+}  // namespace plies

@@ -1,0 +1,63 @@
+// Episode-grouped splits for cross-validation. A split is a set of training
+// and test EPISODES; every reading of an episode goes where its episode goes,
+// and episodes of one group (session, cloth, ...) always go together, so no
+// reading of a test episode reaches training or the scaler.
+//
+// Schemes:
+//   paper                  the reference protocol: each of `folds` random
+//                          splits draws, per class, round(train_frac * n)
+//                          of that class's groups for training (at least 1,
+//                          at most n - 1), the rest test. Groups that hold
+//                          several classes are drawn together instead.
+//   group-kfold            scikit-learn's GroupKFold: groups, largest first,
+//                          go to the fold with the fewest readings so far.
+//   stratified-group-kfold scikit-learn's StratifiedGroupKFold (groups in a
+//                          seeded order): each group goes to the fold that
+//                          keeps the class distribution most even.
+// Letters: E episodes, K classes, G groups.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "src/dataset.hpp"
+
+namespace plies {
+
+enum class SplitScheme { Paper, GroupKFold, StratifiedGroupKFold };
+SplitScheme parse_split_scheme(const std::string& name);  // UsageError on an unknown name
+const char* split_scheme_name(SplitScheme s);
+
+struct SplitOptions {
+  SplitScheme scheme = SplitScheme::Paper;
+  std::size_t folds = 100;
+  double train_frac = 0.8;  // paper only
+  uint64_t seed = 0;
+};
+
+struct Split {
+  std::vector<std::size_t> train, test;  // episode indices, ascending
+};
+
+// labels [E] class of each episode; groups [E]; sizes [E] labelled readings
+// per episode (episodes of size 0 take part in no split; the k-fold schemes
+// balance readings, as scikit-learn balances samples). `classes` names the
+// classes in messages. Throws UsageError for impossible options (folds < 1,
+// more folds than groups, train_frac outside (0, 1)) and Error when the data
+// cannot satisfy them ("class '3 layers' has 1 episode, ...").
+std::vector<Split> make_splits(const std::vector<int32_t>& labels, const std::vector<int64_t>& groups,
+                               const std::vector<std::size_t>& sizes, const std::vector<std::string>& classes,
+                               const SplitOptions& opt);
+
+// Group id of every episode from `column`: "" or "episode" = one group per
+// episode; "groups" = the dataset's stored groups; otherwise a per-episode
+// metadata column (its distinct values numbered in order of appearance).
+// UsageError naming the column and listing the available ones.
+std::vector<int64_t> episode_groups(const Dataset& ds, const std::string& column);
+
+// Labelled readings (reading_label >= 0) per episode.
+std::vector<std::size_t> labelled_sizes(const Dataset& ds);
+
+}  // namespace plies

@@ -1,0 +1,141 @@
+// End-to-end: `plies cv`, `train`, `evaluate`, `predict` on the real eFlesh
+// slip recordings (board 1, 15 channels), and one-line errors with the right
+// exit code for bad input, leaving no partial output file.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "tests/cli/cli_test_util.hpp"
+
+namespace fs = std::filesystem;
+using plies::test::fresh_dir;
+using plies::test::plies_bin;
+using plies::test::run;
+
+namespace {
+
+std::string slip_dir() { return plies::test::shared_dir() + "/data/eflesh/slip"; }
+
+// Imports the slip recordings once per test binary.
+const fs::path& slip_h5() {
+  static const fs::path p = [] {
+    const auto out = fresh_dir("classical_data") / "slip15.h5";
+    const auto r = run(plies_bin() + " import csv " + slip_dir() + " --labels " + slip_dir() +
+                       "/labels.csv --label-column slip --channels 'b1_*' -o " + out.string());
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    return out;
+  }();
+  return p;
+}
+
+int lines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+}  // namespace
+
+TEST(CliClassical, CvWritesJsonAndReport) {
+  const auto dir = fresh_dir("cv");
+  const auto r = run(plies_bin() + " cv --model knn:k=10,weights=distance " + slip_h5().string() +
+                     " --folds 4 --scheme paper --seed 1 --json " + (dir / "cv.json").string() + " --report " +
+                     (dir / "rep").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("| true \\ predicted |"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("balanced accuracy"), std::string::npos);
+  const auto j = nlohmann::json::parse(std::ifstream(dir / "cv.json"));
+  EXPECT_EQ(j["folds"], 4);
+  EXPECT_EQ(j["model"], "knn:k=10,weights=distance");
+  EXPECT_GT(j["reading"]["balanced_accuracy"]["mean"].get<double>(), 0.8);
+  EXPECT_EQ(j["reading"]["confusion_normalised_mean"].size(), 2u);
+  EXPECT_EQ(j["per_fold"].size(), 4u);
+  EXPECT_TRUE(fs::exists(dir / "rep" / "report.md"));
+  EXPECT_TRUE(fs::exists(dir / "rep" / "cv.json"));
+  EXPECT_GT(fs::file_size(dir / "rep" / "confusion.png"), 1000u);
+  // The same seed gives the same result; group k-fold runs too.
+  const auto again = run(plies_bin() + " cv --model knn:k=10,weights=distance " + slip_h5().string() +
+                         " --folds 4 --seed 1 --threads 1 --json " + (dir / "cv2.json").string());
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  const auto j2 = nlohmann::json::parse(std::ifstream(dir / "cv2.json"));
+  EXPECT_EQ(j2["reading"]["balanced_accuracy"], j["reading"]["balanced_accuracy"]);
+  const auto g = run(plies_bin() + " cv --model knn:k=3 " + slip_h5().string() +
+                     " --scheme stratified-group-kfold --folds 3");
+  EXPECT_EQ(g.exit_code, 0) << g.output;
+}
+
+TEST(CliClassical, TrainEvaluatePredict) {
+  const auto dir = fresh_dir("train");
+  const auto model = (dir / "knn.plies").string();
+  auto r = run(plies_bin() + " train --model knn:k=10,weights=distance " + slip_h5().string() + " -o " + model);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("held out"), std::string::npos) << r.output;
+  r = run(plies_bin() + " evaluate " + model + " " + slip_h5().string() + " --json " + (dir / "eval.json").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto j = nlohmann::json::parse(std::ifstream(dir / "eval.json"));
+  EXPECT_GT(j["reading"]["balanced_accuracy"].get<double>(), 0.9);  // mostly its own training data
+  r = run(plies_bin() + " predict " + model + " " + slip_h5().string() + " -o " + (dir / "pred.csv").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream f(dir / "pred.csv");
+  std::string header, row;
+  std::getline(f, header);
+  EXPECT_EQ(header, "episode,index,predicted,p_0,p_1");
+  std::getline(f, row);
+  EXPECT_EQ(row.rfind("0,0,", 0), 0u) << row;
+  int n = 1;
+  while (std::getline(f, row)) ++n;
+  EXPECT_EQ(n, 41100);
+}
+
+TEST(CliClassical, BadInputIsOneLineError) {
+  const auto dir = fresh_dir("bad");
+  struct Case {
+    std::string args;
+    int code;
+    std::string says;
+  };
+  const std::string data = slip_h5().string();
+  const std::vector<Case> cases = {
+      {"cv --model kmeans " + data, 2, "unknown model 'kmeans'"},
+      {"cv --model knn:q=3 " + data, 2, "unknown parameter 'q'"},
+      {"cv --model knn:k=x " + data, 2, "not an integer"},
+      {"cv --model knn " + data + " --scheme bogus", 2, "unknown split scheme 'bogus'"},
+      {"cv --model knn:k=50000 " + data + " --folds 2", 2, "larger than the training set"},
+      {"cv --model knn " + data + " --group-column nope", 2, "no such per-episode column"},
+      {"cv --model knn " + data + " --scheme group-kfold --folds 500", 2, "more than the 137 groups"},
+      {"cv --model knn " + (dir / "missing.h5").string(), 1, "missing.h5"},
+      {"evaluate " + data + " " + data, 1, "not a plies model file"},
+      {"train --model knn " + data + " --train-frac 1.5 -o " + (dir / "m.plies").string(), 2, "--train-frac"},
+  };
+  for (const auto& c : cases) {
+    const bool json = c.args.rfind("train", 0) != 0;  // cv and evaluate take --json
+    const auto r = run(plies_bin() + " " + c.args + (json ? " --json " + (dir / "out.json").string() : ""));
+    EXPECT_EQ(r.exit_code, c.code) << c.args << "\n" << r.output;
+    EXPECT_NE(r.output.find(c.says), std::string::npos) << c.args << "\n" << r.output;
+    EXPECT_EQ(lines(r.output), 1) << c.args << "\n" << r.output;
+    EXPECT_FALSE(fs::exists(dir / "out.json")) << c.args;
+  }
+}
+
+TEST(CliClassical, ClassWithTooFewEpisodes) {
+  // Three recordings: one of class 0, two of class 1.
+  const auto dir = fresh_dir("few");
+  fs::create_directories(dir / "seq");
+  std::ofstream lab(dir / "seq" / "labels.csv");
+  lab << "file,slip\n";
+  const char* files[] = {"seq_000.csv", "seq_001.csv", "seq_002.csv"};
+  const int labels[] = {0, 1, 1};
+  for (int i = 0; i < 3; ++i) {
+    fs::copy_file(slip_dir() + "/" + files[i], dir / "seq" / files[i]);
+    lab << files[i] << "," << labels[i] << "\n";
+  }
+  lab.close();
+  const auto h5 = (dir / "few.h5").string();
+  ASSERT_EQ(run(plies_bin() + " import csv " + (dir / "seq").string() + " --labels " + (dir / "seq/labels.csv").string() +
+                " --label-column slip -o " + h5).exit_code, 0);
+  const auto r = run(plies_bin() + " cv --model knn " + h5 + " --folds 3");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("class '0' has 1 episode"), std::string::npos) << r.output;
+  EXPECT_EQ(lines(r.output), 1) << r.output;
+}

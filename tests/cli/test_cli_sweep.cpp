@@ -1,0 +1,116 @@
+// plies sweep end to end: a real SIGKILL midway and a rerun that finishes
+// only the missing jobs, and `mpirun -np 2` giving the single-process rows.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "tests/cli/cli_test_util.hpp"
+
+namespace fs = std::filesystem;
+using plies::test::fresh_dir;
+using plies::test::plies_bin;
+using plies::test::run;
+
+namespace {
+
+// 4 cells x 3 folds: two classical, two small deep models (deterministic at 1 thread).
+const char* kConfig = R"({
+  "name": "ci", "title": "4 cells x 3 folds",
+  "cells": ["knn:k=10,weights=distance", "logreg",
+            {"spec": "gru:hidden=8,rnn=1", "label": "GRU"},
+            {"spec": "cnn-lstm:conv=1,hidden=8,rnn=1,kernel=3", "label": "CNN+LSTM"}],
+  "cv": {"scheme": "paper", "folds": 3, "train_frac": 0.8},
+  "seeds": [0],
+  "train": {"epochs": 2, "window": 64, "stride": 64, "batch": 16}
+})";
+
+struct Fixture {
+  fs::path dir, data, config;
+};
+
+const Fixture& fixture() {
+  static const Fixture f = [] {
+    Fixture x;
+    x.dir = fresh_dir("sweep");
+    x.data = x.dir / "sim.h5";
+    x.config = x.dir / "ci.json";
+    std::ofstream(x.config) << kConfig;
+    const auto r = run(plies_bin() + " simulate --episodes-per-class 5 --seed 3 -q -o " + x.data.string());
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    return x;
+  }();
+  return f;
+}
+
+std::vector<nlohmann::json> rows_of(const fs::path& dir) {
+  std::vector<nlohmann::json> rows;
+  std::ifstream in(dir / "results.jsonl");
+  for (std::string line; std::getline(in, line);) rows.push_back(nlohmann::json::parse(line));
+  return rows;
+}
+
+// Rows keyed by job, without what legitimately differs between runs.
+std::map<std::string, nlohmann::json> comparable(const std::vector<nlohmann::json>& rows) {
+  std::map<std::string, nlohmann::json> m;
+  for (auto r : rows) {
+    for (const char* k : {"fit_seconds", "predict_seconds", "worker"}) r.erase(k);
+    m[r["job"].get<std::string>()] = r;
+  }
+  return m;
+}
+
+std::string sweep_cmd(const fs::path& out) {
+  return plies_bin() + " sweep " + fixture().config.string() + " " + fixture().data.string() + " -q -o " + out.string();
+}
+
+}  // namespace
+
+TEST(CliSweep, KilledSweepRerunFinishesOnlyTheMissingJobs) {
+  const auto out = fresh_dir("killed");
+  // Start the sweep, SIGKILL it as soon as two rows are on disk.
+  const std::string script = "(" + sweep_cmd(out) + " >/dev/null 2>&1 & pid=$!; " +
+                             "while [ \"$(cat " + (out / "results.jsonl").string() +
+                             " 2>/dev/null | wc -l)\" -lt 2 ]; do sleep 0.05; done; kill -9 $pid; wait $pid)";
+  run("bash -c '" + script + "'");
+  const auto before = rows_of(out);
+  ASSERT_GE(before.size(), 2u);
+  ASSERT_LT(before.size(), 12u) << "the sweep finished before the kill; make the jobs longer";
+  const auto r = run(sweep_cmd(out));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto after = rows_of(out);
+  EXPECT_EQ(after.size(), 12u);
+  std::set<std::string> ids;
+  for (const auto& row : after) EXPECT_TRUE(ids.insert(row["job"].get<std::string>()).second) << "ran twice: " << row["job"];
+  for (std::size_t i = 0; i < before.size(); ++i) EXPECT_EQ(after[i], before[i]) << "a finished row changed";
+  EXPECT_TRUE(fs::exists(out / "report.md"));
+  EXPECT_TRUE(fs::exists(out / "bars.png"));
+}
+
+TEST(CliSweep, MpiTwoRanksGiveTheSingleProcessRows) {
+  if (run("command -v mpirun").exit_code != 0) GTEST_SKIP() << "mpirun not installed";
+  const auto single = fresh_dir("single"), mpi = fresh_dir("mpi");
+  auto r = run(sweep_cmd(single));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run("OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 "
+          "mpirun -np 2 " + sweep_cmd(mpi));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto a = rows_of(single), b = rows_of(mpi);
+  ASSERT_EQ(a.size(), 12u);
+  ASSERT_EQ(b.size(), 12u);
+  EXPECT_EQ(comparable(a), comparable(b));
+  std::set<std::string> workers;
+  for (const auto& row : b) workers.insert(row["worker"].get<std::string>());
+  EXPECT_EQ(workers.size(), 2u) << "both ranks should have run jobs";
+}
+
+TEST(CliSweep, BadConfigIsAUsageError) {
+  const auto dir = fresh_dir("badcfg");
+  std::ofstream(dir / "bad.json") << R"({"cells": ["knn:k=10"], "cv": {"folds": 3}, "sedes": [1]})";
+  const auto r = run(plies_bin() + " sweep " + (dir / "bad.json").string() + " " + fixture().data.string() + " -o " +
+                     (dir / "out").string());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("unknown key 'sedes'"), std::string::npos) << r.output;
+}

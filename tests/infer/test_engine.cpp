@@ -1,0 +1,381 @@
+// The engine without LibTorch: fast kernels equal their references, the
+// streaming contract (reset, bad readings, wrong width, shared weights),
+// reduced precision stays close, the vote helper, the C API, and classical
+// engines predict exactly what the train-side models predict.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+
+#include "infer/engine.hpp"
+#include "infer/plies_infer.h"
+#include "infer/vote.hpp"
+#include "models/classical.hpp"
+#include "models/scaler.hpp"
+#include "src/error.hpp"
+#include "src/hdf5_store.hpp"
+#include "tests/cli/cli_test_util.hpp"
+#include "tests/infer/engine_test_util.hpp"
+
+namespace fs = std::filesystem;
+using namespace plies;
+namespace st = plies::stream;
+
+namespace {
+
+fs::path tmp(const std::string& name) {
+  auto d = fs::temp_directory_path() / ("plies_engine_" + std::to_string(::getpid()));
+  fs::create_directories(d);
+  return d / name;
+}
+
+const Dataset& data() {
+  static const Dataset ds = test::engine_synthetic(4, 80, 3);
+  return ds;
+}
+
+float max_abs_diff(const float* a, const float* b, std::size_t n) {
+  float m = 0;
+  for (std::size_t i = 0; i < n; ++i) m = std::max(m, std::fabs(a[i] - b[i]));
+  return m;
+}
+
+std::vector<float> run_logits(Engine& eng, const float* raw, std::size_t T) {
+  std::vector<float> out(T * eng.classes());
+  Prediction p;
+  for (std::size_t t = 0; t < T; ++t) {
+    eng.push(raw + t * eng.channels(), p);
+    std::copy_n(eng.logits(), eng.classes(), out.data() + t * eng.classes());
+  }
+  return out;
+}
+
+}  // namespace
+
+// ---- kernels: fast == reference -------------------------------------------------
+
+TEST(EngineKernels, GemvMatchesReferenceAllPrecisions) {
+  Rng rng(1);
+  for (auto [M, N] : {std::pair<std::size_t, std::size_t>{1, 1}, {3, 15}, {8, 16}, {37, 75}, {1024, 512}, {4, 256}}) {
+    std::vector<float> W(M * N), b(M), x(st::round_up(N, st::kLanes) + st::kLanes, 0.0f);
+    for (auto& v : W) v = float(rng.uniform(-1, 1));
+    for (auto& v : b) v = float(rng.uniform(-1, 1));
+    for (std::size_t i = 0; i < N; ++i) x[i] = float(rng.uniform(-2, 2));
+    for (auto p : {st::Precision::F32, st::Precision::BF16, st::Precision::I8}) {
+      const auto A = st::PackedMatrix::pack(W.data(), M, N, N, b.data(), p);
+      std::vector<float> y(M), yr(M);
+      st::gemv(A, x.data(), y.data());
+      st::gemv_ref(A, x.data(), yr.data());
+      EXPECT_LT(max_abs_diff(y.data(), yr.data(), M), 2e-5f * std::sqrt(float(N))) << M << "x" << N << " " << st::precision_name(p);
+      if (p == st::Precision::F32) {
+        for (std::size_t m = 0; m < M; ++m) ASSERT_EQ(A.at(m, N - 1), W[m * N + N - 1]);
+      }
+    }
+  }
+}
+
+TEST(EngineKernels, ActivationsAndCellsMatchReference) {
+  Rng rng(2);
+  for (std::size_t n : {1u, 15u, 16u, 17u, 100u, 1024u}) {
+    std::vector<float> v(n), a, b;
+    for (auto& x : v) x = float(rng.uniform(-30, 30));
+    v[0] = 100.0f;  // saturation
+    a = b = v;
+    st::sigmoid(a.data(), n);
+    st::sigmoid_ref(b.data(), n);
+    EXPECT_LT(max_abs_diff(a.data(), b.data(), n), 1e-6f);
+    a = b = v;
+    st::tanh(a.data(), n);
+    st::tanh_ref(b.data(), n);
+    EXPECT_LT(max_abs_diff(a.data(), b.data(), n), 1e-6f);
+  }
+  const std::size_t H = 37;
+  std::vector<float> g(4 * H), c(H), h(H);
+  for (auto& x : g) x = float(rng.uniform(-4, 4));
+  for (auto& x : c) x = float(rng.uniform(-1, 1));
+  auto g2 = g, c2 = c, h2 = h;
+  st::lstm_cell(g.data(), c.data(), h.data(), H);
+  st::lstm_cell_ref(g2.data(), c2.data(), h2.data(), H);
+  EXPECT_LT(max_abs_diff(h.data(), h2.data(), H), 1e-6f);
+  EXPECT_LT(max_abs_diff(c.data(), c2.data(), H), 1e-6f);
+  std::vector<float> gi(3 * H), gh(3 * H);
+  for (auto& x : gi) x = float(rng.uniform(-4, 4));
+  for (auto& x : gh) x = float(rng.uniform(-4, 4));
+  for (auto& x : h) x = float(rng.uniform(-1, 1));
+  auto gi2 = gi, gh2 = gh;
+  h2 = h;
+  st::gru_cell(gi.data(), gh.data(), h.data(), H);
+  st::gru_cell_ref(gi2.data(), gh2.data(), h2.data(), H);
+  EXPECT_LT(max_abs_diff(h.data(), h2.data(), H), 1e-6f);
+}
+
+// ---- the streaming contract, every deep kind ------------------------------------
+
+class EngineDeep : public ::testing::TestWithParam<DeepKind> {};
+
+TEST_P(EngineDeep, ResetBadReadingsWidthAndSharing) {
+  const auto arch = test::make_arch(GetParam(), 6, 3, 20, 2, 2, 3, 12);
+  const auto m = test::random_deep_model(arch, 3);
+  const auto path = tmp(arch.name() + ".plies").string();
+  save_deep_model(m, path);
+  Engine eng = Engine::open(path);
+  ASSERT_EQ(eng.channels(), 6u);
+  ASSERT_EQ(eng.classes(), 3u);
+  EXPECT_EQ(eng.streaming_window(), arch.bidirectional() ? 12u : 0u);
+  const std::size_t T = 40;
+  const float* raw = data().reading(5);
+  const auto first = run_logits(eng, raw, T);
+
+  // reset() gives a fresh engine's output again.
+  eng.reset();
+  EXPECT_EQ(run_logits(eng, raw, T), first);
+
+  // NaN / Inf readings: invalid, state untouched (the rest of the stream is unchanged).
+  eng.reset();
+  Prediction p;
+  std::vector<float> got(T * 3);
+  std::vector<float> bad(6, 1000.0f);
+  for (std::size_t t = 0; t < T; ++t) {
+    if (t == 7 || t == 20) {
+      bad[t % 6] = t == 7 ? std::numeric_limits<float>::quiet_NaN() : std::numeric_limits<float>::infinity();
+      EXPECT_FALSE(eng.push(bad.data(), p));
+      std::vector<float> huge(raw + t * 6, raw + t * 6 + 6);
+      huge[2] = 3e38f;  // finite, but would overflow the state
+      EXPECT_FALSE(eng.push(huge.data(), p));
+      EXPECT_FALSE(p.valid);
+      EXPECT_EQ(p.label, -1);
+      EXPECT_FALSE(eng.push(raw, 5, p)) << "wrong width is refused";
+      EXPECT_FALSE(p.valid);
+    }
+    ASSERT_TRUE(eng.push(raw + t * 6, 6, p));
+    EXPECT_TRUE(p.valid);
+    EXPECT_EQ(p.step, t + 1);
+    std::copy_n(eng.logits(), 3, got.data() + t * 3);
+    float s = 0;
+    for (int k = 0; k < 3; ++k) s += p.proba[std::size_t(k)];
+    EXPECT_NEAR(s, 1.0f, 1e-5f);
+    EXPECT_EQ(p.label, int(std::max_element(p.proba.begin(), p.proba.begin() + 3) - p.proba.begin()));
+  }
+  EXPECT_EQ(got, first);
+
+  // Engines sharing one model: own state, same outputs.
+  Engine a(eng.shared_model()), b(eng.shared_model());
+  std::vector<float> la, lb;
+  for (std::size_t t = 0; t < T; ++t) {  // interleaved
+    a.push(raw + t * 6, p);
+    la.insert(la.end(), a.logits(), a.logits() + 3);
+    b.push(raw + (T - 1 - t) * 6, p);
+    lb.insert(lb.end(), b.logits(), b.logits() + 3);
+  }
+  EXPECT_EQ(la, first);
+  EXPECT_EQ(&a.model(), &b.model());
+
+  // Reduced precision stays close to fp32.
+  for (auto prec : {st::Precision::BF16, st::Precision::I8}) {
+    Engine r = Engine::open(path, {prec});
+    const auto lr = run_logits(r, raw, T);
+    EXPECT_LT(max_abs_diff(lr.data(), first.data(), T * 3), prec == st::Precision::BF16 ? 0.05f : 0.1f)
+        << st::precision_name(prec);
+    EXPECT_LT(r.model().weight_bytes(), eng.model().weight_bytes());
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Kinds, EngineDeep, ::testing::ValuesIn(test::all_deep_kinds()), [](const auto& info) {
+  DeepArch a;
+  a.kind = info.param;
+  std::string n = a.name();
+  for (auto& c : n)
+    if (c == '-') c = '_';
+  return n;
+});
+
+TEST(Engine, RefusesBadFilesNamingThem) {
+  const auto bad = tmp("garbage.plies").string();
+  std::ofstream(bad) << "garbage";
+  try {
+    Engine::open(bad);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(bad), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(Engine::open(tmp("missing.plies").string()), Error);
+}
+
+// ---- vote -------------------------------------------------------------------
+
+TEST(Vote, ModeAndMeanOverTheLastM) {
+  Vote v(3, 4);
+  EXPECT_EQ(v.mode(), -1);
+  auto pred = [](int k) {
+    Prediction p;
+    p.valid = true;
+    p.label = k;
+    p.classes = 4;
+    p.proba[std::size_t(k)] = 1.0f;
+    return p;
+  };
+  v.add(pred(2));
+  v.add(pred(1));
+  EXPECT_EQ(v.mode(), 1);  // tie -> smallest class
+  v.add(pred(2));
+  EXPECT_EQ(v.mode(), 2);
+  Prediction invalid;
+  EXPECT_FALSE(v.add(invalid));
+  v.add(pred(1));  // window now 1, 2, 1
+  v.add(pred(1));  // 2, 1, 1
+  EXPECT_EQ(v.mode(), 1);
+  EXPECT_EQ(v.count(1), 2u);
+  float mean[4];
+  v.mean_proba(mean);
+  EXPECT_NEAR(mean[1], 2.0f / 3.0f, 1e-6f);
+  EXPECT_NEAR(mean[2], 1.0f / 3.0f, 1e-6f);
+  v.reset();
+  EXPECT_EQ(v.mode(), -1);
+  EXPECT_EQ(v.size(), 0u);
+}
+
+// ---- C API ------------------------------------------------------------------
+
+TEST(EngineCApi, OpenPushResetClose) {
+  const auto arch = test::make_arch(DeepKind::CnnLstm, 6, 3, 16, 1, 2, 3);
+  const auto m = test::random_deep_model(arch, 4);
+  const auto path = tmp("capi.plies").string();
+  save_deep_model(m, path);
+  EXPECT_EQ(plies_open(tmp("missing.plies").c_str()), nullptr);
+  EXPECT_NE(std::string(plies_last_error()).find("missing.plies"), std::string::npos) << plies_last_error();
+  EXPECT_EQ(plies_open_precision(path.c_str(), "fp8"), nullptr);
+  plies_engine* e = plies_open(path.c_str());
+  ASSERT_NE(e, nullptr) << plies_last_error();
+  EXPECT_EQ(plies_channels(e), 6);
+  EXPECT_EQ(plies_classes(e), 3);
+  EXPECT_STREQ(plies_kind(e), "cnn-lstm");
+  EXPECT_STREQ(plies_class_name(e, 2), "class2");
+  EXPECT_EQ(plies_class_name(e, 3), nullptr);
+  Engine ref = Engine::open(path);
+  Prediction p;
+  float proba[PLIES_MAX_CLASSES];
+  const float nan_reading[6] = {1, 2, std::numeric_limits<float>::quiet_NaN(), 4, 5, 6};
+  for (std::size_t t = 0; t < 30; ++t) {
+    const float* r = data().reading(t);
+    EXPECT_EQ(plies_push(e, r, 5, proba, 32), PLIES_BAD_WIDTH);
+    EXPECT_EQ(plies_push(e, nan_reading, 6, proba, 32), PLIES_INVALID);
+    EXPECT_EQ(plies_push(e, r, 6, proba, 2), PLIES_BAD_ARG);
+    const int k = plies_push(e, r, 6, proba, 32);
+    ref.push(r, p);
+    ASSERT_EQ(k, p.label);
+    for (int c = 0; c < 3; ++c) EXPECT_EQ(proba[c], p.proba[std::size_t(c)]);
+  }
+  plies_engine* s = plies_open_shared(e);
+  ASSERT_NE(s, nullptr);
+  plies_reset(e);
+  EXPECT_EQ(plies_push(e, data().reading(0), 6, nullptr, 0), plies_push(s, data().reading(0), 6, nullptr, 0));
+  plies_close(s);
+  plies_close(e);
+  plies_close(nullptr);
+}
+
+// ---- classical: engine == the train-side model ----------------------------------
+
+class EngineClassical : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(EngineClassical, PredictsExactlyWhatTheModelPredicts) {
+  const Dataset& ds = data();
+  const std::size_t C = ds.num_channels(), K = ds.num_classes();
+  // Train on the labelled readings of the even episodes, standardised.
+  std::vector<float> X;
+  std::vector<int32_t> y;
+  for (std::size_t e = 0; e < ds.num_episodes(); e += 2)
+    for (auto i = std::size_t(ds.episode_offsets[e]); i < std::size_t(ds.episode_offsets[e + 1]); ++i)
+      if (ds.reading_label(i, e) >= 0) {
+        X.insert(X.end(), ds.reading(i), ds.reading(i) + C);
+        y.push_back(ds.reading_label(i, e));
+      }
+  const std::size_t n = y.size();
+  ClassicalModel cm;
+  cm.spec = GetParam();
+  cm.classes = ds.classes;
+  cm.channels = ds.channels;
+  cm.scaler = fit_scaler(X.data(), n, C);
+  std::vector<float> Z(X.size());
+  for (std::size_t i = 0; i < n; ++i) cm.scaler.apply(X.data() + i * C, Z.data() + i * C);
+  cm.predictor = fit_classical(ModelSpec::parse(GetParam()), Z.data(), y.data(), n, C, K, 1, 1);
+  const auto path = tmp(std::string(cm.predictor->kind()) + ".plies").string();
+  save_classical_model(cm, path);
+
+  const ClassicalModel back = load_classical_model(path);
+  Engine eng = Engine::open(path);
+  EXPECT_EQ(eng.kind(), cm.predictor->kind());
+  Prediction p;
+  std::vector<float> z(C), proba(K);
+  for (std::size_t e = 1; e < ds.num_episodes(); e += 2)  // the held-out episodes, every reading
+    for (auto i = std::size_t(ds.episode_offsets[e]); i < std::size_t(ds.episode_offsets[e + 1]); ++i) {
+      ASSERT_TRUE(eng.push(ds.reading(i), C, p));
+      back.scaler.apply(ds.reading(i), z.data());
+      ASSERT_EQ(p.label, back.predictor->predict(z.data())) << "reading " << i;
+      back.predictor->predict_proba(z.data(), proba.data());
+      for (std::size_t k = 0; k < K; ++k) ASSERT_EQ(p.proba[k], proba[k]);
+    }
+  // Label only: the same labels.
+  EngineOptions lo;
+  lo.classical_proba = false;
+  Engine fast = Engine::open(path, lo);
+  for (std::size_t i = 0; i < ds.num_readings(); i += 7) {
+    ASSERT_TRUE(fast.push(ds.reading(i), C, p));
+    back.scaler.apply(ds.reading(i), z.data());
+    ASSERT_EQ(p.label, back.predictor->predict(z.data()));
+    ASSERT_EQ(p.proba[std::size_t(p.label)], 1.0f);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Models, EngineClassical,
+                         ::testing::Values("knn", "knn:k=10,weights=distance", "svm", "logreg", "forest:trees=10"),
+                         [](const auto& info) {
+                           std::string n = info.param;
+                           for (auto& c : n)
+                             if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+                           return n;
+                         });
+
+// ---- plies run: the 400 Hz loop on a replayed dataset ----------------------------
+
+TEST(PliesRun, ReplaysAndReportsLatencyAndEpisodes) {
+  const std::string plies = std::string(PLIES_BINARY_DIR) + "/plies";
+  if (!fs::exists(plies)) GTEST_SKIP() << "plies binary not built";
+  const auto h5 = tmp("replay.h5").string();
+  Dataset ds = test::engine_synthetic(2, 60, 9);
+  write_dataset(ds, h5);
+  const auto arch = test::make_arch(DeepKind::CnnLstm, 6, 3, 16, 1, 2, 3);
+  auto m = test::random_deep_model(arch, 4);
+  m.classes = ds.classes;
+  m.channels = ds.channels;
+  const auto model = tmp("run_model.plies").string();
+  save_deep_model(m, model);
+  const auto json = tmp("run.json").string();
+  auto r = test::run(plies + " run --model " + model + " --replay " + h5 + " --rate 4000 --json " + json);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("p99.9"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("deadline misses"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("episodes: 6"), std::string::npos) << r.output;
+  std::ifstream jf(json);
+  const auto j = nlohmann::json::parse(jf);
+  EXPECT_EQ(j["readings"].get<int>(), 360);
+  EXPECT_EQ(j["episodes"].get<int>(), 6);
+  // --duration wraps around the dataset.
+  r = test::run(plies + " run --model " + model + " --replay " + h5 + " --rate 4000 --duration 0.2 --spin-us 50 --json " +
+                json);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream jf2(json);
+  EXPECT_EQ(nlohmann::json::parse(jf2)["readings"].get<int>(), 800);
+  // Usage errors exit 2, a model that does not fit the data exits 1 naming the file.
+  EXPECT_EQ(test::run(plies + " run --model " + model + " --replay " + h5 + " --precision fp8").exit_code, 2);
+  EXPECT_EQ(test::run(plies + " run --model " + model + " --replay " + h5 + " --spin-us 3000").exit_code, 2);
+  const auto arch7 = test::make_arch(DeepKind::Gru, 7, 3, 8, 1);
+  const auto model7 = tmp("run_model7.plies").string();
+  save_deep_model(test::random_deep_model(arch7, 1), model7);
+  r = test::run(plies + " run --model " + model7 + " --replay " + h5);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("replay.h5"), std::string::npos) << r.output;
+}

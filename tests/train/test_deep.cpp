@@ -1,0 +1,249 @@
+// Deep models: training is deterministic and resumable, the TorchScript
+// export matches the trained model in C++ and in Python (forward and the
+// streaming step), and bad input is refused clearly.
+#include <gtest/gtest.h>
+#include <torch/script.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "infer/deep_model.hpp"
+#include "models/deep_spec.hpp"
+#include "src/error.hpp"
+#include "src/rng.hpp"
+#include "tests/cli/cli_test_util.hpp"
+#include "train/deep_trainer.hpp"
+#include "train/torchscript_export.hpp"
+
+namespace fs = std::filesystem;
+using namespace plies;
+
+namespace {
+
+// 3 classes, 6 channels: each reading's level overlaps between classes; the
+// class shows in the frequency of a slow oscillation and in a creep rate.
+Dataset synthetic(int episodes_per_class, int length, uint64_t seed) {
+  Dataset ds;
+  ds.classes = {"a", "b", "c"};
+  for (int c = 0; c < 6; ++c) ds.channels.push_back("ch" + std::to_string(c));
+  ds.rate_hz = 100;
+  ds.source = "test synthetic";
+  std::vector<float> rows(static_cast<std::size_t>(length) * 6);
+  std::vector<int32_t> rl(static_cast<std::size_t>(length));
+  for (int e = 0; e < 3 * episodes_per_class; ++e) {
+    const int k = e % 3;
+    Rng rng(derive_seed(seed, uint64_t(e)));
+    const double phase = rng.uniform(0, 6.28), level = rng.normal(0, 1.0);
+    for (int t = 0; t < length; ++t) {
+      for (int c = 0; c < 6; ++c)
+        rows[std::size_t(t * 6 + c)] = float(1000 + 50 * c + level + std::sin(phase + t * 0.35 * (k + 1) + c) +
+                                            0.01 * k * t + rng.normal(0, 0.3));
+      rl[std::size_t(t)] = t < 5 ? kUnlabelled : k;  // an unlabelled approach, as simulated data has
+    }
+    ds.add_episode(rows.data(), std::size_t(length), k, nullptr, rl.data());
+  }
+  return ds;
+}
+
+std::vector<std::size_t> all_episodes(const Dataset& ds) {
+  std::vector<std::size_t> v(ds.num_episodes());
+  for (std::size_t i = 0; i < v.size(); ++i) v[i] = i;
+  return v;
+}
+
+DeepTrainOptions tiny_options() {
+  DeepTrainOptions o;
+  o.epochs = 3;
+  o.batch = 8;
+  o.window = 24;
+  o.stride = 12;
+  o.threads = 1;
+  o.seed = 7;
+  o.progress = false;
+  return o;
+}
+
+DeepModel train_tiny(const Dataset& ds, const std::string& spec_text, DeepTrainOptions o = tiny_options()) {
+  const auto spec = ModelSpec::parse(spec_text);
+  const auto arch = deep_arch_from_spec(spec, int(ds.num_channels()), int(ds.num_classes()));
+  return train_deep(ds, all_episodes(ds), arch, o, spec.str());
+}
+
+fs::path tmp(const std::string& name) {
+  auto d = fs::temp_directory_path() / ("plies_deep_" + std::to_string(::getpid()));
+  fs::create_directories(d);
+  return d / name;
+}
+
+float max_abs_diff(const float* a, const float* b, std::size_t n) {
+  float m = 0;
+  for (std::size_t i = 0; i < n; ++i) m = std::max(m, std::fabs(a[i] - b[i]));
+  return m;
+}
+
+std::vector<float> read_f32(const fs::path& p, std::size_t n) {
+  std::vector<float> v(n);
+  std::ifstream(p, std::ios::binary).read(reinterpret_cast<char*>(v.data()), std::streamsize(n * 4));
+  return v;
+}
+
+const Dataset& data() {
+  static const Dataset ds = synthetic(4, 60, 3);
+  return ds;
+}
+
+}  // namespace
+
+TEST(Deep, SameSeedSameWeights) {
+  const auto a = train_tiny(data(), "cnn-lstm:conv=2,hidden=12,rnn=1");
+  const auto b = train_tiny(data(), "cnn-lstm:conv=2,hidden=12,rnn=1");
+  for (const auto& [name, w] : a.weights) EXPECT_EQ(w, b.weights.at(name)) << name;
+  auto o = tiny_options();
+  o.seed = 8;
+  const auto c = train_tiny(data(), "cnn-lstm:conv=2,hidden=12,rnn=1", o);
+  EXPECT_NE(a.weights.at("head.weight"), c.weights.at("head.weight"));
+}
+
+TEST(Deep, LearnsTheSyntheticTask) {
+  auto o = tiny_options();
+  o.epochs = 40;
+  o.lr = 5e-3;
+  o.val_frac = 0;
+  const auto m = train_tiny(data(), "cnn-gru:conv=2,hidden=16,rnn=1,dropout=0", o);
+  DeepSequencePredictor pred(m);
+  const Dataset test = synthetic(3, 60, 99);
+  std::size_t correct = 0, total = 0;
+  std::vector<float> p(60 * 3);
+  for (std::size_t e = 0; e < test.num_episodes(); ++e) {
+    pred.predict(test.reading(std::size_t(test.episode_offsets[e]) + 5), 55, p.data());
+    for (int t = 20; t < 55; ++t) {  // after the recurrent state has seen a few oscillations
+      const int arg = int(std::max_element(p.begin() + t * 3, p.begin() + t * 3 + 3) - (p.begin() + t * 3));
+      correct += arg == test.labels[e];
+      ++total;
+    }
+  }
+  EXPECT_GT(double(correct) / double(total), 0.8);
+}
+
+TEST(Deep, ResumeAfterStopGivesTheSameModel) {
+  const auto ckpt = tmp("resume.ckpt").string();
+  fs::remove(ckpt);
+  auto o = tiny_options();
+  o.epochs = 4;
+  const auto straight = train_tiny(data(), "gru:hidden=8,rnn=1", o);
+  o.checkpoint = ckpt;
+  o.resume = true;
+  o.stop_after = 2;  // "killed" after two epochs
+  train_tiny(data(), "gru:hidden=8,rnn=1", o);
+  ASSERT_TRUE(fs::exists(ckpt));
+  o.stop_after = 0;
+  const auto resumed = train_tiny(data(), "gru:hidden=8,rnn=1", o);
+  for (const auto& [name, w] : straight.weights) EXPECT_EQ(w, resumed.weights.at(name)) << name;
+  EXPECT_EQ(resumed.training["epochs_run"], 4);
+}
+
+TEST(Deep, NativeFileRoundTrip) {
+  const auto m = train_tiny(data(), "lstm:hidden=8,rnn=2");
+  const auto path = tmp("lstm.plies").string();
+  save_deep_model(m, path);
+  const auto back = load_deep_model(path);
+  EXPECT_EQ(back.arch.to_json(), m.arch.to_json());
+  EXPECT_EQ(back.classes, m.classes);
+  for (const auto& [name, w] : m.weights) EXPECT_EQ(w, back.weights.at(name)) << name;
+}
+
+// Every architecture: C++ torch::jit::load and Python torch.jit.load of the
+// export give the trained model's logits (forward) and the same per step
+// when streamed with step().
+class DeepExport : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(DeepExport, TorchScriptMatchesInCppAndPython) {
+  const std::string spec = GetParam();
+  const auto m = train_tiny(data(), spec);
+  const std::string name = m.arch.name();
+  const auto pt = tmp(name + ".pt").string();
+  export_torchscript(m, pt);
+
+  const std::size_t T = 40, C = 6, K = 3;
+  const float* raw = data().reading(std::size_t(data().episode_offsets[4]) + 5);  // one grasp from onset
+  std::vector<float> ref(T * K);
+  DeepSequencePredictor(m).logits(raw, T, ref.data());  // causal: forward; bilstm: trailing windows
+
+  auto mod = torch::jit::load(pt);
+  torch::NoGradGuard ng;
+  auto x = torch::from_blob(const_cast<float*>(raw), {int64_t(T), int64_t(C)}).clone();
+  const auto fwd = mod.forward({x}).toTensor().contiguous();
+  ASSERT_EQ(fwd.sizes(), (std::vector<int64_t>{int64_t(T), int64_t(K)}));
+  auto state = mod.get_method("init_state")({});
+  std::vector<float> stepped(T * K);
+  for (std::size_t t = 0; t < T; ++t) {
+    auto out = mod.get_method("step")({x[int64_t(t)], state}).toTuple();
+    const auto y = out->elements()[0].toTensor().contiguous();
+    std::copy_n(y.data_ptr<float>(), K, stepped.data() + t * K);
+    state = out->elements()[1];
+  }
+  EXPECT_LT(max_abs_diff(stepped.data(), ref.data(), T * K), 1e-5f) << "C++ step vs trained model";
+  if (m.arch.causal()) {
+    EXPECT_LT(max_abs_diff(fwd.data_ptr<float>(), ref.data(), T * K), 1e-5f) << "C++ forward vs trained model";
+  } else {
+    // bilstm: forward over the first `window` readings ends where the trailing window does.
+    const auto w = int64_t(m.arch.window);
+    const auto f = mod.forward({x.slice(0, 0, w)}).toTensor().contiguous();
+    EXPECT_LT(max_abs_diff(f[w - 1].data_ptr<float>(), ref.data() + (w - 1) * K, K), 1e-5f);
+  }
+
+  // Python (Debian's torch) on the same file and input.
+  const auto in = tmp(name + ".in.f32"), of = tmp(name + ".fwd.f32"), os = tmp(name + ".step.f32");
+  std::ofstream(in, std::ios::binary).write(reinterpret_cast<const char*>(raw), std::streamsize(T * C * 4));
+  const auto r = test::run("/usr/bin/python3 " + std::string(PLIES_SOURCE_DIR) + "/tests/train/deep_ref.py " + pt +
+                           " " + in.string() + " " + std::to_string(T) + " " + std::to_string(C) + " " + of.string() +
+                           " " + os.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto py_f = read_f32(of, T * K), py_s = read_f32(os, T * K);
+  EXPECT_LT(max_abs_diff(py_f.data(), fwd.data_ptr<float>(), T * K), 1e-5f) << "Python forward vs C++ forward";
+  EXPECT_LT(max_abs_diff(py_s.data(), ref.data(), T * K), 1e-5f) << "Python step vs trained model";
+}
+
+INSTANTIATE_TEST_SUITE_P(Architectures, DeepExport,
+                         ::testing::Values("mlp:hidden=8,layers=2", "cnn:conv=2,hidden=8,kernel=3",
+                                           "lstm:hidden=8,rnn=2", "bilstm:hidden=8,rnn=1,window=16",
+                                           "gru:hidden=8,rnn=2", "cnn-lstm:conv=2,hidden=8,rnn=2,kernel=4",
+                                           "cnn-gru:conv=3,hidden=8,rnn=1,kernel=1"),
+                         [](const auto& info) {
+                           std::string n = info.param;
+                           n = n.substr(0, n.find(':'));
+                           for (auto& c : n)
+                             if (c == '-') c = '_';
+                           return n;
+                         });
+
+TEST(Deep, BadInputIsRefusedClearly) {
+  EXPECT_THROW(deep_arch_from_spec(ModelSpec::parse("cnn-lstm:conv=4,colour=red"), 6, 3), UsageError);
+  EXPECT_THROW(deep_arch_from_spec(ModelSpec::parse("lstm:conv=2"), 6, 3), UsageError);  // lstm has no conv
+  EXPECT_THROW(deep_arch_from_spec(ModelSpec::parse("cnn-lstm:hidden=0"), 6, 3), UsageError);
+  EXPECT_THROW(deep_arch_from_spec(ModelSpec::parse("transformer"), 6, 3), UsageError);
+  auto o = tiny_options();
+  o.window = 500;  // every labelled segment here is 55 readings
+  try {
+    train_tiny(data(), "gru:hidden=8", o);
+    FAIL();
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("longest: 55"), std::string::npos) << e.what();
+  }
+  const auto ckpt = tmp("corrupt.ckpt").string();
+  std::ofstream(ckpt) << "this is not a checkpoint";
+  o = tiny_options();
+  o.checkpoint = ckpt;
+  o.resume = true;
+  try {
+    train_tiny(data(), "gru:hidden=8", o);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("damaged"), std::string::npos) << e.what();
+  }
+  const auto bad = tmp("bad.plies").string();
+  std::ofstream(bad) << "garbage";
+  EXPECT_THROW(load_deep_model(bad), Error);
+}

@@ -1,0 +1,148 @@
+// Sweeps: config expansion, resume after a stop (only missing jobs run),
+// a torn last row from a kill, and failed jobs recorded without stopping.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+
+#include "src/error.hpp"
+#include "src/rng.hpp"
+#include "train/sweep.hpp"
+
+namespace fs = std::filesystem;
+using namespace plies;
+
+namespace {
+
+Dataset blobs() {
+  Dataset ds;
+  ds.classes = {"a", "b", "c"};
+  ds.channels = {"x", "y", "z"};
+  ds.rate_hz = 100;
+  ds.source = "test blobs";
+  Rng rng(5);
+  std::vector<float> rows(30 * 3);
+  for (int e = 0; e < 18; ++e) {
+    for (auto& v : rows) v = float(rng.normal(e % 3, 0.8));
+    ds.add_episode(rows.data(), 30, e % 3);
+  }
+  return ds;
+}
+
+fs::path fresh(const std::string& name) {
+  auto d = fs::temp_directory_path() / ("plies_sweep_" + std::to_string(::getpid())) / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+SweepConfig four_cells() {
+  return SweepConfig::from_json(
+      {{"name", "t"}, {"base", "knn:weights=distance"}, {"grid", {{"k", {1, 3, 5, 7}}}},
+       {"cv", {{"scheme", "paper"}, {"folds", 3}, {"train_frac", 0.8}}}, {"seeds", {0}}},
+      "test");
+}
+
+std::multiset<std::string> job_ids(const std::vector<nlohmann::json>& rows) {
+  std::multiset<std::string> s;
+  for (const auto& r : rows) s.insert(r["job"].get<std::string>());
+  return s;
+}
+
+}  // namespace
+
+TEST(SweepConfig, GridExpandsAndStrictKeys) {
+  const auto c = four_cells();
+  ASSERT_EQ(c.cells.size(), 4u);
+  EXPECT_EQ(c.cells[2].spec, "knn:weights=distance,k=5");
+  EXPECT_EQ(c.cells[2].label, "k=5");
+  EXPECT_EQ(sweep_jobs(c).size(), 12u);
+  EXPECT_THROW(SweepConfig::from_json({{"base", "knn"}, {"grdi", {{"k", {1}}}}}, "x"), UsageError);
+  EXPECT_THROW(SweepConfig::from_json({{"cells", {"knn:q=1"}}}, "x"), UsageError);
+  EXPECT_THROW(SweepConfig::from_json({{"cells", {"knn"}}, {"train", {{"epoch", 3}}}}, "x"), UsageError);
+  const auto p = SweepConfig::preset("table3.5", true);
+  ASSERT_EQ(p.cells.size(), 4u);
+  EXPECT_EQ(p.cells[3].label, "conv=8");
+  EXPECT_DOUBLE_EQ(p.cells[3].reference, 0.94);
+  EXPECT_THROW(SweepConfig::preset("table9", false), UsageError);
+}
+
+TEST(Sweep, StopThenRerunRunsOnlyTheMissingJobs) {
+  const Dataset ds = blobs();
+  const auto dir = fresh("resume");
+  SweepRunOptions o;
+  o.out_dir = dir.string();
+  o.progress = false;
+  o.max_jobs = 5;  // the "kill": stop after 5 of 12 jobs
+  const auto first = run_sweep(ds, four_cells(), o);
+  ASSERT_EQ(first.size(), 5u);
+  o.max_jobs = 0;
+  const auto all = run_sweep(ds, four_cells(), o);
+  EXPECT_EQ(all.size(), 12u);
+  const auto ids = job_ids(read_sweep_rows(dir.string()));
+  EXPECT_EQ(ids.size(), 12u);
+  EXPECT_EQ(std::set<std::string>(ids.begin(), ids.end()).size(), 12u) << "a job ran twice";
+  // A third run has nothing to do.
+  EXPECT_EQ(run_sweep(ds, four_cells(), o).size(), 12u);
+  EXPECT_EQ(read_sweep_rows(dir.string()).size(), 12u);
+}
+
+TEST(Sweep, TornLastRowIsCutAndItsJobReruns) {
+  const Dataset ds = blobs();
+  const auto dir = fresh("torn");
+  SweepRunOptions o;
+  o.out_dir = dir.string();
+  o.progress = false;
+  o.max_jobs = 3;
+  run_sweep(ds, four_cells(), o);
+  std::ofstream(dir / "results.jsonl", std::ios::app) << "{\"job\": \"knn:weights=distance,k=7|se";  // killed mid-write
+  EXPECT_EQ(read_sweep_rows(dir.string()).size(), 3u);
+  o.max_jobs = 0;
+  run_sweep(ds, four_cells(), o);
+  EXPECT_EQ(job_ids(read_sweep_rows(dir.string())).size(), 12u);
+}
+
+TEST(Sweep, FailedJobIsRecordedAndTheSweepGoesOn) {
+  const Dataset ds = blobs();
+  const auto dir = fresh("failed");
+  auto c = SweepConfig::from_json({{"cells", {"knn:k=3", "knn:k=100000"}},
+                                   {"cv", {{"scheme", "paper"}, {"folds", 2}}}},
+                                  "test");
+  SweepRunOptions o;
+  o.out_dir = dir.string();
+  o.progress = false;
+  const auto rows = run_sweep(ds, c, o);
+  ASSERT_EQ(rows.size(), 4u);
+  int ok = 0, failed = 0;
+  for (const auto& r : rows) {
+    if (r["status"] == "ok") ++ok;
+    else {
+      ++failed;
+      EXPECT_NE(r["error"].get<std::string>().find("k"), std::string::npos) << r.dump();
+    }
+  }
+  EXPECT_EQ(ok, 2);
+  EXPECT_EQ(failed, 2);
+  write_sweep_report(c, rows, dir.string(), "blobs", false);
+  EXPECT_TRUE(fs::exists(dir / "report.md"));
+  EXPECT_TRUE(fs::exists(dir / "bars.png"));
+  EXPECT_TRUE(fs::exists(dir / "results.csv"));
+}
+
+TEST(Sweep, SameRowsForAnyWorkerCount) {
+  const Dataset ds = blobs();
+  auto run = [&](int workers, const std::string& name) {
+    SweepRunOptions o;
+    o.out_dir = fresh(name).string();
+    o.progress = false;
+    o.workers = workers;
+    auto rows = run_sweep(ds, four_cells(), o);
+    std::map<std::string, double> by;
+    for (const auto& r : rows) by[r["job"]] = r["reading_bacc"].get<double>();
+    return by;
+  };
+  EXPECT_EQ(run(1, "w1"), run(3, "w3"));
+}

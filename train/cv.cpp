@@ -1,0 +1,296 @@
+#include "train/cv.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <exception>
+#include <mutex>
+#include <thread>
+
+#include "models/classical.hpp"
+#include "models/scaler.hpp"
+#include "src/error.hpp"
+#include "src/progress.hpp"
+#include "src/rng.hpp"
+
+namespace plies {
+
+namespace {
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+}  // namespace
+
+ReadingSet gather_readings(const Dataset& ds, const std::vector<std::size_t>& episodes) {
+  const std::size_t C = ds.num_channels();
+  ReadingSet s;
+  std::size_t n = 0;
+  for (std::size_t e : episodes) n += ds.episode_length(e);
+  s.X.reserve(n * C);
+  s.y.reserve(n);
+  s.episode.reserve(n);
+  for (std::size_t e : episodes)
+    for (int64_t i = ds.episode_offsets[e]; i < ds.episode_offsets[e + 1]; ++i) {
+      const int32_t l = ds.reading_label(std::size_t(i), e);
+      if (l < 0) continue;
+      const float* r = ds.reading(std::size_t(i));
+      s.X.insert(s.X.end(), r, r + C);
+      s.y.push_back(l);
+      s.episode.push_back(e);
+    }
+  return s;
+}
+
+ClassicalModel fit_classical_model(const Dataset& ds, const std::vector<std::size_t>& train_episodes,
+                                   const std::string& spec_text, uint64_t seed, int threads) {
+  const ModelSpec spec = ModelSpec::parse(spec_text);
+  check_classical_spec(spec);
+  ReadingSet tr = gather_readings(ds, train_episodes);
+  if (tr.size() == 0) throw Error("training split holds no labelled reading");
+  const std::size_t C = ds.num_channels(), K = ds.num_classes();
+  ClassicalModel m;
+  m.spec = spec.str();
+  m.classes = ds.classes;
+  m.channels = ds.channels;
+  m.scaler = fit_scaler(tr.X.data(), tr.size(), C);
+  apply_scaler(m.scaler, tr.X.data(), tr.size(), tr.X.data());
+  m.predictor = fit_classical(spec, tr.X.data(), tr.y.data(), tr.size(), C, K, seed, std::max(1, threads));
+  return m;
+}
+
+void check_model_matches(const ClassicalModel& m, const Dataset& ds, const std::string& model_path,
+                         const std::string& data_path) {
+  if (m.channels != ds.channels) {
+    std::string a, b;
+    for (const auto& c : m.channels) a += (a.empty() ? "" : ",") + c;
+    for (const auto& c : ds.channels) b += (b.empty() ? "" : ",") + c;
+    throw Error(model_path + ": trained on " + std::to_string(m.channels.size()) + " channels (" + a + "), " +
+                data_path + " has " + std::to_string(ds.channels.size()) + " (" + b + ")");
+  }
+  if (m.classes.size() != ds.classes.size())
+    throw Error(model_path + ": trained on " + std::to_string(m.classes.size()) + " classes, " + data_path + " has " +
+                std::to_string(ds.classes.size()));
+}
+
+Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes) {
+  const std::size_t C = ds.num_channels(), K = ds.num_classes();
+  if (m.scaler.mean.size() != C || m.predictor->num_features() != C)
+    throw Error("model has " + std::to_string(m.predictor->num_features()) + " channels, the data " +
+                std::to_string(C));
+  Evaluation ev{ConfusionMatrix(K), ConfusionMatrix(K)};
+  // Standardise every labelled reading, predict them in one batch (the kNN
+  // passes over its training set once per 8 readings), then vote per episode.
+  ReadingSet te = gather_readings(ds, episodes);
+  apply_scaler(m.scaler, te.X.data(), te.size(), te.X.data());
+  std::vector<int> pred(te.size());
+  m.predictor->predict_batch(te.X.data(), te.size(), pred.data());
+  std::vector<int64_t> votes(K, 0);
+  for (std::size_t i = 0; i < te.size(); ++i) {
+    ev.reading.add(te.y[i], pred[i]);
+    ++votes[std::size_t(pred[i])];
+    if (i + 1 == te.size() || te.episode[i + 1] != te.episode[i]) {
+      const auto mode = std::max_element(votes.begin(), votes.end()) - votes.begin();  // first max = smallest class
+      ev.episode.add(ds.labels[te.episode[i]], int(mode));
+      std::fill(votes.begin(), votes.end(), 0);
+    }
+  }
+  return ev;
+}
+
+CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const ModelSpec spec = ModelSpec::parse(opt.spec);
+  if (!opt.fold_fn) check_classical_spec(spec);
+  const std::size_t K = ds.num_classes();
+  const auto groups = episode_groups(ds, opt.group_column);
+  const auto sizes = labelled_sizes(ds);
+  const auto splits = make_splits(ds.labels, groups, sizes, ds.classes, opt.split);
+
+  CvResult r;
+  r.options = opt;
+  r.options.spec = spec.str();
+  // Folds predict in batches; for kNN the exact brute-force batch search gives
+  // the same neighbours as the tree (both exact) without building a tree per
+  // fold, so CV uses it unless the spec chose an algorithm.
+  ModelSpec fold_spec = spec;
+  if (fold_spec.name == "knn" && !fold_spec.has("algorithm")) fold_spec.params["algorithm"] = "brute";
+  const std::string fold_spec_text = fold_spec.str();
+  r.simulated = ds.is_simulated();
+  r.classes = ds.classes;
+  r.folds.resize(splits.size());
+  int threads = opt.threads > 0 ? opt.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  if (!opt.fold_fn) threads = std::min<int>(threads, int(splits.size()));
+  r.threads = threads;
+  if (opt.fold_fn) threads = 1;  // one fold at a time: a fold_fn fold uses r.threads inside
+
+  Progress bar("cv " + r.options.spec, splits.size(), "folds");
+  std::atomic<std::size_t> next{0};
+  std::mutex err_mu;
+  std::exception_ptr err;
+  auto worker = [&] {
+    for (;;) {
+      const std::size_t f = next.fetch_add(1);
+      if (f >= splits.size()) return;
+      {
+        std::lock_guard<std::mutex> lk(err_mu);
+        if (err) return;
+      }
+      try {
+        CvFold& fold = r.folds[f];
+        const Split& s = splits[f];
+        const auto tf = std::chrono::steady_clock::now();
+        Evaluation ev;
+        if (opt.fold_fn) {
+          ev = opt.fold_fn(s, derive_seed(opt.split.seed, f));
+          fold.fit_seconds = seconds_since(tf);
+        } else {
+          const ClassicalModel m = fit_classical_model(ds, s.train, fold_spec_text, derive_seed(opt.split.seed, f), 1);
+          fold.fit_seconds = seconds_since(tf);
+          const auto tp = std::chrono::steady_clock::now();
+          ev = evaluate_classical(m, ds, s.test);
+          fold.predict_seconds = seconds_since(tp);
+        }
+        fold.train_episodes = s.train.size();
+        fold.test_episodes = s.test.size();
+        fold.test_episode_ids = s.test;
+        for (std::size_t e : s.train) fold.train_readings += sizes[e];
+        for (std::size_t e : s.test) fold.test_readings += sizes[e];
+        fold.balanced_accuracy = ev.reading.balanced_accuracy();
+        fold.episode_balanced_accuracy = ev.episode.balanced_accuracy();
+        fold.accuracy = ev.reading.accuracy();
+        fold.reading = std::move(ev.reading);
+        fold.episode = std::move(ev.episode);
+        if (opt.progress) bar.advance();
+      } catch (...) {
+        std::lock_guard<std::mutex> lk(err_mu);
+        if (!err) err = std::current_exception();
+        return;
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
+  worker();
+  for (auto& th : pool) th.join();
+  bar.finish();
+  if (err) std::rethrow_exception(err);
+
+  std::vector<double> ba, eba, acc;
+  std::vector<std::vector<double>> cms, ecms;
+  r.pooled = ConfusionMatrix(K);
+  r.episode_pooled = ConfusionMatrix(K);
+  for (const auto& f : r.folds) {
+    ba.push_back(f.balanced_accuracy);
+    eba.push_back(f.episode_balanced_accuracy);
+    acc.push_back(f.accuracy);
+    cms.push_back(f.reading.normalised());
+    ecms.push_back(f.episode.normalised());
+    r.pooled += f.reading;
+    r.episode_pooled += f.episode;
+  }
+  r.balanced_accuracy = mean_std(ba);
+  r.episode_balanced_accuracy = mean_std(eba);
+  r.accuracy = mean_std(acc);
+  r.confusion = mean_matrix(cms);
+  r.episode_confusion = mean_matrix(ecms);
+  r.elapsed_seconds = seconds_since(t0);
+  return r;
+}
+
+nlohmann::json cv_json(const CvResult& r) {
+  const std::size_t K = r.classes.size();
+  auto matrix = [&](const std::vector<double>& m) {
+    nlohmann::json rows = nlohmann::json::array();
+    for (std::size_t t = 0; t < K; ++t) rows.push_back(std::vector<double>(m.begin() + long(t * K), m.begin() + long((t + 1) * K)));
+    return rows;
+  };
+  auto counts = [&](const ConfusionMatrix& c) {
+    nlohmann::json rows = nlohmann::json::array();
+    for (std::size_t t = 0; t < K; ++t) rows.push_back(std::vector<int64_t>(c.counts.begin() + long(t * K), c.counts.begin() + long((t + 1) * K)));
+    return rows;
+  };
+  auto per_class = [&](const ConfusionMatrix& c) {
+    nlohmann::json a = nlohmann::json::array();
+    for (std::size_t k = 0; k < K; ++k)
+      a.push_back({{"class", r.classes[k]}, {"index", k}, {"correct", c.at(k, k)}, {"total", c.support(k)},
+                   {"accuracy", c.support(k) ? double(c.at(k, k)) / double(c.support(k)) : 0.0}});
+    return a;
+  };
+  nlohmann::json j;
+  j["data"] = r.data;
+  j["simulated"] = r.simulated;
+  j["model"] = r.options.spec;
+  j["scheme"] = split_scheme_name(r.options.split.scheme);
+  j["folds"] = r.folds.size();
+  j["train_frac"] = r.options.split.train_frac;
+  j["seed"] = r.options.split.seed;
+  j["group_column"] = r.options.group_column.empty() ? "episode" : r.options.group_column;
+  j["classes"] = r.classes;
+  j["threads"] = r.threads;
+  j["elapsed_seconds"] = r.elapsed_seconds;
+  j["reading"] = {{"balanced_accuracy", {{"mean", r.balanced_accuracy.mean}, {"std", r.balanced_accuracy.std}}},
+                  {"accuracy", {{"mean", r.accuracy.mean}, {"std", r.accuracy.std}}},
+                  {"confusion_normalised_mean", matrix(r.confusion)},
+                  {"confusion_counts", counts(r.pooled)},
+                  {"per_class", per_class(r.pooled)}};
+  j["episode"] = {{"balanced_accuracy",
+                   {{"mean", r.episode_balanced_accuracy.mean}, {"std", r.episode_balanced_accuracy.std}}},
+                  {"confusion_normalised_mean", matrix(r.episode_confusion)},
+                  {"confusion_counts", counts(r.episode_pooled)},
+                  {"per_class", per_class(r.episode_pooled)}};
+  nlohmann::json folds = nlohmann::json::array();
+  for (const auto& f : r.folds)
+    folds.push_back({{"balanced_accuracy", f.balanced_accuracy},
+                     {"episode_balanced_accuracy", f.episode_balanced_accuracy},
+                     {"accuracy", f.accuracy},
+                     {"train_episodes", f.train_episodes},
+                     {"test_episodes", f.test_episodes},
+                     {"train_readings", f.train_readings},
+                     {"test_readings", f.test_readings},
+                     {"fit_seconds", f.fit_seconds},
+                     {"predict_seconds", f.predict_seconds},
+                     {"test_episode_ids", f.test_episode_ids}});
+  j["per_fold"] = folds;
+  return j;
+}
+
+std::string cv_markdown(const CvResult& r) {
+  const std::size_t K = r.classes.size();
+  std::string s;
+  char buf[512];
+  s += "# Cross-validation: " + r.options.spec + "\n\n";
+  if (r.simulated) s += "**SIMULATED DATA** (not a recording).\n\n";
+  std::snprintf(buf, sizeof buf,
+                "- data: `%s`\n- scheme: %s, %zu folds%s, groups: %s, seed %llu\n- threads: %d, elapsed %.2f s\n\n",
+                r.data.c_str(), split_scheme_name(r.options.split.scheme), r.folds.size(),
+                r.options.split.scheme == SplitScheme::Paper
+                    ? (", train fraction " + std::to_string(r.options.split.train_frac).substr(0, 4) + " per class").c_str()
+                    : "",
+                r.options.group_column.empty() ? "episode" : r.options.group_column.c_str(),
+                static_cast<unsigned long long>(r.options.split.seed), r.threads, r.elapsed_seconds);
+  s += buf;
+  s += "| level | balanced accuracy (mean +- std over folds) | accuracy |\n|---|---|---|\n";
+  std::snprintf(buf, sizeof buf, "| reading | %.3f +- %.3f | %.3f +- %.3f |\n", r.balanced_accuracy.mean,
+                r.balanced_accuracy.std, r.accuracy.mean, r.accuracy.std);
+  s += buf;
+  std::snprintf(buf, sizeof buf, "| episode (mode vote) | %.3f +- %.3f | |\n\n", r.episode_balanced_accuracy.mean,
+                r.episode_balanced_accuracy.std);
+  s += buf;
+  s += "## Average normalised confusion matrix, readings\n\n" + confusion_markdown(r.confusion, r.classes) + "\n";
+  s += "## Average normalised confusion matrix, episodes\n\n" + confusion_markdown(r.episode_confusion, r.classes) +
+       "\n";
+  s += "## Per class (pooled over folds)\n\n| class | readings correct / total | accuracy | episodes correct / "
+       "total | accuracy |\n|---|---|---|---|---|\n";
+  for (std::size_t k = 0; k < K; ++k) {
+    const auto rs = r.pooled.support(k), es = r.episode_pooled.support(k);
+    std::snprintf(buf, sizeof buf, "| %s | %lld / %lld | %.3f | %lld / %lld | %.3f |\n", r.classes[k].c_str(),
+                  static_cast<long long>(r.pooled.at(k, k)), static_cast<long long>(rs),
+                  rs ? double(r.pooled.at(k, k)) / double(rs) : 0.0, static_cast<long long>(r.episode_pooled.at(k, k)),
+                  static_cast<long long>(es), es ? double(r.episode_pooled.at(k, k)) / double(es) : 0.0);
+    s += buf;
+  }
+  return s;
+}
+
+}  // namespace plies

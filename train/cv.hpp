@@ -1,0 +1,90 @@
+// Cross-validation of the classical classifiers, and the fit/evaluate steps
+// `plies train` and `plies evaluate` share with it. Every fold fits the
+// scaler and the model on its training episodes only and evaluates the infer/
+// predictor that the engine would deploy.
+//
+//   CvOptions opt;  opt.spec = "knn:k=10,weights=distance";  opt.split.folds = 100;
+//   CvResult r = run_cv(ds, opt);
+//   std::cout << cv_markdown(r);
+//
+// Reading level: every labelled reading of a test episode is one prediction.
+// Episode level: the mode of an episode's reading predictions (ties to the
+// smallest class) against the episode's label.
+// Letters: n readings, C channels, K classes.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "infer/classical.hpp"
+#include "src/dataset.hpp"
+#include "src/metrics.hpp"
+#include "src/splits.hpp"
+
+namespace plies {
+
+// The labelled readings of some episodes: X [n, C], y [n], and each reading's episode.
+struct ReadingSet {
+  std::vector<float> X;
+  std::vector<int32_t> y;
+  std::vector<std::size_t> episode;
+  std::size_t size() const { return y.size(); }
+};
+ReadingSet gather_readings(const Dataset& ds, const std::vector<std::size_t>& episodes);
+
+// Fits scaler + model on the labelled readings of `train_episodes`.
+ClassicalModel fit_classical_model(const Dataset& ds, const std::vector<std::size_t>& train_episodes,
+                                   const std::string& spec, uint64_t seed, int threads = 1);
+
+struct Evaluation {
+  ConfusionMatrix reading, episode;
+};
+// Predicts every labelled reading of `episodes`; the model's channels must
+// match the dataset's (Error naming both otherwise).
+Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes);
+
+// Throws Error if the model was trained on other channels or classes.
+void check_model_matches(const ClassicalModel& m, const Dataset& ds, const std::string& model_path,
+                         const std::string& data_path);
+
+struct CvOptions {
+  std::string spec = "knn:k=10,weights=distance";
+  SplitOptions split;
+  std::string group_column;  // "" = episodes
+  int threads = 0;           // 0 = all cores
+  bool progress = true;      // plies::Progress on a terminal
+  // Fits and scores one fold of a model this runner does not fit itself (the
+  // deep models: train/fold.hpp sets it); empty = the classical `spec`. Such
+  // folds run one at a time, each using `threads` inside.
+  std::function<Evaluation(const Split& split, uint64_t seed)> fold_fn;
+};
+
+struct CvFold {
+  std::size_t train_episodes = 0, test_episodes = 0, train_readings = 0, test_readings = 0;
+  double balanced_accuracy = 0, episode_balanced_accuracy = 0, accuracy = 0;
+  double fit_seconds = 0, predict_seconds = 0;
+  ConfusionMatrix reading, episode;
+  std::vector<std::size_t> test_episode_ids;  // the fold's test episodes (peers replay the same splits)
+};
+
+struct CvResult {
+  CvOptions options;
+  std::string data;  // file name for reports
+  bool simulated = false;
+  std::vector<std::string> classes;
+  std::vector<CvFold> folds;
+  MeanStd balanced_accuracy, episode_balanced_accuracy, accuracy;  // over folds (std: ddof = 0)
+  std::vector<double> confusion, episode_confusion;  // [K, K] mean of the folds' normalised matrices
+  ConfusionMatrix pooled, episode_pooled;            // counts summed over folds
+  double elapsed_seconds = 0;
+  int threads = 1;
+};
+
+CvResult run_cv(const Dataset& ds, const CvOptions& opt);
+nlohmann::json cv_json(const CvResult& r);
+std::string cv_markdown(const CvResult& r);
+
+}  // namespace plies

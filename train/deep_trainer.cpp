@@ -1,0 +1,386 @@
+#include "train/deep_trainer.hpp"
+
+#include <dlfcn.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "datasets/sequences.hpp"
+#include "models/deep_net.hpp"
+#include "src/error.hpp"
+#include "src/metrics.hpp"
+#include "src/progress.hpp"
+#include "src/rng.hpp"
+
+namespace plies {
+namespace {
+
+namespace F = torch::nn::functional;
+using Clock = std::chrono::steady_clock;
+
+// Per-step logits [T, K] of one standardised sequence z [T, C] from onset.
+torch::Tensor sequence_logits(TactileNet& net, const DeepArch& a, const float* z, std::size_t T) {
+  torch::NoGradGuard no_grad;
+  const auto C = int64_t(a.channels);
+  auto x = torch::from_blob(const_cast<float*>(z), {1, int64_t(T), C}, torch::kFloat32);
+  if (a.causal()) return net->forward(x)[0];
+  // bilstm: step t sees the trailing window [t-W+1, t] (the engine's semantics).
+  const int64_t W = a.window;
+  std::vector<torch::Tensor> rows;
+  for (int64_t t = 0; t < std::min<int64_t>(W - 1, int64_t(T)); ++t)
+    rows.push_back(net->forward(x.slice(1, 0, t + 1)).select(1, t));  // [1, K]
+  if (int64_t(T) >= W) {
+    auto win = x[0].unfold(0, W, 1).permute({0, 2, 1}).contiguous();  // [T-W+1, W, C]
+    rows.push_back(net->forward(win).select(1, W - 1));                // [T-W+1, K]
+  }
+  return torch::cat(rows, 0);
+}
+
+struct SegmentData {
+  Segment seg;
+  std::vector<float> z;        // [T, C] standardised
+  std::vector<int64_t> y;      // [T] per-step labels, -1 = not labelled
+};
+
+Scaler fit_scaler(const Dataset& ds, const std::vector<Segment>& segs) {
+  const std::size_t C = ds.num_channels();
+  std::vector<double> sum(C, 0.0), sq(C, 0.0);
+  std::size_t n = 0;
+  for (const auto& s : segs)
+    for (std::size_t i = s.begin; i < s.end; ++i) {
+      if (ds.reading_label(i, s.episode) < 0) continue;
+      for (std::size_t c = 0; c < C; ++c) sum[c] += ds.reading(i)[c];
+      ++n;
+    }
+  Scaler sc;
+  sc.mean.resize(C);
+  sc.scale.resize(C);
+  for (std::size_t c = 0; c < C; ++c) sc.mean[c] = float(sum[c] / double(std::max<std::size_t>(n, 1)));
+  for (const auto& s : segs)
+    for (std::size_t i = s.begin; i < s.end; ++i) {
+      if (ds.reading_label(i, s.episode) < 0) continue;
+      for (std::size_t c = 0; c < C; ++c) {
+        const double d = double(ds.reading(i)[c]) - double(sc.mean[c]);
+        sq[c] += d * d;
+      }
+    }
+  for (std::size_t c = 0; c < C; ++c) {
+    const double sd = std::sqrt(sq[c] / double(std::max<std::size_t>(n, 1)));
+    sc.scale[c] = sd > 0 ? float(sd) : 1.0f;  // a constant channel passes through (as scikit-learn)
+  }
+  return sc;
+}
+
+std::vector<SegmentData> prepare(const Dataset& ds, const std::vector<Segment>& segs, const Scaler& sc) {
+  const std::size_t C = ds.num_channels();
+  std::vector<SegmentData> out;
+  for (const auto& s : segs) {
+    SegmentData d{s, std::vector<float>(s.length() * C), std::vector<int64_t>(s.length())};
+    for (std::size_t i = s.begin; i < s.end; ++i) {
+      sc.apply(ds.reading(i), d.z.data() + (i - s.begin) * C);
+      d.y[i - s.begin] = ds.reading_label(i, s.episode);
+    }
+    out.push_back(std::move(d));
+  }
+  return out;
+}
+
+// Stratified, episode-grouped validation split of the training episodes.
+void split_validation(const Dataset& ds, const std::vector<std::size_t>& episodes, double frac, uint64_t seed,
+                      std::vector<std::size_t>& fit, std::vector<std::size_t>& val) {
+  std::vector<std::vector<std::size_t>> by_class(ds.num_classes());
+  for (auto e : episodes) by_class[std::size_t(ds.labels[e])].push_back(e);
+  Rng rng(derive_seed(seed, 0x7661));
+  for (auto& eps : by_class) {
+    shuffle(eps.begin(), eps.end(), rng);
+    // Keep at least 2 episodes of a class for fitting; validate on the rest of the share.
+    std::size_t nv = eps.size() >= 3 ? std::size_t(std::lround(frac * double(eps.size()))) : 0;
+    nv = std::min(nv, eps.size() >= 2 ? eps.size() - 2 : 0);
+    if (frac > 0 && nv == 0 && eps.size() >= 4) nv = 1;
+    val.insert(val.end(), eps.begin(), eps.begin() + long(nv));
+    fit.insert(fit.end(), eps.begin() + long(nv), eps.end());
+  }
+  std::sort(fit.begin(), fit.end());
+  std::sort(val.begin(), val.end());
+}
+
+double balanced_accuracy_of(TactileNet& net, const DeepArch& a, const std::vector<SegmentData>& segs) {
+  ConfusionMatrix cm(std::size_t(a.classes));
+  for (const auto& s : segs) {
+    const auto pred = sequence_logits(net, a, s.z.data(), s.seg.length()).argmax(1);
+    const auto* p = pred.data_ptr<int64_t>();
+    for (std::size_t t = 0; t < s.seg.length(); ++t)
+      if (s.y[t] >= 0) cm.add(int(s.y[t]), int(p[t]));
+  }
+  return cm.balanced_accuracy();
+}
+
+// ---- checkpoints: model, optimizer, best weights and progress, atomically.
+
+struct Progressed {
+  int epoch = 0;  // epochs completed
+  double best = -1.0;
+  int best_epoch = -1;
+  int since_best = 0;
+  nlohmann::json history = nlohmann::json::array();
+};
+
+void save_checkpoint(const std::string& path, TactileNet& net, torch::optim::Adam& opt, TactileNet& best,
+                     const Progressed& p, const nlohmann::json& identity) {
+  torch::serialize::OutputArchive ar;
+  torch::serialize::OutputArchive model, optim, best_ar;
+  net->save(model);
+  opt.save(optim);
+  best->save(best_ar);
+  ar.write("model", model);
+  ar.write("optim", optim);
+  ar.write("best", best_ar);
+  nlohmann::json meta = {{"identity", identity}, {"epoch", p.epoch},      {"best", p.best},
+                         {"best_epoch", p.best_epoch}, {"since_best", p.since_best}, {"history", p.history}};
+  ar.write("meta", c10::IValue(meta.dump()));
+  const std::string tmp = path + ".tmp";
+  ar.save_to(tmp);
+  std::filesystem::rename(tmp, path);
+}
+
+bool load_checkpoint(const std::string& path, TactileNet& net, torch::optim::Adam& opt, TactileNet& best,
+                     Progressed& p, const nlohmann::json& identity) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) return false;
+  nlohmann::json meta;
+  try {
+    torch::serialize::InputArchive ar, model, optim, best_ar;
+    ar.load_from(path);
+    c10::IValue m;
+    ar.read("meta", m);
+    meta = nlohmann::json::parse(m.toStringRef());
+    if (meta.at("identity") != identity)
+      throw Error(path + ": checkpoint is of another model or data (" + meta.at("identity").dump() +
+                  "); delete it or choose another --checkpoint");
+    ar.read("model", model);
+    ar.read("optim", optim);
+    ar.read("best", best_ar);
+    net->load(model);
+    opt.load(optim);
+    best->load(best_ar);
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    std::string what = e.what();
+    what = what.substr(0, what.find('\n'));
+    throw Error(path + ": checkpoint is damaged (" + what + "); delete it to start over");
+  }
+  p.epoch = meta.value("epoch", 0);
+  p.best = meta.value("best", -1.0);
+  p.best_epoch = meta.value("best_epoch", -1);
+  p.since_best = meta.value("since_best", 0);
+  p.history = meta.value("history", nlohmann::json::array());
+  return true;
+}
+
+}  // namespace
+
+int set_torch_threads(int threads) {
+  const int n = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  torch::set_num_threads(n);
+  // LibTorch sets OpenMP's threads, not OpenBLAS's own pthread pool, which
+  // would otherwise start one thread per core under every concurrent job.
+  using SetThreads = void (*)(int);
+  if (auto* f = reinterpret_cast<SetThreads>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) f(n);
+  return n;
+}
+
+DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_episodes, const DeepArch& arch,
+                     const DeepTrainOptions& opt, const std::string& spec) {
+  if (opt.epochs < 1) throw UsageError("--epochs must be at least 1");
+  if (opt.batch < 1) throw UsageError("--batch must be at least 1");
+  if (!(opt.lr > 0)) throw UsageError("--lr must be positive");
+  if (!(opt.val_frac >= 0 && opt.val_frac < 1)) throw UsageError("--val-frac must be in [0, 1)");
+  const int threads = set_torch_threads(opt.threads);
+  const std::size_t C = ds.num_channels(), K = ds.num_classes();
+  if (arch.channels != int(C) || arch.classes != int(K))
+    throw Error("architecture expects " + std::to_string(arch.channels) + " channels and " +
+                std::to_string(arch.classes) + " classes; the data has " + std::to_string(C) + " and " +
+                std::to_string(K));
+
+  std::vector<std::size_t> fit_eps, val_eps;
+  split_validation(ds, train_episodes, opt.val_frac, opt.seed, fit_eps, val_eps);
+  const auto fit_segs = labelled_segments(ds, fit_eps);
+  if (fit_segs.empty()) throw Error("no labelled readings in the training episodes");
+  const Scaler scaler = fit_scaler(ds, fit_segs);
+  const auto fit = prepare(ds, fit_segs, scaler);
+  const auto val = prepare(ds, labelled_segments(ds, val_eps), scaler);
+  const std::size_t T = std::size_t(opt.window);
+  const auto windows = cut_windows(fit_segs, T, std::size_t(opt.stride));
+
+  // Class weights: inverse frequency of labelled steps in the training windows.
+  std::vector<double> freq(K, 0.0);
+  for (const auto& w : windows)
+    for (std::size_t t = 0; t < T; ++t) {
+      const int64_t y = fit[w.segment].y[w.begin - fit[w.segment].seg.begin + t];
+      if (y >= 0) freq[std::size_t(y)] += 1;
+    }
+  double total = 0;
+  for (double f : freq) total += f;
+  auto class_weight = torch::ones({int64_t(K)});
+  if (opt.balanced)
+    for (std::size_t k = 0; k < K; ++k)
+      class_weight[int64_t(k)] = freq[k] > 0 ? float(total / (double(K) * freq[k])) : 0.0f;
+
+  // One generator per run (init + dropout), never LibTorch's global one.
+  at::Generator gen = at::detail::createCPUGenerator(derive_seed(opt.seed, 0x1417));
+  TactileNet net(arch), best(arch);
+  net->init_parameters(gen);
+  torch::optim::Adam adam(net->parameters(), torch::optim::AdamOptions(opt.lr).weight_decay(opt.weight_decay));
+  Progressed prog;
+  const nlohmann::json identity = {{"spec", spec}, {"arch", arch.to_json()}, {"seed", opt.seed},
+                                   {"episodes", train_episodes.size()}, {"window", opt.window},
+                                   {"stride", opt.stride}, {"batch", opt.batch}, {"epochs", opt.epochs}};
+  {
+    torch::NoGradGuard g;
+    auto bp = best->named_parameters();
+    for (auto& p : net->named_parameters()) bp[p.key()].copy_(p.value());
+  }
+  if (opt.resume && !opt.checkpoint.empty()) load_checkpoint(opt.checkpoint, net, adam, best, prog, identity);
+
+  std::ofstream log;
+  if (!opt.metrics_log.empty()) {
+    log.open(opt.metrics_log, prog.epoch > 0 ? std::ios::app : std::ios::trunc);
+    if (!log) throw Error(opt.metrics_log + ": cannot open the metrics log for writing");
+  }
+  const std::size_t batches = (windows.size() + std::size_t(opt.batch) - 1) / std::size_t(opt.batch);
+  Progress bar(opt.label.empty() ? "train " + arch.name() : opt.label, batches * std::size_t(opt.epochs - prog.epoch),
+               " batch");
+  if (!opt.progress) bar.finish();
+  std::vector<float> xb;
+  std::vector<int64_t> yb;
+  const int last = opt.stop_after > 0 ? std::min(opt.epochs, prog.epoch + opt.stop_after) : opt.epochs;
+  for (int epoch = prog.epoch; epoch < last && (val.empty() || prog.since_best < opt.patience); ++epoch) {
+    const auto t0 = Clock::now();
+    const double lr_min = opt.lr / 20.0;
+    const double lr = lr_min + 0.5 * (opt.lr - lr_min) * (1.0 + std::cos(M_PI * epoch / opt.epochs));
+    for (auto& g : adam.param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(lr);
+    gen.set_current_seed(derive_seed(opt.seed, 0x10000 + uint64_t(epoch)));  // dropout masks: resumable
+    net->set_generator(gen);
+    std::vector<std::size_t> order(windows.size());
+    for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+    Rng rng(derive_seed(opt.seed, 0x20000 + uint64_t(epoch)));
+    shuffle(order.begin(), order.end(), rng);
+    net->train();
+    double loss_sum = 0;
+    std::size_t correct = 0, counted = 0;
+    for (std::size_t b0 = 0; b0 < order.size(); b0 += std::size_t(opt.batch)) {
+      const std::size_t B = std::min<std::size_t>(std::size_t(opt.batch), order.size() - b0);
+      xb.resize(B * T * C);
+      yb.resize(B * T);
+      for (std::size_t b = 0; b < B; ++b) {
+        const Window& w = windows[order[b0 + b]];
+        const SegmentData& s = fit[w.segment];
+        const std::size_t off = w.begin - s.seg.begin;
+        std::copy_n(s.z.data() + off * C, T * C, xb.data() + b * T * C);
+        std::copy_n(s.y.data() + off, T, yb.data() + b * T);
+      }
+      auto x = torch::from_blob(xb.data(), {int64_t(B), int64_t(T), int64_t(C)}, torch::kFloat32);
+      auto y = torch::from_blob(yb.data(), {int64_t(B * T)}, torch::kInt64);
+      auto logits = net->forward(x).reshape({int64_t(B * T), int64_t(K)});
+      auto loss = F::cross_entropy(logits, y, F::CrossEntropyFuncOptions().weight(class_weight).ignore_index(-1));
+      adam.zero_grad();
+      loss.backward();
+      if (opt.clip > 0) torch::nn::utils::clip_grad_norm_(net->parameters(), opt.clip);
+      adam.step();
+      loss_sum += loss.item<double>() * double(B);
+      {
+        torch::NoGradGuard g;
+        auto mask = y >= 0;
+        correct += std::size_t((logits.argmax(1) == y).logical_and(mask).sum().item<int64_t>());
+        counted += std::size_t(mask.sum().item<int64_t>());
+      }
+      bar.advance();
+    }
+    net->eval();
+    const double secs = std::chrono::duration<double>(Clock::now() - t0).count();
+    const double train_loss = loss_sum / double(order.size());
+    const double train_acc = counted ? double(correct) / double(counted) : 0.0;
+    const double val_bacc = val.empty() ? -1.0 : balanced_accuracy_of(net, arch, val);
+    const double rps = double(order.size() * T) / secs;
+    ++prog.epoch;
+    if (val.empty() || val_bacc > prog.best) {
+      prog.best = val_bacc;
+      prog.best_epoch = prog.epoch;
+      prog.since_best = 0;
+      torch::NoGradGuard g;
+      auto bp = best->named_parameters();
+      for (auto& p : net->named_parameters()) bp[p.key()].copy_(p.value());
+    } else {
+      ++prog.since_best;
+    }
+    const nlohmann::json row = {{"epoch", prog.epoch},   {"lr", lr},       {"loss", train_loss},
+                                {"train_acc", train_acc}, {"val_bacc", val_bacc}, {"readings_per_s", rps},
+                                {"seconds", secs},        {"threads", threads}};
+    prog.history.push_back(row);
+    if (log.is_open()) log << row.dump() << "\n" << std::flush;
+    char suffix[160];
+    std::snprintf(suffix, sizeof suffix, "epoch %d/%d loss %.3f acc %.3f val %.3f %.0f rd/s", prog.epoch,
+                  opt.epochs, train_loss, train_acc, val_bacc, rps);
+    bar.set_suffix(suffix);
+    if (!opt.checkpoint.empty()) save_checkpoint(opt.checkpoint, net, adam, best, prog, identity);
+  }
+  bar.finish();
+
+  DeepModel m;
+  m.arch = arch;
+  m.scaler = scaler;
+  m.classes = ds.classes;
+  m.channels = ds.channels;
+  m.spec = spec;
+  store_weights(best, m);
+  m.training = {{"epochs_run", prog.epoch},   {"best_epoch", prog.best_epoch}, {"best_val_bacc", prog.best},
+                {"seed", opt.seed},           {"threads", threads},           {"window", opt.window},
+                {"stride", opt.stride},       {"batch", opt.batch},           {"lr", opt.lr},
+                {"train_episodes", fit_eps.size()}, {"val_episodes", val_eps.size()},
+                {"source", ds.source}, {"history", prog.history}};
+  // Throughput of this call's epochs (median), for benchmarks and logs.
+  std::vector<double> rates;
+  for (const auto& row : prog.history) rates.push_back(row.value("readings_per_s", 0.0));
+  std::sort(rates.begin(), rates.end());
+  m.training["readings_per_s"] = rates.empty() ? 0.0 : rates[rates.size() / 2];
+  return m;
+}
+
+// ---- sequence prediction
+
+struct DeepSequencePredictor::Impl {
+  DeepModel model;
+  mutable TactileNet net;
+  explicit Impl(const DeepModel& m) : model(m), net(m.arch) {
+    load_weights(net, model);
+    net->eval();
+  }
+  torch::Tensor run(const float* raw, std::size_t T) const {
+    const std::size_t C = std::size_t(model.arch.channels);
+    std::vector<float> z(T * C);
+    for (std::size_t t = 0; t < T; ++t) model.scaler.apply(raw + t * C, z.data() + t * C);
+    return sequence_logits(net, model.arch, z.data(), T).contiguous();
+  }
+};
+
+DeepSequencePredictor::DeepSequencePredictor(const DeepModel& m) : impl_(std::make_unique<Impl>(m)) {}
+DeepSequencePredictor::~DeepSequencePredictor() = default;
+const DeepModel& DeepSequencePredictor::model() const { return impl_->model; }
+
+void DeepSequencePredictor::logits(const float* raw, std::size_t T, float* out) const {
+  const auto l = impl_->run(raw, T);
+  std::copy_n(l.data_ptr<float>(), l.numel(), out);
+}
+
+void DeepSequencePredictor::predict(const float* raw, std::size_t T, float* proba) const {
+  const auto p = torch::softmax(impl_->run(raw, T), 1).contiguous();
+  std::copy_n(p.data_ptr<float>(), p.numel(), proba);
+}
+
+}  // namespace plies

@@ -1,0 +1,73 @@
+// Training the deep time-series classifiers with LibTorch, and predicting
+// with them over whole sequences (cross-validation, evaluate). This header
+// is LibTorch-free: only deep_trainer.cpp and torchscript_export.cpp see it.
+//
+// Letters: B batch, T window length, C channels, K classes.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "infer/deep_model.hpp"
+#include "src/dataset.hpp"
+
+namespace plies {
+
+struct DeepTrainOptions {
+  int epochs = 30;
+  int batch = 32;               // windows per batch
+  double lr = 2e-3;             // Adam; cosine-annealed to lr/20 over the epochs
+  double weight_decay = 0.0;
+  double clip = 1.0;            // max gradient L2 norm (0 = off)
+  int window = 128;             // readings per training window (T)
+  int stride = 32;              // readings between window starts
+  int patience = 8;             // epochs without a better validation score before stopping
+  double val_frac = 0.15;       // of each class's training episodes, for early stopping
+  bool balanced = true;         // class-weighted loss (inverse reading frequency)
+  uint64_t seed = 0;
+  int threads = 0;              // intra-op threads; 0 = all cores
+  std::string checkpoint;       // file to checkpoint to after every epoch ("" = none)
+  bool resume = false;          // continue from `checkpoint` if it exists
+  int stop_after = 0;           // train at most this many epochs in this call, then return (0 = no limit);
+                                // with a checkpoint, a later call with resume goes on where it stopped
+  std::string metrics_log;      // JSON lines, one per epoch ("" = none)
+  bool progress = true;         // terminal progress bar
+  std::string label;            // progress bar label
+};
+
+// Trains `arch` on the labelled segments of `train_episodes`, early-stopping
+// on the reading-level balanced accuracy of a stratified, episode-grouped
+// validation split drawn from them (none if val_frac = 0 or too few
+// episodes: then the last epoch is kept). The scaler is fitted on the
+// training episodes only. Same seed and threads: same weights.
+// Throws UsageError (window longer than every episode...) or Error.
+DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_episodes, const DeepArch& arch,
+                     const DeepTrainOptions& opt, const std::string& spec);
+
+// LibTorch inference over whole sequences from grasp onset: for causal
+// models exactly what the streaming engine gives; for bilstm each step sees
+// the trailing arch.window readings (as the engine).
+class DeepSequencePredictor {
+ public:
+  explicit DeepSequencePredictor(const DeepModel& m);
+  ~DeepSequencePredictor();
+  DeepSequencePredictor(const DeepSequencePredictor&) = delete;
+  DeepSequencePredictor& operator=(const DeepSequencePredictor&) = delete;
+  // raw: [T, C] unnormalised readings; proba: [T, K] softmax outputs.
+  void predict(const float* raw, std::size_t T, float* proba) const;
+  // Per-step logits, for tests: [T, K].
+  void logits(const float* raw, std::size_t T, float* out) const;
+  const DeepModel& model() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Sets LibTorch's intra-op threads (0 = all cores) and returns the count.
+int set_torch_threads(int threads);
+
+}  // namespace plies

@@ -1,0 +1,447 @@
+#include "train/sweep.hpp"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include "src/atomic_file.hpp"
+#include "src/error.hpp"
+#include "src/metrics.hpp"
+#include "src/plot.hpp"
+#include "src/progress.hpp"
+#include "src/rng.hpp"
+#include "train/fold.hpp"
+
+namespace fs = std::filesystem;
+
+namespace plies {
+namespace {
+
+const char* kResults = "results.jsonl";
+
+// Appends "key=value" to a SPEC (name or name:params).
+std::string with_param(const std::string& spec, const std::string& key, const std::string& value) {
+  return spec + (spec.find(':') == std::string::npos ? ":" : ",") + key + "=" + value;
+}
+
+std::string json_scalar_text(const nlohmann::json& v) {
+  if (v.is_string()) return v.get<std::string>();
+  if (v.is_number_integer()) return std::to_string(v.get<long long>());
+  std::ostringstream s;
+  s << v.get<double>();
+  return s.str();
+}
+
+void read_train_options(const nlohmann::json& t, DeepTrainOptions& o, const std::string& where) {
+  static const std::set<std::string> known = {"epochs", "batch", "lr", "weight_decay", "clip", "window",
+                                              "stride", "patience", "val_frac", "balanced"};
+  for (auto it = t.begin(); it != t.end(); ++it)
+    if (!known.count(it.key())) throw UsageError(where + ": unknown key train." + it.key());
+  o.epochs = t.value("epochs", o.epochs);
+  o.batch = t.value("batch", o.batch);
+  o.lr = t.value("lr", o.lr);
+  o.weight_decay = t.value("weight_decay", o.weight_decay);
+  o.clip = t.value("clip", o.clip);
+  o.window = t.value("window", o.window);
+  o.stride = t.value("stride", o.stride);
+  o.patience = t.value("patience", o.patience);
+  o.val_frac = t.value("val_frac", o.val_frac);
+  o.balanced = t.value("balanced", o.balanced);
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------- config
+
+SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& where) {
+  if (!j.is_object()) throw UsageError(where + ": expected a JSON object");
+  static const std::set<std::string> known = {"name", "title", "reference_note", "base", "grid", "cells",
+                                              "cv", "seeds", "train", "references"};
+  for (auto it = j.begin(); it != j.end(); ++it)
+    if (!known.count(it.key())) throw UsageError(where + ": unknown key '" + it.key() + "'");
+  SweepConfig c;
+  try {
+    c.name = j.value("name", c.name);
+    c.title = j.value("title", c.name);
+    c.reference_note = j.value("reference_note", "");
+    const auto refs = j.value("references", nlohmann::json::object());
+    auto add_cell = [&](const std::string& spec, const std::string& label) {
+      SweepCell cell{spec, label, refs.contains(label) ? refs[label].get<double>() : -1.0};
+      check_model_spec(spec);
+      c.cells.push_back(cell);
+    };
+    if (j.contains("base")) {
+      const std::string base = j["base"].get<std::string>();
+      const auto grid = j.value("grid", nlohmann::json::object());
+      // Cartesian product over the grid's keys.
+      std::vector<std::pair<std::string, std::string>> combos = {{base, ""}};
+      for (auto it = grid.begin(); it != grid.end(); ++it) {
+        if (!it.value().is_array() || it.value().empty())
+          throw UsageError(where + ": grid." + it.key() + " must be a non-empty list");
+        std::vector<std::pair<std::string, std::string>> next;
+        for (const auto& [spec, label] : combos)
+          for (const auto& v : it.value()) {
+            const std::string text = json_scalar_text(v);
+            next.push_back({with_param(spec, it.key(), text),
+                            label + (label.empty() ? "" : ",") + it.key() + "=" + text});
+          }
+        combos = std::move(next);
+      }
+      for (const auto& [spec, label] : combos) add_cell(spec, label.empty() ? spec : label);
+    }
+    for (const auto& cell : j.value("cells", nlohmann::json::array())) {
+      if (cell.is_string()) add_cell(cell.get<std::string>(), cell.get<std::string>());
+      else add_cell(cell.at("spec").get<std::string>(), cell.value("label", cell.at("spec").get<std::string>()));
+    }
+    const auto cv = j.value("cv", nlohmann::json::object());
+    c.split.scheme = parse_split_scheme(cv.value("scheme", "paper"));
+    c.split.folds = cv.value("folds", std::size_t(3));
+    c.split.train_frac = cv.value("train_frac", 0.8);
+    c.group_column = cv.value("group_column", "");
+    if (j.contains("seeds")) c.seeds = j["seeds"].get<std::vector<uint64_t>>();
+    read_train_options(j.value("train", nlohmann::json::object()), c.train, where);
+  } catch (const nlohmann::json::exception& e) {
+    throw UsageError(where + ": " + e.what());
+  }
+  if (c.cells.empty()) throw UsageError(where + ": no cells (give \"base\" + \"grid\" or \"cells\")");
+  if (c.seeds.empty()) throw UsageError(where + ": \"seeds\" is empty");
+  if (c.split.folds < 1) throw UsageError(where + ": cv.folds must be at least 1");
+  return c;
+}
+
+SweepConfig SweepConfig::from_file(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw Error(path + ": cannot open sweep config");
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const nlohmann::json::exception& e) {
+    std::string what = e.what();
+    throw UsageError(path + ": not valid JSON (" + what + ")");
+  }
+  return from_json(j, path);
+}
+
+SweepConfig SweepConfig::preset(const std::string& name, bool quick) {
+  nlohmann::json j;
+  if (name == "table3.4") {
+    j = {{"name", "table3.4"},
+         {"title", "Table 3.4: accuracy of each architecture (conv 4, hidden 256, 2 recurrent layers)"},
+         {"reference_note", "test accuracy in the reference work"},
+         {"cells", {{{"spec", "mlp:hidden=256,layers=2"}, {"label", "MLP"}},
+                    {{"spec", "cnn:conv=4,hidden=256"}, {"label", "1D CNN"}},
+                    {{"spec", "lstm:hidden=256,rnn=2"}, {"label", "LSTM"}},
+                    {{"spec", "bilstm:hidden=256,rnn=2"}, {"label", "BiLSTM"}},
+                    {{"spec", "gru:hidden=256,rnn=2"}, {"label", "GRU"}},
+                    {{"spec", "cnn-lstm:conv=4,hidden=256,rnn=2"}, {"label", "CNN+LSTM"}},
+                    {{"spec", "cnn-gru:conv=4,hidden=256,rnn=2"}, {"label", "CNN+GRU"}},
+                    {{"spec", "knn:k=10,weights=distance"}, {"label", "kNN (reading)"}}}},
+         {"references", {{"MLP", 0.24}, {"1D CNN", 0.72}, {"LSTM", 0.33}, {"BiLSTM", 0.94}, {"GRU", 0.55},
+                         {"CNN+LSTM", 0.98}, {"CNN+GRU", 0.96}, {"kNN (reading)", 0.84}}}};
+  } else if (name == "table3.5") {
+    j = {{"name", "table3.5"},
+         {"title", "Table 3.5: CNN depth with 2 LSTM layers (hidden 256)"},
+         {"reference_note", "test accuracy in the reference work"},
+         {"base", "cnn-lstm:hidden=256,rnn=2"},
+         {"grid", {{"conv", {1, 2, 4, 8}}}},
+         {"references", {{"conv=1", 0.88}, {"conv=2", 0.96}, {"conv=4", 0.96}, {"conv=8", 0.94}}}};
+  } else if (name == "table3.6") {
+    j = {{"name", "table3.6"},
+         {"title", "Table 3.6: hidden size of the CNN and the LSTM (conv 4, 2 LSTM layers)"},
+         {"reference_note", "test accuracy in the reference work"},
+         {"base", "cnn-lstm:conv=4,rnn=2"},
+         {"grid", {{"hidden", {128, 256, 512}}}},
+         {"references", {{"hidden=128", 0.92}, {"hidden=256", 0.96}, {"hidden=512", 0.95}}}};
+  } else {
+    throw UsageError("unknown preset '" + name + "' (known: table3.4, table3.5, table3.6)");
+  }
+  j["cv"] = {{"scheme", "paper"}, {"folds", quick ? 2 : 5}, {"train_frac", 0.8}};
+  j["seeds"] = quick ? std::vector<uint64_t>{0} : std::vector<uint64_t>{0, 1};
+  j["train"] = quick ? nlohmann::json{{"epochs", 6}, {"patience", 3}} : nlohmann::json{{"epochs", 30}};
+  SweepConfig c = from_json(j, "preset " + name);
+  if (quick) c.name += "-quick";
+  return c;
+}
+
+nlohmann::json SweepConfig::to_json() const {
+  nlohmann::json cs = nlohmann::json::array(), refs = nlohmann::json::object();
+  for (const auto& cell : cells) {
+    cs.push_back({{"spec", cell.spec}, {"label", cell.label}});
+    if (cell.reference >= 0) refs[cell.label] = cell.reference;
+  }
+  return {{"name", name},
+          {"title", title},
+          {"reference_note", reference_note},
+          {"cells", cs},
+          {"references", refs},
+          {"cv", {{"scheme", split_scheme_name(split.scheme)}, {"folds", split.folds}, {"train_frac", split.train_frac},
+                  {"group_column", group_column}}},
+          {"seeds", seeds},
+          {"train", {{"epochs", train.epochs}, {"batch", train.batch}, {"lr", train.lr},
+                     {"weight_decay", train.weight_decay}, {"clip", train.clip}, {"window", train.window},
+                     {"stride", train.stride}, {"patience", train.patience}, {"val_frac", train.val_frac},
+                     {"balanced", train.balanced}}}};
+}
+
+// ---------------------------------------------------------------- jobs
+
+std::string SweepJob::id(const SweepConfig& c) const {
+  return c.cells[cell].spec + "|seed=" + std::to_string(c.seeds[seed_index]) + "|fold=" + std::to_string(fold);
+}
+
+std::vector<SweepJob> sweep_jobs(const SweepConfig& c) {
+  std::vector<SweepJob> jobs;
+  for (std::size_t s = 0; s < c.seeds.size(); ++s)
+    for (std::size_t f = 0; f < c.split.folds; ++f)
+      for (std::size_t k = 0; k < c.cells.size(); ++k) jobs.push_back({k, s, f});
+  return jobs;
+}
+
+std::vector<std::vector<Split>> sweep_splits(const Dataset& ds, const SweepConfig& c) {
+  std::vector<std::vector<Split>> out;
+  const auto groups = episode_groups(ds, c.group_column);
+  const auto sizes = labelled_sizes(ds);
+  for (const uint64_t seed : c.seeds) {
+    SplitOptions so = c.split;
+    so.seed = seed;
+    out.push_back(make_splits(ds.labels, groups, sizes, ds.classes, so));
+  }
+  return out;
+}
+
+nlohmann::json run_sweep_job(const Dataset& ds, const SweepConfig& c, const SweepJob& job,
+                             const std::vector<std::vector<Split>>& splits, int threads) {
+  const SweepCell& cell = c.cells[job.cell];
+  const uint64_t seed = c.seeds[job.seed_index];
+  nlohmann::json row = {{"job", job.id(c)},  {"cell", cell.spec}, {"label", cell.label},
+                        {"seed", seed},      {"fold", job.fold}};
+  try {
+    DeepTrainOptions t = c.train;
+    t.progress = false;
+    const FoldResult r = run_fold(ds, cell.spec, splits[job.seed_index].at(job.fold), derive_seed(seed, job.fold),
+                                  threads, t);
+    const auto& cm = r.eval.reading;
+    row["status"] = "ok";
+    row["reading_bacc"] = cm.balanced_accuracy();
+    row["episode_bacc"] = r.eval.episode.balanced_accuracy();
+    row["accuracy"] = cm.accuracy();
+    row["confusion"] = cm.counts;
+    row["episode_confusion"] = r.eval.episode.counts;
+    row["epochs_run"] = r.epochs_run;
+    row["fit_seconds"] = r.fit_seconds;
+    row["predict_seconds"] = r.predict_seconds;
+  } catch (const std::exception& e) {
+    std::string what = e.what();
+    row["status"] = "failed";
+    row["error"] = what.substr(0, what.find('\n'));
+  }
+  return row;
+}
+
+// ---------------------------------------------------------------- results file
+
+std::vector<nlohmann::json> read_sweep_rows(const std::string& out_dir) {
+  const fs::path p = fs::path(out_dir) / kResults;
+  std::vector<nlohmann::json> rows;
+  std::ifstream in(p, std::ios::binary);
+  if (!in) return rows;
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::size_t good = 0, pos = 0;
+  while (pos < text.size()) {
+    const std::size_t nl = text.find('\n', pos);
+    if (nl == std::string::npos) break;  // a torn last line: the job reruns
+    try {
+      rows.push_back(nlohmann::json::parse(text.substr(pos, nl - pos)));
+    } catch (const nlohmann::json::exception&) {
+      throw Error(p.string() + ": line " + std::to_string(rows.size() + 1) + " is not a result row (damaged file?)");
+    }
+    pos = good = nl + 1;
+  }
+  if (good < text.size()) fs::resize_file(p, good);  // cut the torn line so appends stay line-aligned
+  return rows;
+}
+
+void append_sweep_row(const std::string& out_dir, const nlohmann::json& row) {
+  const std::string p = (fs::path(out_dir) / kResults).string();
+  const std::string line = row.dump() + "\n";
+  const int fd = ::open(p.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+  if (fd < 0) throw Error(p + ": cannot open for appending");
+  const ssize_t n = ::write(fd, line.data(), line.size());
+  ::fsync(fd);
+  ::close(fd);
+  if (n != ssize_t(line.size())) throw Error(p + ": short write");
+}
+
+// ---------------------------------------------------------------- single process
+
+std::vector<nlohmann::json> run_sweep(const Dataset& ds, const SweepConfig& c, const SweepRunOptions& opt) {
+  fs::create_directories(opt.out_dir);
+  auto rows = read_sweep_rows(opt.out_dir);
+  std::set<std::string> done;
+  for (const auto& r : rows) done.insert(r.value("job", ""));
+  const auto jobs = sweep_jobs(c);
+  std::vector<SweepJob> todo;
+  for (const auto& j : jobs)
+    if (!done.count(j.id(c))) todo.push_back(j);
+  if (opt.max_jobs && todo.size() > opt.max_jobs) todo.resize(opt.max_jobs);
+  const auto splits = sweep_splits(ds, c);
+
+  const int cores = int(std::max(1u, std::thread::hardware_concurrency()));
+  const int tpj = std::max(1, opt.threads_per_job);
+  int workers = opt.workers > 0 ? opt.workers : std::max(1, cores / tpj);
+  workers = std::max(1, std::min<int>(workers, int(todo.size())));
+  set_torch_threads(tpj);
+
+  Progress bar("sweep " + c.name, todo.size(), " jobs");
+  if (!opt.progress) bar.finish();
+  std::atomic<std::size_t> next{0}, running{0};
+  std::mutex mu;
+  auto worker = [&] {
+    for (;;) {
+      const std::size_t i = next.fetch_add(1);
+      if (i >= todo.size()) return;
+      ++running;
+      nlohmann::json row = run_sweep_job(ds, c, todo[i], splits, tpj);
+      row["worker"] = "local";
+      --running;
+      std::lock_guard lk(mu);
+      append_sweep_row(opt.out_dir, row);
+      rows.push_back(std::move(row));
+      bar.set_suffix(std::to_string(running.load()) + " running");
+      bar.advance();
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int w = 1; w < workers; ++w) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+  bar.finish();
+  return rows;
+}
+
+bool launched_by_mpi() {
+  return std::getenv("OMPI_COMM_WORLD_SIZE") || std::getenv("PMIX_RANK") || std::getenv("PMI_RANK");
+}
+
+// ---------------------------------------------------------------- reports
+
+namespace {
+
+struct CellStats {
+  MeanStd reading, episode;
+  std::size_t ok = 0, failed = 0;
+  std::string first_error;
+};
+
+std::vector<CellStats> cell_stats(const SweepConfig& c, const std::vector<nlohmann::json>& rows) {
+  std::map<std::string, std::size_t> index;
+  for (std::size_t k = 0; k < c.cells.size(); ++k) index[c.cells[k].spec] = k;
+  std::vector<std::vector<double>> rb(c.cells.size()), eb(c.cells.size());
+  std::vector<CellStats> out(c.cells.size());
+  for (const auto& r : rows) {
+    const auto it = index.find(r.value("cell", ""));
+    if (it == index.end()) continue;
+    if (r.value("status", "") == "ok") {
+      rb[it->second].push_back(r["reading_bacc"].get<double>());
+      eb[it->second].push_back(r["episode_bacc"].get<double>());
+      ++out[it->second].ok;
+    } else {
+      if (!out[it->second].failed) out[it->second].first_error = r.value("error", "");
+      ++out[it->second].failed;
+    }
+  }
+  for (std::size_t k = 0; k < c.cells.size(); ++k) {
+    out[k].reading = mean_std(rb[k]);
+    out[k].episode = mean_std(eb[k]);
+  }
+  return out;
+}
+
+}  // namespace
+
+std::string sweep_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows, bool simulated) {
+  const auto st = cell_stats(c, rows);
+  std::ostringstream s;
+  s << "## " << (c.title.empty() ? c.name : c.title) << "\n\n";
+  if (simulated) s << "**SIMULATED DATA** (plies simulate), not the reference work's recordings.\n\n";
+  s << "Episode-grouped CV: " << split_scheme_name(c.split.scheme) << ", " << c.split.folds << " folds x "
+    << c.seeds.size() << " seed(s)";
+  if (c.split.scheme == SplitScheme::Paper) s << ", " << c.split.train_frac << " of each class's episodes to train";
+  bool any_deep = false;
+  for (const auto& cell : c.cells) any_deep |= is_deep_spec(cell.spec);
+  if (any_deep) s << "; deep cells: at most " << c.train.epochs << " epochs, window " << c.train.window;
+  s << ". Balanced accuracy, mean +- std over folds and seeds.\n\n";
+  s << "| model | reading-level | episode-level (mode vote) | jobs | reference" << (c.reference_note.empty() ? "" : " (" + c.reference_note + ")") << " |\n|---|---|---|---|---|\n";
+  char buf[256];
+  for (std::size_t k = 0; k < c.cells.size(); ++k) {
+    const auto& x = st[k];
+    std::string ref = c.cells[k].reference >= 0 ? std::to_string(c.cells[k].reference).substr(0, 4) : "";
+    if (x.ok)
+      std::snprintf(buf, sizeof buf, "| %s | %.3f +- %.3f | %.3f +- %.3f | %zu%s | %s |\n", c.cells[k].label.c_str(),
+                    x.reading.mean, x.reading.std, x.episode.mean, x.episode.std, x.ok,
+                    x.failed ? (" (+" + std::to_string(x.failed) + " failed)").c_str() : "", ref.c_str());
+    else
+      std::snprintf(buf, sizeof buf, "| %s | - | - | 0%s | %s |\n", c.cells[k].label.c_str(),
+                    x.failed ? (" (" + std::to_string(x.failed) + " failed: " + x.first_error.substr(0, 80) + ")").c_str() : "",
+                    ref.c_str());
+    s << buf;
+  }
+  return s.str();
+}
+
+void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>& rows, const std::string& out_dir,
+                        const std::string& data_name, bool simulated) {
+  const auto st = cell_stats(c, rows);
+  auto write_text = [](const std::string& path, const std::string& text) {
+    AtomicOutput out(path);
+    {
+      std::ofstream f(out.temp_path(), std::ios::trunc);
+      f << text;
+      if (!f.flush()) throw Error(path + ": write failed");
+    }
+    out.commit();
+  };
+  std::ostringstream csv;
+  csv << "label,spec,jobs,failed,reading_bacc_mean,reading_bacc_std,episode_bacc_mean,episode_bacc_std,reference\n";
+  for (std::size_t k = 0; k < c.cells.size(); ++k)
+    csv << '"' << c.cells[k].label << "\",\"" << c.cells[k].spec << "\"," << st[k].ok << ',' << st[k].failed << ','
+        << st[k].reading.mean << ',' << st[k].reading.std << ',' << st[k].episode.mean << ',' << st[k].episode.std
+        << ',' << (c.cells[k].reference >= 0 ? std::to_string(c.cells[k].reference) : "") << "\n";
+  write_text((fs::path(out_dir) / "results.csv").string(), csv.str());
+
+  std::vector<std::string> labels;
+  plot::BarGroup reading{"reading-level", {}, {}}, episode{"episode-level", {}, {}}, ref{"reference", {}, {}};
+  bool any_ref = false;
+  for (std::size_t k = 0; k < c.cells.size(); ++k) {
+    labels.push_back(c.cells[k].label);
+    reading.values.push_back(st[k].reading.mean);
+    reading.errors.push_back(st[k].reading.std);
+    episode.values.push_back(st[k].episode.mean);
+    episode.errors.push_back(st[k].episode.std);
+    ref.values.push_back(std::max(0.0, c.cells[k].reference));
+    ref.errors.push_back(0);
+    any_ref |= c.cells[k].reference >= 0;
+  }
+  std::vector<plot::BarGroup> groups = {reading, episode};
+  if (any_ref) groups.push_back(ref);
+  plot::write_bar_chart((fs::path(out_dir) / "bars.png").string(), labels, groups,
+                        (c.title.empty() ? c.name : c.title) + (simulated ? " [SIMULATED]" : ""),
+                        "balanced accuracy");
+  std::string md = "# Sweep " + c.name + "\n\n- data: `" + data_name + "`\n- results: `results.jsonl` (one row per job), `results.csv`\n\n" +
+                   sweep_markdown(c, rows, simulated) + "\n![balanced accuracy per cell](bars.png)\n";
+  write_text((fs::path(out_dir) / "report.md").string(), md);
+}
+
+}  // namespace plies

@@ -1,0 +1,94 @@
+// Ablation sweeps: a grid of model SPECs x CV folds x seeds, each triple one
+// job, run in parallel on the cores of one machine or across machines under
+// MPI (train/sweep_mpi.cpp), with results appended per job to
+// DIR/results.jsonl so a killed sweep resumes where it stopped.
+//
+// Config (JSON; docs/sweeps.md has the full reference and examples):
+//   {"name": "depth", "title": "CNN depth (Table 3.5)",
+//    "base": "cnn-lstm:hidden=256,rnn=2", "grid": {"conv": [1, 2, 4, 8]},
+//    "cells": ["knn:k=10,weights=distance"],
+//    "cv": {"scheme": "paper", "folds": 3, "train_frac": 0.8},
+//    "seeds": [0], "train": {"epochs": 20, "window": 128}}
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "src/dataset.hpp"
+#include "src/splits.hpp"
+#include "train/deep_trainer.hpp"
+
+namespace plies {
+
+struct SweepCell {
+  std::string spec;       // the model SPEC of this cell
+  std::string label;      // its name in tables ("conv=4", "cnn-lstm")
+  double reference = -1;  // the reference work's figure for this cell, if any (< 0: none)
+};
+
+struct SweepConfig {
+  std::string name = "sweep";
+  std::string title;
+  std::string reference_note;  // what `reference` means (e.g. "test accuracy, Table 3.4")
+  std::vector<SweepCell> cells;
+  SplitOptions split;          // scheme, folds, train_frac (seed: each entry of `seeds`)
+  std::string group_column;
+  std::vector<uint64_t> seeds = {0};
+  DeepTrainOptions train;      // for deep cells
+
+  // Throws UsageError("<where>: ...") naming the bad key.
+  static SweepConfig from_json(const nlohmann::json& j, const std::string& where);
+  static SweepConfig from_file(const std::string& path);
+  // table3.4 | table3.5 | table3.6; quick = fewer epochs and folds (the main job).
+  static SweepConfig preset(const std::string& name, bool quick);
+  nlohmann::json to_json() const;
+};
+
+struct SweepJob {
+  std::size_t cell = 0, seed_index = 0, fold = 0;
+  std::string id(const SweepConfig& c) const;  // "<spec>|seed=<s>|fold=<f>": the resume key
+};
+std::vector<SweepJob> sweep_jobs(const SweepConfig& c);
+
+struct SweepRunOptions {
+  std::string out_dir;
+  int workers = 0;          // jobs at once in this process; 0 = cores / threads_per_job
+  int threads_per_job = 1;  // intra-op threads of each job
+  std::size_t max_jobs = 0; // run at most this many new jobs, then stop (0 = all): time-slicing, tests
+  bool progress = true;
+};
+
+// Everything one job's row holds, computed on this rank. Never throws for a
+// failing model: the row has status "failed" and the error.
+nlohmann::json run_sweep_job(const Dataset& ds, const SweepConfig& c, const SweepJob& job,
+                             const std::vector<std::vector<Split>>& splits, int threads);
+
+// Splits of every seed (index = seed_index), as the jobs use them.
+std::vector<std::vector<Split>> sweep_splits(const Dataset& ds, const SweepConfig& c);
+
+// Rows already in DIR/results.jsonl (a torn last line from a kill is cut off).
+std::vector<nlohmann::json> read_sweep_rows(const std::string& out_dir);
+// Appends one row as one line (one write(2) on an O_APPEND file).
+void append_sweep_row(const std::string& out_dir, const nlohmann::json& row);
+
+// Runs the jobs that have no row yet, in this process; returns all rows.
+std::vector<nlohmann::json> run_sweep(const Dataset& ds, const SweepConfig& c, const SweepRunOptions& opt);
+
+// True when started by mpirun (OpenMPI's or PMIx's environment).
+bool launched_by_mpi();
+// The same under MPI: rank 0 hands jobs out one at a time as ranks ask
+// (and runs jobs itself), gathers the rows and writes them. Every rank must
+// call it; rows are returned on rank 0 (empty elsewhere). `is_root` is set.
+std::vector<nlohmann::json> run_sweep_mpi(const Dataset& ds, const SweepConfig& c, const SweepRunOptions& opt,
+                                          bool& is_root);
+
+// report.md (Tables 3.4-3.6 layout: mean +- std over folds and seeds, reading
+// and episode level, beside the reference figure), results.csv, bars.png.
+void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>& rows, const std::string& out_dir,
+                        const std::string& data_name, bool simulated);
+// The Markdown table alone.
+std::string sweep_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows, bool simulated);
+
+}  // namespace plies
