@@ -18,6 +18,14 @@
 // Classical: kNN (k=10, distance weights) over 18,838 and 1,000,000
 // simulated readings, logistic regression and a 100-tree forest; the kNN floor
 // is the brute force's bytes per query / bw.
+#if defined(__GNUC__) && !defined(__clang__)
+// GCC 12's AVX-512 intrinsics make "undefined" vectors as `__m512 __Y = __Y;`,
+// which -Wmaybe-uninitialized then reports in every function using them.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+// The counting operator new below is malloc-backed, so free() is its delete.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#endif
 #include <benchmark/benchmark.h>
 #include <torch/script.h>
 #include <unistd.h>

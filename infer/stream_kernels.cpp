@@ -1,5 +1,11 @@
 #include "infer/stream_kernels.hpp"
 
+#if defined(__GNUC__) && !defined(__clang__)
+// GCC 12's AVX-512 intrinsics make "undefined" vectors as `__m512 __Y = __Y;`,
+// which -Wmaybe-uninitialized then reports in every function using them.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+
 #include <cmath>
 #include <cstring>
 #include <string>
