@@ -61,8 +61,8 @@ void BM_Sweep(benchmark::State& state, int workers, int threads) {
   state.counters["jobs"] = double(plies::sweep_jobs(cfg).size());
   state.counters["workers"] = workers;
   state.counters["threads_per_job"] = threads;
-  state.counters["jobs_per_min"] =
-      benchmark::Counter(double(plies::sweep_jobs(cfg).size()) * 60.0, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["jobs_per_s"] =
+      benchmark::Counter(double(plies::sweep_jobs(cfg).size()), benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK_CAPTURE(BM_Sweep, parallel, 0, 1)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 BENCHMARK_CAPTURE(BM_Sweep, sequential, 1, 1)->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
