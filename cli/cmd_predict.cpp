@@ -1,16 +1,15 @@
 // plies predict model data.h5 -o predictions.csv
+#include <algorithm>
 #include <cstdio>
 #include <vector>
 
-#include <algorithm>
-
 #include "cli/commands.hpp"
-#include "train/deep_eval.hpp"
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
 #include "src/progress.hpp"
 #include "train/cv.hpp"
+#include "train/deep_eval.hpp"
 
 namespace plies::cli {
 
