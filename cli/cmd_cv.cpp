@@ -15,17 +15,6 @@
 
 namespace plies::cli {
 
-static void write_text(const std::string& path, const std::string& text) {
-  AtomicOutput out(path);
-  {
-    std::ofstream f(out.temp_path(), std::ios::trunc);
-    f << text;
-    f.flush();
-    if (!f) throw Error(path + ": write failed");
-  }
-  out.commit();
-}
-
 static std::vector<std::vector<double>> rows_of(const std::vector<double>& m, std::size_t K) {
   std::vector<std::vector<double>> r(K);
   for (std::size_t t = 0; t < K; ++t) r[t].assign(m.begin() + long(t * K), m.begin() + long((t + 1) * K));
@@ -86,7 +75,7 @@ void add_cv(CLI::App& app) {
     const std::string md = cv_markdown(r);
     std::fputs(md.c_str(), stdout);
     const auto j = cv_json(r);
-    if (!json->empty()) write_text(*json, j.dump(2) + "\n");
+    if (!json->empty()) write_text_atomic(*json, j.dump(2) + "\n");
     if (!report->empty()) {
       std::error_code ec;
       std::filesystem::create_directories(*report, ec);
@@ -97,8 +86,8 @@ void add_cv(CLI::App& app) {
                           r.options.spec + ": readings, mean of " + std::to_string(r.folds.size()) + " folds" + tag);
       plot::write_heatmap(*report + "/confusion_episode.png", rows_of(r.episode_confusion, K), ds.classes,
                           ds.classes, r.options.spec + ": episodes (mode vote)" + tag);
-      write_text(*report + "/cv.json", j.dump(2) + "\n");
-      write_text(*report + "/report.md",
+      write_text_atomic(*report + "/cv.json", j.dump(2) + "\n");
+      write_text_atomic(*report + "/report.md",
                  md + "\n![reading-level confusion](confusion.png)\n\n![episode-level confusion](confusion_episode.png)\n");
       std::printf("\nreport: %s/report.md\n", report->c_str());
     }

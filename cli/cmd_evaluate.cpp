@@ -76,14 +76,7 @@ void add_evaluate(CLI::App& app) {
       };
       j["reading"] = level(ev.reading);
       j["episode"] = level(ev.episode);
-      AtomicOutput out(*json);
-      {
-        std::ofstream f(out.temp_path(), std::ios::trunc);
-        f << j.dump(2) << "\n";
-        f.flush();
-        if (!f) throw Error(*json + ": write failed");
-      }
-      out.commit();
+      write_text_atomic(*json, j.dump(2) + "\n");
     }
   });
 }

@@ -74,11 +74,7 @@ void add_sweep(CLI::App& app) {
     std::vector<nlohmann::json> rows =
         launched_by_mpi() ? run_sweep_mpi(ds, c, *opt, root) : run_sweep(ds, c, *opt);
     if (!root) return;
-    {
-      AtomicOutput out((std::filesystem::path(opt->out_dir) / "config.json").string());
-      std::ofstream(out.temp_path()) << c.to_json().dump(2) << "\n";
-      out.commit();
-    }
+    write_text_atomic((std::filesystem::path(opt->out_dir) / "config.json").string(), c.to_json().dump(2) + "\n");
     write_sweep_report(c, rows, opt->out_dir, data_path, ds.is_simulated());
     const std::size_t total = sweep_jobs(c).size();
     std::size_t failed = 0;

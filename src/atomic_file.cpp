@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 
 #include "src/error.hpp"
 
@@ -35,6 +36,16 @@ void AtomicOutput::commit() {
   if (std::rename(temp_.c_str(), target_.c_str()) != 0)
     throw Error(target_ + ": cannot rename temporary into place: " + std::strerror(errno));
   committed_ = true;
+}
+
+void write_text_atomic(const std::string& path, const std::string& text) {
+  AtomicOutput out(path);
+  {
+    std::ofstream f(out.temp_path(), std::ios::trunc | std::ios::binary);
+    f << text;
+    if (!f.flush()) throw Error(path + ": write failed");
+  }
+  out.commit();
 }
 
 }  // namespace plies

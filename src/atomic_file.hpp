@@ -26,4 +26,7 @@ class AtomicOutput {
   bool committed_ = false;
 };
 
+// Writes `text` to `path` atomically (a report, a JSON result). Throws plies::Error.
+void write_text_atomic(const std::string& path, const std::string& text);
+
 }  // namespace plies

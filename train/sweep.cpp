@@ -404,22 +404,13 @@ std::string sweep_markdown(const SweepConfig& c, const std::vector<nlohmann::jso
 void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>& rows, const std::string& out_dir,
                         const std::string& data_name, bool simulated) {
   const auto st = cell_stats(c, rows);
-  auto write_text = [](const std::string& path, const std::string& text) {
-    AtomicOutput out(path);
-    {
-      std::ofstream f(out.temp_path(), std::ios::trunc);
-      f << text;
-      if (!f.flush()) throw Error(path + ": write failed");
-    }
-    out.commit();
-  };
   std::ostringstream csv;
   csv << "label,spec,jobs,failed,reading_bacc_mean,reading_bacc_std,episode_bacc_mean,episode_bacc_std,reference\n";
   for (std::size_t k = 0; k < c.cells.size(); ++k)
     csv << '"' << c.cells[k].label << "\",\"" << c.cells[k].spec << "\"," << st[k].ok << ',' << st[k].failed << ','
         << st[k].reading.mean << ',' << st[k].reading.std << ',' << st[k].episode.mean << ',' << st[k].episode.std
         << ',' << (c.cells[k].reference >= 0 ? std::to_string(c.cells[k].reference) : "") << "\n";
-  write_text((fs::path(out_dir) / "results.csv").string(), csv.str());
+  write_text_atomic((fs::path(out_dir) / "results.csv").string(), csv.str());
 
   std::vector<std::string> labels;
   plot::BarGroup reading{"reading-level", {}, {}}, episode{"episode-level", {}, {}}, ref{"reference", {}, {}};
@@ -441,7 +432,7 @@ void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>&
                         "balanced accuracy");
   std::string md = "# Sweep " + c.name + "\n\n- data: `" + data_name + "`\n- results: `results.jsonl` (one row per job), `results.csv`\n\n" +
                    sweep_markdown(c, rows, simulated) + "\n![balanced accuracy per cell](bars.png)\n";
-  write_text((fs::path(out_dir) / "report.md").string(), md);
+  write_text_atomic((fs::path(out_dir) / "report.md").string(), md);
 }
 
 }  // namespace plies
