@@ -58,7 +58,10 @@ double pytorch_rps(const plies::DeepArch& a, int batch, int window, int threads)
 
 void BM_TrainThroughput(benchmark::State& state, const char* spec_text) {
   const int threads = bench_threads(), batch = 32, window = 128;
-  const auto ds = synthetic(40, 350);
+  // 160 episodes x 5 windows (350 readings, window 128, stride 64) = 800
+  // windows = 25 full batches: no partial batch, and enough steps that the
+  // first steps' warm-up does not weigh (the peer times its median step).
+  const auto ds = synthetic(160, 350);
   const auto spec = plies::ModelSpec::parse(spec_text);
   const auto arch = plies::deep_arch_from_spec(spec, 15, 4);
   std::vector<std::size_t> eps(ds.num_episodes());
