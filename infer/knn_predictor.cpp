@@ -182,8 +182,11 @@ void KnnPredictor::brute_begin(const float* z, std::size_t lane, Scratch& s) con
   s.nc[lane] = 0;
 }
 
-void KnnPredictor::brute_consider_mask(std::size_t lane, const float* acc, std::size_t first, uint32_t mask,
-                                       Scratch& s) const noexcept {
+constexpr std::size_t kScanDone = ~std::size_t(0);
+
+template <class Next>
+void KnnPredictor::brute_scan(std::size_t lane, const float* acc, std::size_t first, Scratch& s,
+                              Next next) const noexcept {
   const std::size_t k = std::size_t(cfg_.k);
   const float* g = gnx_.data() + first;
   float* h = s.heap.data() + lane * k;
@@ -191,9 +194,7 @@ void KnnPredictor::brute_consider_mask(std::size_t lane, const float* acc, std::
   float* candl = s.candl.data() + lane * n_;
   std::size_t hs = s.hs[lane], nc = s.nc[lane];
   float thr = s.thr[lane];
-  while (mask) {
-    const std::size_t j = std::size_t(__builtin_ctz(mask));
-    mask &= mask - 1;
+  for (std::size_t j; (j = next()) != kScanDone;) {
     const float lo = s.nq1[lane] + acc[j] - g[j];
     const int32_t id = slot_[first + j];
     if (!(lo <= thr) || id < 0) continue;
@@ -217,39 +218,22 @@ void KnnPredictor::brute_consider_mask(std::size_t lane, const float* acc, std::
   s.thr[lane] = thr;
 }
 
+void KnnPredictor::brute_consider_mask(std::size_t lane, const float* acc, std::size_t first, uint32_t mask,
+                                       Scratch& s) const noexcept {
+  brute_scan(lane, acc, first, s, [&mask]() -> std::size_t {
+    if (!mask) return kScanDone;
+    const std::size_t j = std::size_t(__builtin_ctz(mask));
+    mask &= mask - 1;
+    return j;
+  });
+}
+
 void KnnPredictor::brute_consider(std::size_t lane, const float* acc, std::size_t first, std::size_t m,
                                   Scratch& s) const noexcept {
-  const std::size_t k = std::size_t(cfg_.k);
-  const float* g = gnx_.data() + first;
-  const std::size_t nsel = knn_kernel::select_le(acc, g, m, s.nq1[lane], s.thr[lane], s.sel.data());
-  float* h = s.heap.data() + lane * k;
-  int32_t* cand = s.cand.data() + lane * n_;
-  float* candl = s.candl.data() + lane * n_;
-  std::size_t hs = s.hs[lane], nc = s.nc[lane];
-  float thr = s.thr[lane];
-  for (std::size_t t = 0; t < nsel; ++t) {
-    const std::size_t j = s.sel[t];
-    const float lo = s.nq1[lane] + acc[j] - g[j];
-    const int32_t id = slot_[first + j];
-    if (!(lo <= thr) || id < 0) continue;
-    cand[nc] = id;
-    candl[nc] = lo;
-    ++nc;
-    const float up = s.nq2[lane] + acc[j] + g[j];
-    if (hs < k) {
-      h[hs++] = up;
-      std::push_heap(h, h + hs);
-      if (hs == k) thr = std::min(h[0], s.seed[lane]);
-    } else if (up < h[0]) {
-      std::pop_heap(h, h + k);
-      h[k - 1] = up;
-      std::push_heap(h, h + k);
-      thr = std::min(h[0], s.seed[lane]);
-    }
-  }
-  s.hs[lane] = hs;
-  s.nc[lane] = nc;
-  s.thr[lane] = thr;
+  const std::size_t nsel =
+      knn_kernel::select_le(acc, gnx_.data() + first, m, s.nq1[lane], s.thr[lane], s.sel.data());
+  std::size_t t = 0;
+  brute_scan(lane, acc, first, s, [&]() -> std::size_t { return t < nsel ? std::size_t(s.sel[t++]) : kScanDone; });
 }
 
 void KnnPredictor::brute_finish(std::size_t lane, Scratch& s) const noexcept {

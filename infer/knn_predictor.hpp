@@ -82,6 +82,11 @@ class KnnPredictor final : public ClassicalPredictor {
   void brute_consider(std::size_t lane, const float* acc, std::size_t first, std::size_t m, Scratch& s) const noexcept;
   void brute_consider_mask(std::size_t lane, const float* acc, std::size_t first, uint32_t mask,
                            Scratch& s) const noexcept;
+  // The step both scans share: each index from `next` (a block offset, or
+  // kScanDone) becomes a candidate if its lower bound passes the lane's
+  // threshold, and its upper bound enters the lane's k-heap.
+  template <class Next>
+  void brute_scan(std::size_t lane, const float* acc, std::size_t first, Scratch& s, Next next) const noexcept;
   void brute_finish(std::size_t lane, Scratch& s) const noexcept;
   void weigh(Scratch& s) const noexcept;
   bool finite(const float* z) const noexcept;
