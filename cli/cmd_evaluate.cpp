@@ -38,7 +38,7 @@ void add_evaluate(CLI::App& app) {
       ev = evaluate_deep(m, ds, all);
       spec = m.spec;
     } else {
-      const ClassicalModel m = load_classical_model(*model);
+      const ClassicalModel m = classical_model_from_file(mf);
       check_model_matches(m, ds, *model, *data);
       ev = evaluate_classical(m, ds, all);
       spec = m.spec;

@@ -14,8 +14,9 @@
 namespace plies::cli {
 
 // Deep models: one sequence per episode from its grasp onset to its end.
-static void predict_deep_csv(const std::string& model, const std::string& data, const std::string& out) {
-  const DeepModel m = load_deep_model(model);
+static void predict_deep_csv(const ModelFile& file, const std::string& model, const std::string& data,
+                             const std::string& out) {
+  const DeepModel m = deep_model_from_file(file);
   const Dataset ds = read_dataset(data);
   check_deep_model_matches(m, ds, model, data);
   const std::size_t K = ds.num_classes();
@@ -72,8 +73,9 @@ void add_predict(CLI::App& app) {
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
   sub->add_option("-o,--output", *out, "CSV file to write")->required();
   sub->callback([=] {
-    if (read_model_file(*model).kind == "deep") return predict_deep_csv(*model, *data, *out);
-    const ClassicalModel m = load_classical_model(*model);
+    const ModelFile mf = read_model_file(*model);  // read once; the kind picks the path
+    if (mf.kind == "deep") return predict_deep_csv(mf, *model, *data, *out);
+    const ClassicalModel m = classical_model_from_file(mf);
     const Dataset ds = read_dataset(*data);
     check_model_matches(m, ds, *model, *data);
     const std::size_t C = ds.num_channels(), K = ds.num_classes();

@@ -67,7 +67,11 @@ void save_classical_model(const ClassicalModel& m, const std::string& path) {
 }
 
 ClassicalModel load_classical_model(const std::string& path) {
-  const ModelFile f = read_model_file(path);
+  return classical_model_from_file(read_model_file(path));
+}
+
+ClassicalModel classical_model_from_file(const ModelFile& f) {
+  const std::string& path = f.path.empty() ? std::string("classical model") : f.path;
   if (!is_classical_kind(f.kind) || f.config.value("family", std::string()) != "classical")
     throw Error(path + ": a " + f.kind + " model, expected a classical model (knn, svm, logreg, forest)");
   ClassicalModel m;

@@ -66,6 +66,8 @@ struct ClassicalModel {
 void save_classical_model(const ClassicalModel& m, const std::string& path);
 // Reads any classical kind; rejects deep models or damaged files naming the file.
 ClassicalModel load_classical_model(const std::string& path);
+// The same from a file already read (messages name f.path).
+ClassicalModel classical_model_from_file(const ModelFile& f);
 // Rebuilds the predictor of `m.kind` from a model file (dispatch on kind).
 std::unique_ptr<ClassicalPredictor> load_classical_predictor(const ModelFile& m);
 
