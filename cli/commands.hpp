@@ -19,5 +19,6 @@ void add_predict(CLI::App& app);
 void add_export(CLI::App& app);    // cmd_export.cpp (deep: torchscript; any: native)
 void add_run(CLI::App& app);       // cmd_run.cpp (the 400 Hz engine loop)
 void add_sweep(CLI::App& app);     // cmd_sweep.cpp (issue 7)
+void add_trials(CLI::App& app);    // cmd_trials.cpp (grasp-policy trials, issue 8)
 
 }  // namespace plies::cli

@@ -57,6 +57,13 @@ class LatencyHistogram {
     return max_;
   }
   void clear() noexcept { *this = LatencyHistogram(); }
+  // Adds every sample of `o` (e.g. the loops of several grasp attempts).
+  void merge(const LatencyHistogram& o) noexcept {
+    for (int b = 0; b < kBuckets; ++b) counts_[std::size_t(b)] += o.counts_[std::size_t(b)];
+    n_ += o.n_;
+    sum_ += o.sum_;
+    if (o.max_ > max_) max_ = o.max_;
+  }
 
  private:
   static constexpr double kGrowth = 1.02;
@@ -78,6 +85,16 @@ struct LoopStats {
   double wall_s = 0;
   uint64_t worst_tick = 0;   // the tick of the longest response
   uint64_t miss_events = 0;  // runs of consecutive misses (one stall makes several ticks late)
+
+  // Accumulates another loop's statistics (worst_tick keeps this loop's).
+  void merge(const LoopStats& o) noexcept {
+    ticks += o.ticks;
+    misses += o.misses;
+    miss_events += o.miss_events;
+    compute.merge(o.compute);
+    response.merge(o.response);
+    wall_s += o.wall_s;
+  }
 };
 
 inline int64_t monotonic_ns() noexcept {

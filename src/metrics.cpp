@@ -1,5 +1,6 @@
 #include "src/metrics.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -92,6 +93,14 @@ MeanStd mean_std(const std::vector<double>& v) {
   for (double x : v) ss += (x - r.mean) * (x - r.mean);
   r.std = std::sqrt(ss / double(v.size()));
   return r;
+}
+
+Interval wilson_interval(int64_t successes, int64_t n, double z) {
+  if (n <= 0) return {};
+  const double N = double(n), p = double(successes) / N, z2 = z * z;
+  const double centre = (p + z2 / (2 * N)) / (1 + z2 / N);
+  const double half = z / (1 + z2 / N) * std::sqrt(p * (1 - p) / N + z2 / (4 * N * N));
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
 }
 
 std::string confusion_markdown(const std::vector<double>& m, const std::vector<std::string>& classes, int digits) {

@@ -41,6 +41,13 @@ struct MeanStd {
 };
 MeanStd mean_std(const std::vector<double>& v);
 
+// Wilson score interval for a binomial proportion (successes out of n) at
+// normal quantile z (1.96: 95 %). {0, 0} for n = 0.
+struct Interval {
+  double lo = 0.0, hi = 0.0;
+};
+Interval wilson_interval(int64_t successes, int64_t n, double z = 1.959963984540054);
+
 // Markdown table in REFERENCE.md's Table 3.1 layout: rows "true \ predicted",
 // one column per class, values with `digits` decimals.
 std::string confusion_markdown(const std::vector<double>& m, const std::vector<std::string>& classes, int digits = 3);

@@ -1,0 +1,93 @@
+// plies trials --method NAME --layers 1|2 --cloth NAME --trials N --model FILE [--seed S] [--json FILE] [--realtime]:
+// one cell of the reference work's Tables 3.2 / 3.3 in the simulated
+// cloth-stack world (policy/), through the real-time engine.
+#include <cstdio>
+
+#include "cli/commands.hpp"
+#include "datasets/simulator.hpp"
+#include "policy/experiment.hpp"
+#include "policy/reference_tables.hpp"
+#include "src/atomic_file.hpp"
+#include "src/error.hpp"
+
+namespace plies::cli {
+
+void add_trials(CLI::App& app) {
+  auto* sub = app.add_subcommand(
+      "trials",
+      "Run grasp trials of one method in the simulated cloth-stack world and print the reference work's Table 3.2\n"
+      "(1 layer) / 3.3 (2 layers) row: success rate with its 95% Wilson interval, prediction failures, grasp\n"
+      "failures, attempts mean +- std. Each attempt streams the grasp's ReSkin readings through the engine\n"
+      "(reset at the close) and votes over them. Trial i is the same stack for every method (paired).\n"
+      "The world and every parameter: docs/policy.md. Results are on SIMULATED data.\n"
+      "Methods: fixed-open-loop, random-tactile, feedback-tactile (the reference work's), belief-tactile (plies').\n"
+      "Examples:\n"
+      "  plies trials --method feedback-tactile --layers 1 --cloth gray_towel --trials 100 --model knn.plies\n"
+      "  plies trials --method belief-tactile --layers 2 --cloth white_towel --trials 100 --model knn.plies --json cell.json\n"
+      "  plies trials --method feedback-tactile --layers 2 --cloth patterned_cloth --trials 10 --model knn.plies --realtime");
+  auto spec = std::make_shared<policy::CellSpec>();
+  auto model = std::make_shared<std::string>();
+  auto json = std::make_shared<std::string>();
+  auto cloths = std::make_shared<std::string>(default_cloths_path());
+  auto log = std::make_shared<bool>(false);
+  auto world = std::make_shared<std::string>();
+  sub->add_option("--method", spec->method, "fixed-open-loop | random-tactile | feedback-tactile | belief-tactile")
+      ->required();
+  sub->add_option("--layers", spec->layers, "Target layers to grasp (1 or 2; up to stack layers - 1)")->required();
+  sub->add_option("--cloth", spec->cloth, "Cloth of the stack (a cloths.json entry: gray_towel is the training cloth)")
+      ->capture_default_str();
+  sub->add_option("--trials", spec->trials, "Trials")->capture_default_str();
+  sub->add_option("--model", *model, "Native model file (plies train / plies export --format native)")->required();
+  sub->add_option("--seed", spec->seed, "Seed of the worlds (the same seed gives the same trials)")->capture_default_str();
+  sub->add_option("--max-attempts", spec->trial.max_attempts, "T: attempts per trial")->capture_default_str();
+  sub->add_option("--vote", spec->trial.vote, "Predictions the mode is taken over")->capture_default_str();
+  sub->add_option("--threads", spec->threads, "Trials in parallel (0 = all cores; --realtime: 1)")->capture_default_str();
+  sub->add_flag("--realtime", spec->realtime,
+                "Pace the readings at 400 Hz on absolute deadlines and report latency and deadline misses");
+  sub->add_option("--cloths", *cloths, "Cloth table (JSON)")->capture_default_str();
+  sub->add_option("--world", *world,
+                  "Trial-world parameters to change, key=value,... (docs/policy.md), e.g. position_sd_mm=0.8,slip=0.05");
+  sub->add_option("--json", *json, "Write the cell (and every trial's attempts) as JSON to FILE");
+  sub->add_flag("--log", *log, "Print one line per trial: outcome and heights");
+  sub->callback([=] {
+    const SimConfig cfg = load_sim_config(*cloths);
+    policy::TrialWorldParams wp;
+    policy::apply_world_overrides(wp, *world);
+    const auto m = EngineModel::load(*model);
+    const policy::CellResult r = policy::run_cell(*spec, m, cfg, wp, policy::policy_params_for(cfg, wp));
+    if (*log)
+      for (std::size_t i = 0; i < r.trials.size(); ++i) {
+        const auto& t = r.trials[i];
+        std::printf("trial %3zu  %-18s  heights", i, policy::outcome_name(t.outcome));
+        for (const auto& a : t.attempts) std::printf(" %.1f(%d:%d)", a.height_mm, a.pinched, a.vote);
+        std::printf("  %s\n", t.why.c_str());
+      }
+    std::printf("%d-layer grasps, %s, model %s, seed %llu, T = %d  [SIMULATED]\n", spec->layers, spec->cloth.c_str(),
+                model->c_str(), (unsigned long long)spec->seed, spec->trial.max_attempts);
+    std::printf("| cloth | method | success (95%% CI) | prediction failure | grasp failure | attempts |\n");
+    std::printf("|---|---|---|---|---|---|\n%s\n", policy::cell_markdown_row(r).c_str());
+    if (const auto* ref = policy::reference_cell(spec->cloth, spec->method, spec->layers)) {
+      std::printf("reference (physical, 10 trials): %d/10 success, ", ref->successes);
+      if (ref->prediction_failures >= 0) std::printf("%d/10 prediction failures, ", ref->prediction_failures);
+      std::printf("%d/10 grasp failures, attempts ", ref->grasp_failures);
+      if (ref->attempts_std >= 0) std::printf("%.1f +- %.1f\n", ref->attempts_mean, ref->attempts_std);
+      else std::printf("1 (fixed)\n");
+    }
+    if (spec->realtime) {
+      const auto& s = r.loop.stats;
+      std::printf("400 Hz loop: %llu readings, %llu deadline misses (%llu events); push p50 %.1f us, p99 %.1f us, "
+                  "p99.9 %.1f us, max %.1f us; response p99 %.1f us, max %.1f us\n",
+                  (unsigned long long)s.ticks, (unsigned long long)s.misses, (unsigned long long)s.miss_events,
+                  double(s.compute.percentile(0.5)) / 1e3, double(s.compute.percentile(0.99)) / 1e3,
+                  double(s.compute.percentile(0.999)) / 1e3, double(s.compute.max()) / 1e3,
+                  double(s.response.percentile(0.99)) / 1e3, double(s.response.max()) / 1e3);
+    }
+    std::printf("%d trials in %.1f s\n", spec->trials, r.wall_s);
+    if (!json->empty()) {
+      write_text_atomic(*json, policy::cell_json(r, true) + "\n");
+      std::printf("wrote %s\n", json->c_str());
+    }
+  });
+}
+
+}  // namespace plies::cli

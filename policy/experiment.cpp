@@ -1,0 +1,181 @@
+#include "policy/experiment.hpp"
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <exception>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "infer/vote.hpp"
+#include "src/error.hpp"
+#include "src/metrics.hpp"
+#include "src/progress.hpp"
+
+namespace plies::policy {
+
+namespace {
+
+uint64_t fnv1a(const std::string& s) {
+  uint64_t h = 0xcbf29ce484222325ull;
+  for (unsigned char c : s) h = (h ^ c) * 0x100000001b3ull;
+  return h;
+}
+
+}  // namespace
+
+uint64_t trial_world_seed(uint64_t seed, const std::string& cloth, int layers, int trial) {
+  return derive_seed(derive_seed(derive_seed(seed, fnv1a(cloth)), uint64_t(layers)), uint64_t(trial));
+}
+
+PolicyParams policy_params_for(const SimConfig& cfg, const TrialWorldParams& wp) {
+  PolicyParams p;
+  p.d1_mm = tuned_height_mm(cfg, wp, 1);
+  p.d2_mm = tuned_height_mm(cfg, wp, 2);
+  p.stack_layers = wp.stack_layers;
+  return p;
+}
+
+CellResult run_cell(const CellSpec& spec, std::shared_ptr<const EngineModel> model, const SimConfig& cfg,
+                    const TrialWorldParams& wp, const PolicyParams& pp) {
+  if (spec.trials < 1) throw UsageError("--trials must be >= 1");
+  if (spec.layers < 1 || spec.layers >= wp.stack_layers)
+    throw UsageError("--layers must be 1.." + std::to_string(wp.stack_layers - 1) + " (the stack has " +
+                     std::to_string(wp.stack_layers) + ")");
+  if (spec.trial.vote < 1) throw UsageError("--vote must be >= 1");
+  check_params(wp);
+  cfg.cloth(spec.cloth);
+  make_policy(spec.method, pp);  // unknown method: UsageError before any work
+  const std::vector<int> layers_of_class = class_layers(model->classes, model->path);
+  if (model->channels.size() != std::size_t(kSimChannels))
+    throw Error(model->path + ": the model expects " + std::to_string(model->channels.size()) +
+                " channels, the simulated ReSkin gives " + std::to_string(kSimChannels));
+
+  CellResult res;
+  res.spec = spec;
+  res.loop.realtime = spec.realtime;
+  res.trials.resize(std::size_t(spec.trials));
+  const auto t0 = std::chrono::steady_clock::now();
+  unsigned T = spec.realtime ? 1u
+                             : (spec.threads > 0 ? unsigned(spec.threads) : std::max(1u, std::thread::hardware_concurrency()));
+  T = std::min<unsigned>(T, unsigned(spec.trials));
+  std::unique_ptr<Progress> bar;
+  if (spec.progress)
+    bar = std::make_unique<Progress>(spec.method + " " + spec.cloth + " " + std::to_string(spec.layers) + "L",
+                                     std::size_t(spec.trials), "trials");
+  std::atomic<int> next{0};
+  std::exception_ptr err;
+  std::mutex mu;
+  std::vector<LoopRecorder> recs(T);
+  auto work = [&](unsigned w) {
+    try {
+      Engine eng(model);
+      Vote vote(std::size_t(spec.trial.vote), eng.classes());
+      auto pol = make_policy(spec.method, pp);
+      recs[w].realtime = spec.realtime;
+      for (int i; (i = next.fetch_add(1)) < spec.trials;) {
+        const uint64_t ws = trial_world_seed(spec.seed, spec.cloth, spec.layers, i);
+        SimGripper world(cfg, wp, spec.cloth, ws);
+        Rng prng(derive_seed(ws, fnv1a(spec.method)));
+        res.trials[std::size_t(i)] =
+            run_trial(*pol, world, wp, eng, vote, layers_of_class, spec.layers, spec.trial, prng, recs[w]);
+        if (bar) bar->advance();
+      }
+    } catch (...) {
+      std::lock_guard lk(mu);
+      if (!err) err = std::current_exception();
+      next = spec.trials;
+    }
+  };
+  std::vector<std::thread> pool;
+  for (unsigned w = 1; w < T; ++w) pool.emplace_back(work, w);
+  work(0);
+  for (auto& th : pool) th.join();
+  if (err) std::rethrow_exception(err);
+  if (bar) bar->finish();
+  for (const auto& r : recs) res.loop.stats.merge(r.stats);
+
+  std::vector<double> attempts;
+  for (const auto& t : res.trials) {
+    res.successes += t.outcome == Outcome::Success;
+    res.prediction_failures += t.outcome == Outcome::PredictionFailure;
+    res.grasp_failures += t.outcome == Outcome::GraspFailure;
+    attempts.push_back(double(t.attempts.size()));
+  }
+  const MeanStd ms = mean_std(attempts);
+  res.attempts_mean = ms.mean;
+  res.attempts_std = ms.std;
+  const Interval ci = wilson_interval(res.successes, spec.trials);
+  res.ci_lo = ci.lo;
+  res.ci_hi = ci.hi;
+  res.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+std::string cell_markdown_row(const CellResult& r) {
+  const bool tactile = make_policy(r.spec.method, PolicyParams{})->uses_tactile();
+  const int n = r.spec.trials;
+  char buf[512];
+  std::string pred = tactile ? std::to_string(r.prediction_failures) + "/" + std::to_string(n) : "-";
+  char att[64];
+  if (tactile) std::snprintf(att, sizeof att, "%.1f +- %.1f", r.attempts_mean, r.attempts_std);
+  else std::snprintf(att, sizeof att, "1 (fixed)");
+  std::snprintf(buf, sizeof buf, "| %s | %s | %d/%d (%.2f-%.2f) | %s | %d/%d | %s |", r.spec.cloth.c_str(),
+                r.spec.method.c_str(), r.successes, n, r.ci_lo, r.ci_hi, pred.c_str(), r.grasp_failures, n, att);
+  return buf;
+}
+
+std::string cell_json(const CellResult& r, bool with_trials) {
+  nlohmann::json j = {{"method", r.spec.method},
+                      {"cloth", r.spec.cloth},
+                      {"layers", r.spec.layers},
+                      {"trials", r.spec.trials},
+                      {"seed", r.spec.seed},
+                      {"max_attempts", r.spec.trial.max_attempts},
+                      {"vote", r.spec.trial.vote},
+                      {"successes", r.successes},
+                      {"success_rate", r.rate()},
+                      {"success_ci95_wilson", {r.ci_lo, r.ci_hi}},
+                      {"prediction_failures", r.prediction_failures},
+                      {"grasp_failures", r.grasp_failures},
+                      {"attempts_mean", r.attempts_mean},
+                      {"attempts_std", r.attempts_std},
+                      {"wall_s", r.wall_s},
+                      {"data", "simulated"}};
+  if (r.spec.realtime) {
+    const auto& s = r.loop.stats;
+    auto hist = [](const LatencyHistogram& h) {
+      return nlohmann::json{{"p50_us", double(h.percentile(0.5)) / 1e3},
+                            {"p99_us", double(h.percentile(0.99)) / 1e3},
+                            {"p999_us", double(h.percentile(0.999)) / 1e3},
+                            {"max_us", double(h.max()) / 1e3}};
+    };
+    j["realtime"] = {{"readings", s.ticks},
+                     {"deadline_misses", s.misses},
+                     {"miss_events", s.miss_events},
+                     {"compute", hist(s.compute)},
+                     {"response", hist(s.response)}};
+  }
+  if (with_trials) {
+    nlohmann::json ts = nlohmann::json::array();
+    for (const auto& t : r.trials) {
+      nlohmann::json at = nlohmann::json::array();
+      for (const auto& a : t.attempts)
+        at.push_back({{"height_mm", a.height_mm},
+                      {"actual_mm", a.actual_mm},
+                      {"pinched", a.pinched},
+                      {"vote", a.vote},
+                      {"p_target", a.p_target}});
+      ts.push_back({{"outcome", outcome_name(t.outcome)},
+                    {"why", t.why},
+                    {"accepted", t.accepted},
+                    {"slipped", t.slipped},
+                    {"attempts", at}});
+    }
+    j["trial_log"] = ts;
+  }
+  return j.dump(2);
+}
+
+}  // namespace plies::policy
