@@ -49,7 +49,8 @@ void check_params(const TrialWorldParams& p) {
   if (p.sensor_instance < 0) bad("sensor_instance must be >= 0");
 }
 
-void apply_world_overrides(TrialWorldParams& p, const std::string& overrides) {
+void apply_world_overrides(TrialWorldParams& out, const std::string& overrides) {
+  TrialWorldParams p = out;  // `out` changes only if everything is valid
   struct Field {
     const char* key;
     double* d;
@@ -97,6 +98,7 @@ void apply_world_overrides(TrialWorldParams& p, const std::string& overrides) {
     }
   }
   check_params(p);
+  out = p;
 }
 
 double tuned_height_mm(const SimConfig& cfg, const TrialWorldParams& p, int layers) {

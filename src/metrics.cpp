@@ -100,7 +100,7 @@ Interval wilson_interval(int64_t successes, int64_t n, double z) {
   const double N = double(n), p = double(successes) / N, z2 = z * z;
   const double centre = (p + z2 / (2 * N)) / (1 + z2 / N);
   const double half = z / (1 + z2 / N) * std::sqrt(p * (1 - p) / N + z2 / (4 * N * N));
-  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+  return {successes == 0 ? 0.0 : std::max(0.0, centre - half), successes == n ? 1.0 : std::min(1.0, centre + half)};
 }
 
 std::string confusion_markdown(const std::vector<double>& m, const std::vector<std::string>& classes, int digits) {
