@@ -44,6 +44,9 @@ void add_trials(CLI::App& app) {
   sub->add_option("--threads", spec->threads, "Trials in parallel (0 = all cores; --realtime: 1)")->capture_default_str();
   sub->add_flag("--realtime", spec->realtime,
                 "Pace the readings at 400 Hz on absolute deadlines and report latency and deadline misses");
+  sub->add_option("--spin-us", spec->spin_us,
+                  "--realtime: busy-wait this many us before each release (hides the kernel's wake-up latency)")
+      ->capture_default_str();
   sub->add_option("--cloths", *cloths, "Cloth table (JSON)")->capture_default_str();
   sub->add_option("--world", *world,
                   "Trial-world parameters to change, key=value,... (docs/policy.md), e.g. position_sd_mm=0.8,slip=0.05");

@@ -61,7 +61,7 @@ Evidence run_attempt(Gripper& g, double height_mm, const TrialWorldParams& wp, E
           if (g.next_reading(next.data())) r = next;
           else stop = true;
         },
-        &stop);
+        &stop, rec.spin_ns);
     rec.stats.merge(st);
   }
   int max_layer = 0;

@@ -29,6 +29,7 @@ std::vector<int> class_layers(const std::vector<std::string>& classes, const std
 
 struct LoopRecorder {
   bool realtime = false;
+  int64_t spin_ns = 0;  // busy-wait this long before each release (hides the kernel's wake-up latency)
   LoopStats stats;  // merged over every attempt (realtime only)
 };
 

@@ -44,6 +44,8 @@ CellResult run_cell(const CellSpec& spec, std::shared_ptr<const EngineModel> mod
     throw UsageError("--layers must be 1.." + std::to_string(wp.stack_layers - 1) + " (the stack has " +
                      std::to_string(wp.stack_layers) + ")");
   if (spec.trial.vote < 1) throw UsageError("--vote must be >= 1");
+  if (spec.spin_us < 0 || spec.spin_us * 1e-6 * wp.rate_hz >= 1)
+    throw UsageError("--spin-us: must be >= 0 and below the period");
   check_params(wp);
   cfg.cloth(spec.cloth);
   make_policy(spec.method, pp);  // unknown method: UsageError before any work
@@ -74,6 +76,7 @@ CellResult run_cell(const CellSpec& spec, std::shared_ptr<const EngineModel> mod
       Vote vote(std::size_t(spec.trial.vote), eng.classes());
       auto pol = make_policy(spec.method, pp);
       recs[w].realtime = spec.realtime;
+      recs[w].spin_ns = int64_t(spec.spin_us * 1e3);
       for (int i; (i = next.fetch_add(1)) < spec.trials;) {
         const uint64_t ws = trial_world_seed(spec.seed, spec.cloth, spec.layers, i);
         SimGripper world(cfg, wp, spec.cloth, ws);

@@ -29,6 +29,7 @@ struct CellSpec {
   uint64_t seed = 1;
   TrialOptions trial;
   bool realtime = false;  // pace readings at 400 Hz (then one thread)
+  double spin_us = 0;     // realtime: busy-wait this long before each release
   int threads = 0;        // 0 = all cores (simulation time only)
   bool progress = true;
 };
