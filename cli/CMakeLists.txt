@@ -14,3 +14,4 @@ target_link_libraries(plies PRIVATE plies::sweep)
 target_sources(plies PRIVATE cmd_run.cpp)  # the 400 Hz engine loop (issue 6)
 target_sources(plies PRIVATE cmd_trials.cpp)  # grasp-policy trials (issue 8)
 target_link_libraries(plies PRIVATE plies::policy)
+target_sources(plies PRIVATE cmd_reproduce.cpp)  # the main job: every table of the reference work

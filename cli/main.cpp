@@ -28,6 +28,7 @@ int main(int argc, char** argv) {
   plies::cli::add_run(app);
   plies::cli::add_sweep(app);
   plies::cli::add_trials(app);
+  plies::cli::add_reproduce(app);
   // CLI11 reports a misspelt subcommand as "a subcommand is required"; name it instead.
   if (argc > 1 && argv[1][0] != '-') {
     std::string known;

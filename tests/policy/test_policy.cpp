@@ -389,3 +389,44 @@ TEST_F(TrialCells, PliesTrialsPrintsTheRowAndWritesJson) {
 
 }  // namespace
 }  // namespace plies::policy
+
+namespace plies::policy {
+namespace {
+
+TEST(PliesReproduce, SmallRunWritesTheReportAndLeavesNoStaging) {
+  using plies::test::run;
+  const auto dir = plies::test::fresh_dir("reproduce");
+  const std::string out = (dir / "r").string();
+  const auto r = run(plies::test::plies_bin() + " reproduce --quick --skip-sweeps --trials 4 -q -o " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("[6/6] report"), std::string::npos) << r.output;
+  for (const char* f : {"report.md", "trials.json", "summary.json", "models/knn.plies", "data/gray_towel.h5",
+                        "data/white_towel.h5", "data/patterned_cloth.h5", "figures/confusion.png",
+                        "figures/success_1layer.png", "figures/success_2layer.png", "table3.1/cv.json"})
+    EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(out) / f)) << f;
+  EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(out) / ".work"));
+  std::ifstream rep(std::filesystem::path(out) / "report.md");
+  const std::string md((std::istreambuf_iterator<char>(rep)), std::istreambuf_iterator<char>());
+  EXPECT_NE(md.find("SIMULATED"), std::string::npos);
+  EXPECT_NE(md.find("Table 3.1"), std::string::npos);
+  EXPECT_NE(md.find("### Table 3.3: 2 layers"), std::string::npos);
+  EXPECT_NE(md.find("| patterned_cloth | belief-tactile | "), std::string::npos);
+  EXPECT_NE(md.find("Skipped"), std::string::npos);  // the sweeps, and it says so
+  std::ifstream tj(std::filesystem::path(out) / "trials.json");
+  const auto j = nlohmann::json::parse(tj);
+  EXPECT_EQ(j["cells"].size(), 2u * 3u * policy_names().size());
+  EXPECT_EQ(j["cells"][0]["trials"], 4);
+
+  // Bad use: exit 2 with the reason, nothing written.
+  const std::string file = (dir / "a_file").string();
+  std::ofstream(file) << "x";
+  const auto bad = run(plies::test::plies_bin() + " reproduce --quick -o " + file);
+  EXPECT_EQ(bad.exit_code, 2) << bad.output;
+  EXPECT_NE(bad.output.find("not a folder"), std::string::npos) << bad.output;
+  const auto zero = run(plies::test::plies_bin() + " reproduce --trials 0 -o " + (dir / "z").string());
+  EXPECT_EQ(zero.exit_code, 2);
+  EXPECT_FALSE(std::filesystem::exists(dir / "z"));
+}
+
+}  // namespace
+}  // namespace plies::policy
