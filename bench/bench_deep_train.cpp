@@ -43,10 +43,11 @@ plies::Dataset synthetic(std::size_t episodes, std::size_t length) {
   return ds;
 }
 
-double pytorch_rps(const plies::DeepArch& a, int batch, int window, int threads) {
+// env: prepended to the command line, e.g. the peer's best thread settings.
+double pytorch_rps(const plies::DeepArch& a, int batch, int window, int threads, const char* env = "") {
   char cmd[1024];
-  std::snprintf(cmd, sizeof cmd, "/usr/bin/python3 %s/bench/pytorch_train.py %s %d %d %d %d %d %d %d %d %d 20 2>&1",
-                PLIES_SOURCE_DIR, a.name().c_str(), a.conv, a.hidden, a.layers, a.kernel, a.channels, a.classes, batch,
+  std::snprintf(cmd, sizeof cmd, "%s /usr/bin/python3 %s/bench/pytorch_train.py %s %d %d %d %d %d %d %d %d %d 20 2>&1",
+                env, PLIES_SOURCE_DIR, a.name().c_str(), a.conv, a.hidden, a.layers, a.kernel, a.channels, a.classes, batch,
                 window, threads);
   FILE* p = ::popen(cmd, "r");
   double v = 0;
@@ -76,6 +77,10 @@ void BM_TrainThroughput(benchmark::State& state, const char* spec_text) {
   o.progress = false;
   plies::train_deep(ds, eps, arch, o, spec.str());  // warm-up: allocator, OpenBLAS threads
   const double peer = pytorch_rps(arch, batch, window, threads);
+  // The peer tuned: idle OpenMP threads sleep and OpenBLAS stays on the
+  // calling thread (what plies does with set_torch_threads), so the ratio is
+  // not won by the peer's default thread settings alone.
+  const double peer_tuned = pytorch_rps(arch, batch, window, threads, "OMP_WAIT_POLICY=PASSIVE OPENBLAS_NUM_THREADS=1");
   double rps = 0;
   for (auto _ : state) {
     const auto m = plies::train_deep(ds, eps, arch, o, spec.str());
@@ -84,6 +89,8 @@ void BM_TrainThroughput(benchmark::State& state, const char* spec_text) {
   state.counters["readings_per_s"] = rps;
   state.counters["pytorch_rps"] = peer;
   state.counters["x_vs_pytorch"] = peer > 0 ? rps / peer : 0;
+  state.counters["pytorch_tuned_rps"] = peer_tuned;
+  state.counters["x_vs_pytorch_tuned"] = peer_tuned > 0 ? rps / peer_tuned : 0;
   state.counters["threads"] = threads;
 }
 BENCHMARK_CAPTURE(BM_TrainThroughput, cnn_lstm_4x256x2, "cnn-lstm:conv=4,hidden=256,rnn=2")

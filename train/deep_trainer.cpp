@@ -188,10 +188,15 @@ bool load_checkpoint(const std::string& path, TactileNet& net, torch::optim::Ada
 int set_torch_threads(int threads) {
   const int n = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
   torch::set_num_threads(n);
-  // LibTorch sets OpenMP's threads, not OpenBLAS's own pthread pool, which
-  // would otherwise start one thread per core under every concurrent job.
+  // OpenBLAS (libopenblas0-pthread) has its own thread pool beside LibTorch's
+  // OpenMP one, whose idle threads spin: with both at n threads they fight
+  // for the cores. Measured on the 2-core machine (bench_deep_train, 2
+  // threads): OpenBLAS at 2 threads trains CNN+LSTM at 2,775 readings/s and
+  // the GRU at 3,039; at 1 thread, 7,699 and 14,270 (faster than 1 LibTorch
+  // thread too: 6,281 and 12,239). So BLAS calls run on the calling thread
+  // and LibTorch parallelises everything else.
   using SetThreads = void (*)(int);
-  if (auto* f = reinterpret_cast<SetThreads>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) f(n);
+  if (auto* f = reinterpret_cast<SetThreads>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) f(1);
   return n;
 }
 
