@@ -34,6 +34,7 @@ PolicyParams policy_params_for(const SimConfig& cfg, const TrialWorldParams& wp)
   p.d1_mm = tuned_height_mm(cfg, wp, 1);
   p.d2_mm = tuned_height_mm(cfg, wp, 2);
   p.stack_layers = wp.stack_layers;
+  p.training_thickness_mm = cfg.cloth(wp.training_cloth).layer_thickness_mm;
   return p;
 }
 

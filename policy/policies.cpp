@@ -97,7 +97,10 @@ class BeliefTactile final : public Policy {
     for (std::size_t i = 0; i < hyp_.size(); ++i)
       for (std::size_t s = 0; s < S_; ++s) {
         const double z = (scales_[s] - 1.0) / p_.reading_scale_prior_sd;
-        total += (w_[i * S_ + s] = std::exp(-0.5 * z * z));
+        const double u = p_.thickness_prior_sd_mm > 0
+                             ? (hyp_[i].thickness_mm - p_.training_thickness_mm) / p_.thickness_prior_sd_mm
+                             : 0.0;
+        total += (w_[i * S_ + s] = std::exp(-0.5 * (z * z + u * u)));
       }
     for (auto& w : w_) w /= total;
   }

@@ -47,6 +47,12 @@ struct PolicyParams {
   // belief-tactile
   int stack_layers = 4;                         // known: the same number of folded cloths every trial
   double thickness_lo_mm = 2.5, thickness_hi_mm = 6.5, thickness_step_mm = 0.1;  // hypotheses of the layer thickness
+  // Prior over the thickness: ~ exp(-(t - training)^2 / 2 sd^2), the training
+  // cloth's thickness as the best first guess; 0 = uniform (the default:
+  // sd 1 mm halves the attempts on the training cloth but costs success on
+  // the unseen ones, docs/policy.md).
+  double thickness_prior_sd_mm = 0.0;
+  double training_thickness_mm = 4.0;  // policy_params_for sets it from the cloth table
   double offset_range_mm = 1.5, offset_step_mm = 0.1;  // hypotheses of the stack's height offset, +-range
   double belief_sd_mm = 0.8;        // the position noise it assumes (the arm + fingers, measurable)
   double belief_fold_capture = 0.5;
