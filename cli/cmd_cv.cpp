@@ -9,17 +9,12 @@
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
+#include "src/metrics.hpp"
 #include "src/plot.hpp"
 #include "train/cv.hpp"
 #include "train/fold.hpp"
 
 namespace plies::cli {
-
-static std::vector<std::vector<double>> rows_of(const std::vector<double>& m, std::size_t K) {
-  std::vector<std::vector<double>> r(K);
-  for (std::size_t t = 0; t < K; ++t) r[t].assign(m.begin() + long(t * K), m.begin() + long((t + 1) * K));
-  return r;
-}
 
 void add_cv(CLI::App& app) {
   auto* sub = app.add_subcommand(
@@ -82,9 +77,9 @@ void add_cv(CLI::App& app) {
       if (ec) throw Error(*report + ": cannot create report folder (" + ec.message() + ")");
       const std::size_t K = ds.num_classes();
       const std::string tag = r.simulated ? " [SIMULATED]" : "";
-      plot::write_heatmap(*report + "/confusion.png", rows_of(r.confusion, K), ds.classes, ds.classes,
+      plot::write_heatmap(*report + "/confusion.png", matrix_rows(r.confusion, K), ds.classes, ds.classes,
                           r.options.spec + ": readings, mean of " + std::to_string(r.folds.size()) + " folds" + tag);
-      plot::write_heatmap(*report + "/confusion_episode.png", rows_of(r.episode_confusion, K), ds.classes,
+      plot::write_heatmap(*report + "/confusion_episode.png", matrix_rows(r.episode_confusion, K), ds.classes,
                           ds.classes, r.options.spec + ": episodes (mode vote)" + tag);
       write_text_atomic(*report + "/cv.json", j.dump(2) + "\n");
       write_text_atomic(*report + "/report.md",

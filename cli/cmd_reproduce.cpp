@@ -10,7 +10,6 @@
 // command again resumes the sweeps from their results.jsonl, and so does a
 // rerun on a finished DIR (same grid, same data fingerprint; --fresh: never).
 #include <algorithm>
-#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -40,6 +39,7 @@
 #include "src/hdf5_store.hpp"
 #include "src/metrics.hpp"
 #include "src/plot.hpp"
+#include "src/rng.hpp"
 #include "src/splits.hpp"
 #include "train/cv.hpp"
 #include "train/sweep.hpp"
@@ -54,7 +54,6 @@ using Clock = std::chrono::steady_clock;
 constexpr const char* kKnnSpec = "knn:k=10,weights=distance";
 const std::vector<std::string> kCloths = {"gray_towel", "white_towel", "patterned_cloth"};
 const std::vector<std::string> kSweepTables = {"table3.4", "table3.5", "table3.6"};
-constexpr double kZ95 = 1.959963984540054;
 
 // ---------------------------------------------------------------- the reference work's figures
 
@@ -70,8 +69,6 @@ constexpr int kRefTrials = 10;
 using RefCell = policy::ReferenceCell;
 
 // ---------------------------------------------------------------- small helpers
-
-Interval wilson(int k, int n) { return wilson_interval(k, n, kZ95); }
 
 // Exact two-sided McNemar test (binomial on the discordant pairs).
 double mcnemar_p(int b, int c) {
@@ -94,19 +91,13 @@ std::string fmt2(const char* f, double a, double c) {
   return b;
 }
 std::string interval_text(int k, int n) {
-  const Interval w = wilson(k, n);
+  const Interval w = wilson_interval(k, n);
   char b[96];
   std::snprintf(b, sizeof b, "%d/%d (%.2f-%.2f)", k, n, w.lo, w.hi);
   return b;
 }
 
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
-
-std::vector<std::vector<double>> rows_of(const std::vector<double>& m, std::size_t K) {
-  std::vector<std::vector<double>> r(K);
-  for (std::size_t t = 0; t < K; ++t) r[t].assign(m.begin() + long(t * K), m.begin() + long((t + 1) * K));
-  return r;
-}
 
 std::string utc_now() {
   const std::time_t t = std::time(nullptr);
@@ -224,15 +215,10 @@ struct SweepOutcome {
 
 // FNV-1a over the training data: sweep rows are only resumed for the same data.
 std::string data_fingerprint(const Dataset& ds) {
-  uint64_t h = 1469598103934665603ull;
-  auto mix = [&h](const void* p, std::size_t n) {
-    const auto* b = static_cast<const unsigned char*>(p);
-    for (std::size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 1099511628211ull;
-  };
-  mix(ds.readings.data(), ds.readings.size() * sizeof(float));
-  mix(ds.episode_offsets.data(), ds.episode_offsets.size() * sizeof(int64_t));
-  mix(ds.labels.data(), ds.labels.size() * sizeof(int32_t));
-  mix(ds.reading_labels.data(), ds.reading_labels.size() * sizeof(int32_t));
+  uint64_t h = fnv1a(ds.readings.data(), ds.readings.size() * sizeof(float));
+  h = fnv1a(ds.episode_offsets.data(), ds.episode_offsets.size() * sizeof(int64_t), h);
+  h = fnv1a(ds.labels.data(), ds.labels.size() * sizeof(int32_t), h);
+  h = fnv1a(ds.reading_labels.data(), ds.reading_labels.size() * sizeof(int32_t), h);
   char b[32];
   std::snprintf(b, sizeof b, "%016llx", static_cast<unsigned long long>(h));
   return b;
@@ -322,11 +308,8 @@ std::string trial_table_markdown(const TrialTable& t, const std::vector<std::str
        "reference success (of 10, 95 % Wilson) | ref. prediction failure | ref. grasp failure | ref. attempts |\n"
        "|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : t.cells) {
-    std::string row = policy::cell_markdown_row(r);
-    while (!row.empty() && std::isspace(static_cast<unsigned char>(row.back()))) row.pop_back();
-    if (row.empty() || row.back() != '|') row += " |";
     const RefCell* rc = policy::reference_cell(r.spec.cloth, r.spec.method, t.layers);
-    s << row << ' ' << ref_success_text(rc) << " | " << ref_detail_text(rc) << " |\n";
+    s << policy::cell_markdown_row(r, ref_success_text(rc) + " | " + ref_detail_text(rc)) << "\n";
   }
   std::ostringstream only;
   for (const auto& rc : policy::kReferenceCells) {
@@ -371,7 +354,7 @@ plot::Panel interval_panel(const TrialTable& t, const std::vector<std::string>& 
       }
       if (k < 0) continue;
       any = true;
-      const Interval w = wilson(k, n);
+      const Interval w = wilson_interval(k, n);
       const double x = double(ci + 1) + dx, rate = double(k) / n;
       s.x.insert(s.x.end(), {x, x, nan, x - tick, x + tick, nan});
       s.y.insert(s.y.end(), {w.lo, w.hi, nan, rate, rate, nan});
@@ -414,7 +397,7 @@ Verdict belief_verdict(const std::vector<TrialTable>& tables) {
       s << "- " << cloth << ": belief-tactile or feedback-tactile was not run; no comparison.\n";
       continue;
     }
-    const Interval wb = wilson(b->successes, b->spec.trials), wf = wilson(f->successes, f->spec.trials);
+    const Interval wb = wilson_interval(b->successes, b->spec.trials), wf = wilson_interval(f->successes, f->spec.trials);
     const bool separated = wb.lo > wf.hi;
     const bool reversed = wf.lo > wb.hi;
     int disc_b = 0, disc_f = 0;
@@ -543,12 +526,12 @@ void reproduce(const ReproduceOptions& o) {
   const std::size_t K = gray.num_classes();
   write_text_atomic((work / "table3.1" / "cv.json").string(), cv_json(cv).dump(2) + "\n");
   write_text_atomic((work / "table3.1" / "cv.md").string(), cv_markdown(cv));
-  plot::write_heatmap((work / "figures" / "confusion.png").string(), rows_of(cv.confusion, K), gray.classes,
+  plot::write_heatmap((work / "figures" / "confusion.png").string(), matrix_rows(cv.confusion, K), gray.classes,
                       gray.classes,
                       "plies kNN, mean of " + std::to_string(cv.folds.size()) + " paper splits [SIMULATED]");
   const bool ref_shape = K == 4;
   if (ref_shape)
-    plot::write_heatmap((work / "figures" / "confusion_reference.png").string(), rows_of(kRefConfusion, 4),
+    plot::write_heatmap((work / "figures" / "confusion_reference.png").string(), matrix_rows(kRefConfusion, 4),
                         gray.classes, gray.classes, "reference work, Table 3.1 (real ReSkin data)");
   std::ostringstream t31;
   t31 << "| | balanced accuracy (readings, mean +- std over splits) | splits |\n|---|---|---|\n"
@@ -636,7 +619,7 @@ void reproduce(const ReproduceOptions& o) {
                    {"confusion", ev.reading.normalised()}});
     if (i > 0) {
       plot::write_heatmap((work / "figures" / ("confusion_" + kCloths[i] + ".png")).string(),
-                          rows_of(ev.reading.normalised(), K), gray.classes, gray.classes,
+                          matrix_rows(ev.reading.normalised(), K), gray.classes, gray.classes,
                           "deployed kNN (gray_towel) on " + kCloths[i] + " [SIMULATED]");
       unseen_confusions.push_back(ev.reading.normalised());
     }
@@ -707,7 +690,7 @@ void reproduce(const ReproduceOptions& o) {
     nlohmann::json tj = nlohmann::json::array();
     for (const auto& t : tables)
       for (const auto& r : t.cells) {
-        const Interval w = wilson(r.successes, r.spec.trials);
+        const Interval w = wilson_interval(r.successes, r.spec.trials);
         tj.push_back({{"cloth", r.spec.cloth},
                       {"method", r.spec.method},
                       {"layers", t.layers},

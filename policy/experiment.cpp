@@ -15,16 +15,6 @@
 
 namespace plies::policy {
 
-namespace {
-
-uint64_t fnv1a(const std::string& s) {
-  uint64_t h = 0xcbf29ce484222325ull;
-  for (unsigned char c : s) h = (h ^ c) * 0x100000001b3ull;
-  return h;
-}
-
-}  // namespace
-
 uint64_t trial_world_seed(uint64_t seed, const std::string& cloth, int layers, int trial) {
   return derive_seed(derive_seed(derive_seed(seed, fnv1a(cloth)), uint64_t(layers)), uint64_t(trial));
 }
@@ -49,7 +39,7 @@ CellResult run_cell(const CellSpec& spec, std::shared_ptr<const EngineModel> mod
     throw UsageError("--spin-us: must be >= 0 and below the period");
   check_params(wp);
   cfg.cloth(spec.cloth);
-  make_policy(spec.method, pp);  // unknown method: UsageError before any work
+  const bool uses_tactile = make_policy(spec.method, pp)->uses_tactile();  // unknown method: UsageError before any work
   const std::vector<int> layers_of_class = class_layers(model->classes, model->path);
   if (model->channels.size() != std::size_t(kSimChannels))
     throw Error(model->path + ": the model expects " + std::to_string(model->channels.size()) +
@@ -57,6 +47,7 @@ CellResult run_cell(const CellSpec& spec, std::shared_ptr<const EngineModel> mod
 
   CellResult res;
   res.spec = spec;
+  res.uses_tactile = uses_tactile;
   res.loop.realtime = spec.realtime;
   res.trials.resize(std::size_t(spec.trials));
   const auto t0 = std::chrono::steady_clock::now();
@@ -117,8 +108,8 @@ CellResult run_cell(const CellSpec& spec, std::shared_ptr<const EngineModel> mod
   return res;
 }
 
-std::string cell_markdown_row(const CellResult& r) {
-  const bool tactile = make_policy(r.spec.method, PolicyParams{})->uses_tactile();
+std::string cell_markdown_row(const CellResult& r, const std::string& more_columns) {
+  const bool tactile = r.uses_tactile;
   const int n = r.spec.trials;
   char buf[512];
   std::string pred = tactile ? std::to_string(r.prediction_failures) + "/" + std::to_string(n) : "-";
@@ -127,7 +118,7 @@ std::string cell_markdown_row(const CellResult& r) {
   else std::snprintf(att, sizeof att, "1 (fixed)");
   std::snprintf(buf, sizeof buf, "| %s | %s | %d/%d (%.2f-%.2f) | %s | %d/%d | %s |", r.spec.cloth.c_str(),
                 r.spec.method.c_str(), r.successes, n, r.ci_lo, r.ci_hi, pred.c_str(), r.grasp_failures, n, att);
-  return buf;
+  return more_columns.empty() ? std::string(buf) : std::string(buf) + " " + more_columns + " |";
 }
 
 std::string cell_json(const CellResult& r, bool with_trials) {

@@ -36,6 +36,7 @@ struct CellSpec {
 
 struct CellResult {
   CellSpec spec;
+  bool uses_tactile = true;  // the method reads the classifier (fixed-open-loop does not: no prediction failures)
   int successes = 0, prediction_failures = 0, grasp_failures = 0;
   double attempts_mean = 0, attempts_std = 0;  // population std, like the reference's +-
   double ci_lo = 0, ci_hi = 0;                 // 95 % Wilson interval on the success rate
@@ -56,8 +57,9 @@ CellResult run_cell(const CellSpec& spec, std::shared_ptr<const EngineModel> mod
                     const TrialWorldParams& wp, const PolicyParams& pp);
 
 // The row as the reference prints it, e.g.
-// "| gray_towel | feedback-tactile | 97/100 (0.92-0.99) | 2/100 | 1/100 | 3.1 +- 1.0 |"
-std::string cell_markdown_row(const CellResult& r);
+// "| gray_towel | feedback-tactile | 97/100 (0.92-0.99) | 2/100 | 1/100 | 3.1 +- 1.0 |";
+// `more_columns` (e.g. "a | b") are appended as further cells.
+std::string cell_markdown_row(const CellResult& r, const std::string& more_columns = "");
 // JSON object of a cell (counts, rate, interval, attempts, per-trial outcomes, latency when realtime).
 std::string cell_json(const CellResult& r, bool with_trials);
 

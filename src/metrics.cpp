@@ -95,6 +95,12 @@ MeanStd mean_std(const std::vector<double>& v) {
   return r;
 }
 
+std::vector<std::vector<double>> matrix_rows(const std::vector<double>& m, std::size_t K) {
+  std::vector<std::vector<double>> r(K);
+  for (std::size_t t = 0; t < K; ++t) r[t].assign(m.begin() + long(t * K), m.begin() + long((t + 1) * K));
+  return r;
+}
+
 Interval wilson_interval(int64_t successes, int64_t n, double z) {
   if (n <= 0) return {};
   const double N = double(n), p = double(successes) / N, z2 = z * z;

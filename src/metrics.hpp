@@ -32,6 +32,9 @@ struct ConfusionMatrix {
   std::vector<double> normalised() const;  // [K, K] row-normalised
 };
 
+// A row-major [K, K] matrix as K rows (what the heatmap plot takes).
+std::vector<std::vector<double>> matrix_rows(const std::vector<double>& m, std::size_t K);
+
 // Elementwise mean of several [K, K] normalised matrices (the CV average).
 std::vector<double> mean_matrix(const std::vector<std::vector<double>>& ms);
 

@@ -3,9 +3,11 @@
 // (seed, item index), so results do not depend on thread count or schedule.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <cmath>
 #include <random>
+#include <string>
 #include <utility>
 
 namespace plies {
@@ -17,6 +19,15 @@ inline uint64_t splitmix64(uint64_t x) {
   x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
   return x ^ (x >> 31);
 }
+
+// FNV-1a (64-bit) over n bytes, continuing from h: a stable hash for data
+// fingerprints and for one stream per name (std::hash is not stable).
+inline uint64_t fnv1a(const void* p, std::size_t n, uint64_t h = 0xcbf29ce484222325ull) {
+  const auto* b = static_cast<const unsigned char*>(p);
+  for (std::size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 0x100000001b3ull;
+  return h;
+}
+inline uint64_t fnv1a(const std::string& s) { return fnv1a(s.data(), s.size()); }
 
 // The seed of stream `index` under `seed` (e.g. episode 17 of a simulation).
 inline uint64_t derive_seed(uint64_t seed, uint64_t index) {
