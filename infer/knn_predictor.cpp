@@ -63,8 +63,12 @@ struct KnnPredictor::Scratch {
   std::size_t lanes = 1;
   std::vector<double> qd;      // [C] the query in double
   std::vector<double> qr;      // tree: [C] the query in the PCA frame
-  double slack = 0.0;          // tree: pruning margin for the rotation's rounding
-  std::vector<std::pair<double, int32_t>> nodeq;  // tree: [nodes] best-first queue
+  std::vector<float> qrf;      // tree: [P] qr in float, zero-padded
+  float dq = 0.0f;             // tree: bound on |qrf - qr|
+  float qnorm = 0.0f;          // tree: |qr|
+  knn_kernel::LeafQuery lq;    // tree: the query against the leaf being scanned
+  float slack = 0.0f;          // tree: pruning margin for the rotation's rounding
+  std::vector<std::pair<float, int32_t>> nodeq;  // tree: [nodes] best-first queue
   // brute, per lane (query of a batch of 8):
   std::vector<float> qm2;      // [lanes, C] -2 * (query - mean)
   std::vector<float> acc;      // [lanes, kChunk] kernel output
@@ -129,6 +133,7 @@ std::unique_ptr<KnnPredictor::Scratch> KnnPredictor::make_scratch(std::size_t la
   s->lanes = lanes;
   s->qd.resize(C_);
   s->qr.resize(C_);
+  s->qrf.assign(P_, 0.0f);
   if (use_tree_) s->nodeq.resize(nodes_.size() + 1);
   {
     s->qm2.resize(lanes * C_);
@@ -184,6 +189,23 @@ void KnnPredictor::brute_begin(const float* z, std::size_t lane, Scratch& s) con
 
 constexpr std::size_t kScanDone = ~std::size_t(0);
 
+namespace {
+// The k smallest upper bounds seen, a max-heap h of hs <= k; thr = the k-th
+// (or the seed, whichever is smaller) once k are in.
+inline void heap_offer(float* h, std::size_t& hs, std::size_t k, float up, float seed, float& thr) noexcept {
+  if (hs < k) {
+    h[hs++] = up;
+    std::push_heap(h, h + hs);
+    if (hs == k) thr = std::min(h[0], seed);
+  } else if (up < h[0]) {
+    std::pop_heap(h, h + k);
+    h[k - 1] = up;
+    std::push_heap(h, h + k);
+    thr = std::min(h[0], seed);
+  }
+}
+}  // namespace
+
 template <class Next>
 void KnnPredictor::brute_scan(std::size_t lane, const float* acc, std::size_t first, Scratch& s,
                               Next next) const noexcept {
@@ -201,17 +223,7 @@ void KnnPredictor::brute_scan(std::size_t lane, const float* acc, std::size_t fi
     cand[nc] = id;
     candl[nc] = lo;
     ++nc;
-    const float up = s.nq2[lane] + acc[j] + g[j];
-    if (hs < k) {
-      h[hs++] = up;
-      std::push_heap(h, h + hs);
-      if (hs == k) thr = std::min(h[0], s.seed[lane]);
-    } else if (up < h[0]) {
-      std::pop_heap(h, h + k);
-      h[k - 1] = up;
-      std::push_heap(h, h + k);
-      thr = std::min(h[0], s.seed[lane]);
-    }
+    heap_offer(h, hs, k, s.nq2[lane] + acc[j] + g[j], s.seed[lane], thr);
   }
   s.hs[lane] = hs;
   s.nc[lane] = nc;
@@ -300,22 +312,23 @@ void KnnPredictor::build_blocks() {
     for (std::size_t c = 0; c < C_; ++c) mean[c] += X_[i * C_ + c];
   mu_.resize(C_);
   for (std::size_t c = 0; c < C_; ++c) mu_[c] = float(mean[c] / double(n_));
-  nblocks_ = 0;
-  for (auto& nd : nodes_)
-    if (nd.left < 0) {
-      nd.blo = int32_t(nblocks_);
-      nblocks_ += (std::size_t(nd.hi - nd.lo) + L - 1) / L;
-      nd.bhi = int32_t(nblocks_);
-    }
-  Xb_.assign(nblocks_ * C_ * L, 0.0f);
-  nx_.assign(nblocks_ * L, 1e30f);  // padding: never within any threshold
-  gnx_.assign(nblocks_ * L, 0.0f);
+  assign_leaf_blocks();
+  // A large tree never reads the float blocks (its leaves are scanned as
+  // codes, and batches go through the tree): 64 bytes a reading saved.
+  const bool floats = !use_tree_ || n_ < kBruteBatchMaxRows;
+  if (floats) {
+    Xb_.assign(nblocks_ * C_ * L, 0.0f);
+    nx_.assign(nblocks_ * L, 1e30f);  // padding: never within any threshold
+    gnx_.assign(nblocks_ * L, 0.0f);
+  }
   slot_.assign(nblocks_ * L, -1);
   for (const auto& nd : nodes_) {
     if (nd.left >= 0) continue;
     for (int32_t r = nd.lo; r < nd.hi; ++r) {
       const std::size_t pos = std::size_t(nd.blo) * L + std::size_t(r - nd.lo), b = pos / L, j = pos % L;
       const std::size_t i = std::size_t(perm_[std::size_t(r)]);
+      slot_[pos] = int32_t(i);
+      if (!floats) continue;
       double nn = 0.0;
       for (std::size_t c = 0; c < C_; ++c) {
         const float v = X_[i * C_ + c] - mu_[c];
@@ -324,9 +337,20 @@ void KnnPredictor::build_blocks() {
       }
       nx_[pos] = float(nn);
       gnx_[pos] = gamma_ * float(nn) * (1.0f + 0x1.0p-20f) + 1e-30f;
-      slot_[pos] = int32_t(i);
     }
   }
+}
+
+// Each leaf's readings take whole blocks of 16, leaf after leaf in node order.
+void KnnPredictor::assign_leaf_blocks() {
+  constexpr std::size_t L = knn_kernel::kLanes;
+  nblocks_ = 0;
+  for (auto& nd : nodes_)
+    if (nd.left < 0) {
+      nd.blo = int32_t(nblocks_);
+      nblocks_ += (std::size_t(nd.hi - nd.lo) + L - 1) / L;
+      nd.bhi = int32_t(nblocks_);
+    }
 }
 
 // ---- KD-tree ---------------------------------------------------------------
@@ -413,11 +437,12 @@ void KnnPredictor::build_tree() {
     stack.push_back({right, mid, j.hi});
     stack.push_back({left, j.lo, mid});
   }
-  // Boxes in the rotated frame, children before parents (children have larger indices).
-  boxes_.assign(nodes_.size() * 2 * C, 0.0);
+  // Boxes in the rotated frame, children before parents (children have
+  // larger indices); in double, then rounded outward to float.
+  std::vector<double> boxes(nodes_.size() * 2 * C, 0.0);
   for (std::size_t ni = nodes_.size(); ni-- > 0;) {
     const Node& nd = nodes_[ni];
-    double* blo = boxes_.data() + ni * 2 * C;
+    double* blo = boxes.data() + ni * 2 * C;
     double* bhi = blo + C;
     if (nd.left < 0) {
       for (std::size_t c = 0; c < C; ++c) {
@@ -432,12 +457,66 @@ void KnnPredictor::build_tree() {
         }
       }
     } else {
-      const double* a = boxes_.data() + std::size_t(nd.left) * 2 * C;
-      const double* b = boxes_.data() + std::size_t(nd.right) * 2 * C;
+      const double* a = boxes.data() + std::size_t(nd.left) * 2 * C;
+      const double* b = boxes.data() + std::size_t(nd.right) * 2 * C;
       for (std::size_t c = 0; c < C; ++c) {
         blo[c] = std::min(a[c], b[c]);
         bhi[c] = std::max(a[C + c], b[C + c]);
       }
+    }
+  }
+  P_ = (C + knn_kernel::kLanes - 1) / knn_kernel::kLanes * knn_kernel::kLanes;
+  fbox_.assign(nodes_.size() * 2 * P_, 0.0f);
+  for (std::size_t ni = 0; ni < nodes_.size(); ++ni)
+    for (std::size_t c = 0; c < C; ++c) {
+      const double lo_d = boxes[ni * 2 * C + c], hi_d = boxes[ni * 2 * C + C + c];
+      float lo_f = float(lo_d), hi_f = float(hi_d);
+      if (double(lo_f) > lo_d) lo_f = std::nextafter(lo_f, -std::numeric_limits<float>::infinity());
+      if (double(hi_f) < hi_d) hi_f = std::nextafter(hi_f, std::numeric_limits<float>::infinity());
+      fbox_[ni * 2 * P_ + c] = lo_f;
+      fbox_[ni * 2 * P_ + P_ + c] = hi_f;
+    }
+  assign_leaf_blocks();
+  build_leaf_codes(Xr);
+}
+
+// Quantises each leaf in its box: u = round((x - lo) / s), s = (hi - lo) / 255
+// per channel, with the exact error |x - (lo + s u)| (double, rounded up)
+// kept per reading so the bounds stay exact.
+void KnnPredictor::build_leaf_codes(const std::vector<double>& Xr) {
+  constexpr std::size_t L = knn_kernel::kLanes;
+  const std::size_t C = C_;
+  codes_.assign(nblocks_ * P_ * L, 0);
+  cnu_.assign(nblocks_ * L, 1e30f);
+  cerr_.assign(nblocks_ * L, 0.0f);
+  lscale_.assign(nodes_.size() * P_, 0.0f);
+  llonorm_.assign(nodes_.size(), 0.0f);
+  for (std::size_t ni = 0; ni < nodes_.size(); ++ni) {
+    const Node& nd = nodes_[ni];
+    if (nd.left >= 0) continue;
+    const float* lo = fbox_.data() + ni * 2 * P_;
+    const float* hi = lo + P_;
+    float* sc = lscale_.data() + ni * P_;
+    double lon = 0.0;
+    for (std::size_t c = 0; c < C; ++c) {
+      sc[c] = (hi[c] - lo[c]) / 255.0f;
+      lon += double(lo[c]) * double(lo[c]);
+    }
+    llonorm_[ni] = std::nextafter(float(std::sqrt(lon)), std::numeric_limits<float>::infinity());
+    for (int32_t r = nd.lo; r < nd.hi; ++r) {
+      const std::size_t pos = std::size_t(nd.blo) * L + std::size_t(r - nd.lo), b = pos / L, j = pos % L;
+      const double* x = Xr.data() + std::size_t(perm_[std::size_t(r)]) * C;
+      double nu = 0.0, err = 0.0;
+      for (std::size_t c = 0; c < C; ++c) {
+        const double s = double(sc[c]);
+        const double u = s > 0.0 ? std::clamp(std::nearbyint((x[c] - double(lo[c])) / s), 0.0, 255.0) : 0.0;
+        codes_[((b * (P_ / 4) + c / 4) * L + j) * 4 + c % 4] = uint8_t(u);
+        nu += (s * u) * (s * u);
+        const double d = x[c] - (double(lo[c]) + s * u);
+        err += d * d;
+      }
+      cnu_[pos] = float(nu);
+      cerr_[pos] = std::nextafter(float(std::sqrt(err) * (1.0 + 1e-9)), std::numeric_limits<float>::infinity());
     }
   }
 }
@@ -451,64 +530,111 @@ void KnnPredictor::rotate(const float* x, double* out) const noexcept {
   }
 }
 
-double KnnPredictor::box_bound(int ni, const Scratch& s) const noexcept {
-  // Squared distance from the query to the node's box, in the PCA frame.
-  const std::size_t C = C_;
-  const double* lo = boxes_.data() + std::size_t(ni) * 2 * C;
-  const double* hi = lo + C;
-  double lb = 0.0;
-  for (std::size_t c = 0; c < C; ++c) {
-    const double q = s.qr[c];
-    double g = 0.0;
-    if (q < lo[c]) g = lo[c] - q;
-    else if (q > hi[c]) g = q - hi[c];
-    lb += g * g;
-  }
-  // Shrunk by a margin far above the rotation's rounding: pruning stays exact.
-  return lb * (1.0 - 1e-9) - s.slack;
+float KnnPredictor::box_bound(int ni, const Scratch& s) const noexcept {
+  // Squared distance from the query to the node's box in the PCA frame, a
+  // float SIMD bound (infer/knn_kernel.hpp) scaled down for its own rounding
+  // and less a margin far above the rotation's rounding: pruning stays exact.
+  const float* lo = fbox_.data() + std::size_t(ni) * 2 * P_;
+  return knn_kernel::box_gap2(lo, lo + P_, s.qrf.data(), P_, s.dq) * (1.0f - 0x1.0p-16f) - s.slack;
 }
 
-// Best-first: nodes in order of their box bound; stop once the nearest
-// remaining box lies beyond the k-th upper bound. The threshold is a float
-// upper bound of the exact k-th squared distance.
-void KnnPredictor::tree_search_best_first(Scratch& s) const noexcept {
-  constexpr std::size_t L = knn_kernel::kLanes;
-  const std::size_t C = C_, k = std::size_t(cfg_.k);
-  using Item = std::pair<double, int32_t>;
-  Item* h = s.nodeq.data();
-  std::size_t hn = 0;
-  auto greater = [](const Item& a, const Item& b) { return a.first > b.first; };
-  h[hn++] = Item{0.0, 0};
-  while (hn) {
-    std::pop_heap(h, h + hn, greater);
-    const Item it = h[--hn];
-    if (it.first > double(s.thr[0])) break;
-    const Node& nd = nodes_[std::size_t(it.second)];
-    if (nd.left < 0) {
-      for (std::size_t b0 = std::size_t(nd.blo); b0 < std::size_t(nd.bhi); b0 += kChunkBlocks) {
-        const std::size_t nb = std::min(kChunkBlocks, std::size_t(nd.bhi) - b0);
-        knn_kernel::scan1(Xb_.data() + b0 * C * L, nx_.data() + b0 * L, s.qm2.data(), C, nb, s.acc.data());
-        brute_consider(0, s.acc.data(), b0 * L, nb * L, s);
+// Depth-first, the child on the query's side of the split first. A node's
+// own box bound is computed only when the search reaches it; the far child
+// waits on a stack under a cheaper bound (its parent's, or its distance to the
+// split plane if larger) and is dropped unread if the k-th upper bound has
+// fallen below that by the time it is popped. (Best-first over a heap visits
+// within 5 % of the same leaves here but costs twice the time in heap
+// operations and box bounds: bench/README.md.) The threshold is a float upper
+// bound of the exact k-th squared distance.
+void KnnPredictor::tree_search(Scratch& s) const noexcept {
+  using Item = std::pair<float, int32_t>;
+  Item* st = s.nodeq.data();
+  std::size_t sn = 0;
+  st[sn++] = Item{0.0f, 0};
+  while (sn) {
+    const Item it = st[--sn];
+    if (it.first > s.thr[0]) continue;
+    int32_t ni = it.second;
+    float lb = it.first;
+    for (;;) {
+      lb = std::max(lb, box_bound(ni, s));
+      if (lb > s.thr[0]) break;
+      const Node& nd = nodes_[std::size_t(ni)];
+      if (nd.left < 0) {
+        scan_leaf(ni, s);
+        break;
       }
-      continue;
-    }
-    for (const int32_t child : {nd.left, nd.right}) {
-      const double lb = box_bound(child, s);
-      if (lb > double(s.thr[0])) continue;
-      h[hn++] = Item{lb, child};
-      std::push_heap(h, h + hn, greater);
+      const double gap = s.qr[std::size_t(nd.dim)] - nd.split;
+      const bool go_left = gap < 0.0;
+      const float far_lb = std::max(lb, float(gap * gap * (1.0 - 1e-6)) - s.slack);
+      if (far_lb <= s.thr[0]) st[sn++] = Item{far_lb, go_left ? nd.right : nd.left};
+      ni = go_left ? nd.left : nd.right;
     }
   }
+}
+
+// One leaf's codes against the threshold. With v = q - lo (float, error at
+// most dv) and D = |v - s u|^2 from the kernel (float, error at most
+// gamma (|v|^2 + nu)), the reading's distance in the PCA frame lies within
+// sqrt(D) -+ (dv + err), and the true squared distance within the rotation's
+// slack of its square: lower and upper bounds as in the brute force.
+void KnnPredictor::scan_leaf(int ni, Scratch& s) const noexcept {
+  constexpr std::size_t L = knn_kernel::kLanes;
+  const std::size_t k = std::size_t(cfg_.k);
+  const Node& nd = nodes_[std::size_t(ni)];
+  const float* lo = fbox_.data() + std::size_t(ni) * 2 * P_;
+  const float* sc = lscale_.data() + std::size_t(ni) * P_;
+  knn_kernel::LeafQuery& lq = s.lq;
+  knn_kernel::leaf_query(s.qrf.data(), lo, sc, P_, lq);
+  const float gam = gamma_;
+  const float base_lo = lq.base * (1.0f - gam) - lq.err, base_hi = lq.base * (1.0f + gam) + lq.err;
+  const float dv = 0x1.0p-22f * (s.qnorm + llonorm_[std::size_t(ni)]) + std::numeric_limits<float>::min();
+  float* h = s.heap.data();
+  int32_t* cand = s.cand.data();
+  float* candl = s.candl.data();
+  std::size_t hs = s.hs[0], nc = s.nc[0];
+  float thr = s.thr[0];
+  for (std::size_t b0 = std::size_t(nd.blo); b0 < std::size_t(nd.bhi); b0 += kChunkBlocks) {
+    const std::size_t nb = std::min(kChunkBlocks, std::size_t(nd.bhi) - b0), first = b0 * L;
+    knn_kernel::leaf_scan(codes_.data() + b0 * P_ * L, cnu_.data() + first, lq, P_, nb, s.acc.data());
+    const float tde = std::sqrt((thr + s.slack) * (1.0f + 0x1.0p-20f)) * (1.0f + 0x1.0p-20f) + dv;
+    const std::size_t nsel = knn_kernel::leaf_select(s.acc.data(), cnu_.data() + first, cerr_.data() + first,
+                                                     nb * L, base_lo, gam, tde, s.sel.data());
+    for (std::size_t t = 0; t < nsel; ++t) {
+      const std::size_t j = s.sel[t];
+      const int32_t id = slot_[first + j];
+      if (id < 0) continue;
+      const float acc = s.acc[j], nu = cnu_[first + j], e = cerr_[first + j] + dv;
+      const float r = std::sqrt(std::max(base_lo + acc - gam * nu, 0.0f)) * (1.0f - 0x1.0p-22f) - e;
+      const float lb = (r > 0.0f ? r * r * (1.0f - 0x1.0p-20f) : 0.0f) - s.slack;
+      if (!(lb <= thr)) continue;
+      cand[nc] = id;
+      candl[nc] = lb;
+      ++nc;
+      const float q = std::sqrt(std::max(base_hi + acc + gam * nu, 0.0f)) * (1.0f + 0x1.0p-22f) + e;
+      heap_offer(h, hs, k, q * q * (1.0f + 0x1.0p-20f) + s.slack, s.seed[0], thr);
+    }
+  }
+  s.hs[0] = hs;
+  s.nc[0] = nc;
+  s.thr[0] = thr;
 }
 
 void KnnPredictor::search_tree(const float* z, Scratch& s) const noexcept {
   brute_begin(z, 0, s);
   for (std::size_t c = 0; c < C_; ++c) s.qd[c] = double(z[c]);
   rotate(z, s.qr.data());
-  double nq = 0.0;
-  for (std::size_t c = 0; c < C_; ++c) nq += s.qr[c] * s.qr[c];
-  s.slack = rot_slack_ + 1e-9 * nq;
-  tree_search_best_first(s);
+  double nq = 0.0, qmax = 0.0;
+  for (std::size_t c = 0; c < C_; ++c) {
+    nq += s.qr[c] * s.qr[c];
+    qmax = std::max(qmax, std::abs(s.qr[c]));
+    s.qrf[c] = float(s.qr[c]);
+  }
+  s.qnorm = std::nextafter(float(std::sqrt(nq)), std::numeric_limits<float>::infinity());
+  // |qrf - qr| <= 2^-24 |qr|; the slack is rounded up into float.
+  s.dq = float(qmax * 0x1.0p-22) + std::numeric_limits<float>::denorm_min();
+  s.slack = float((rot_slack_ + 1e-9 * nq) * 1.01) + std::numeric_limits<float>::denorm_min();
+  tree_search(s);
   brute_finish(0, s);
 }
 
@@ -606,7 +732,7 @@ void KnnPredictor::batch(const float* Z, std::size_t n, Out&& out) const {
   auto run = [&](std::size_t lo, std::size_t hi) {
     // Below a few hundred thousand readings one pass of the SIMD kernel over
     // the data per 8 queries beats the tree's pruning on held-out queries.
-    const bool brute8 = !use_tree_ || n_ < 200000;
+    const bool brute8 = !use_tree_ || n_ < kBruteBatchMaxRows;
     auto s = make_scratch(brute8 ? 8 : 1);
     std::size_t i = lo;
     auto tile_finite = [&](std::size_t r) {

@@ -12,9 +12,11 @@
 //   brute  float SIMD distances over a channel-major copy of the training set,
 //          a running k-th-distance threshold (inflated by the float error
 //          bound), and a double re-rank of the few survivors;
-//   tree   a KD-tree with per-node bounding boxes whose leaves (leaf_size
-//          readings) are scanned with the same float kernel and bounds, then
-//          the same double re-rank.
+//   tree   a KD-tree in the training set's principal axes with per-node
+//          bounding boxes, searched depth-first; its leaves (leaf_size
+//          readings) hold 8-bit codes in the leaf's box, scanned with an 8-bit
+//          dot product and bounds that carry the quantisation error exactly,
+//          then the same double re-rank of the survivors.
 //
 // Letters: n training readings, C channels, K classes, k neighbours.
 #pragma once
@@ -46,6 +48,9 @@ class KnnPredictor final : public ClassicalPredictor {
  public:
   // Rows from which `auto` picks the tree (measured: bench/bench_knn.cpp).
   static constexpr std::size_t kTreeMinRows = 4096;
+  // Batches below this many training readings use the 8-query brute force
+  // even when the tree serves single readings (bench/bench_knn.cpp).
+  static constexpr std::size_t kBruteBatchMaxRows = 200000;
 
   // X: [n, C] standardised training readings; y: [n] class ids in [0, K).
   // Throws Error on a bad shape, k < 1 or k > n, a label out of range.
@@ -93,9 +98,12 @@ class KnnPredictor final : public ClassicalPredictor {
   template <class Out>
   void batch(const float* Z, std::size_t n, Out&& out) const;
   void search_tree(const float* z, Scratch& s) const noexcept;
-  double box_bound(int node, const Scratch& s) const noexcept;
-  void tree_search_best_first(Scratch& s) const noexcept;
+  float box_bound(int node, const Scratch& s) const noexcept;
+  void tree_search(Scratch& s) const noexcept;
   void build_tree();
+  void assign_leaf_blocks();
+  void build_leaf_codes(const std::vector<double>& Xr);
+  void scan_leaf(int node, Scratch& s) const noexcept;  // a leaf's codes against the threshold
   void build_blocks();
   void rotate(const float* x, double* out) const noexcept;  // (x - mean) R
   std::unique_ptr<Scratch> make_scratch(std::size_t lanes = 1) const;
@@ -112,7 +120,7 @@ class KnnPredictor final : public ClassicalPredictor {
   std::size_t nblocks_ = 0;
   float gamma_ = 0.0f;          // relative error bound of the float distances
   std::vector<float> mu_;       // [C]
-  std::vector<float> Xb_;       // [nblocks, C, 16]
+  std::vector<float> Xb_;       // [nblocks, C, 16] (empty for a tree of kBruteBatchMaxRows or more)
   std::vector<float> nx_;       // [nblocks * 16], padding = 1e30
   std::vector<float> gnx_;      // [nblocks * 16] gamma * nx
 
@@ -124,7 +132,17 @@ class KnnPredictor final : public ClassicalPredictor {
     int32_t blo, bhi;        // leaf: its blocks in Xb_
   };
   std::vector<Node> nodes_;
-  std::vector<double> boxes_;   // tree: [nodes, 2, C] min then max, PCA frame
+  // tree: [nodes, 2, P] min then max in the PCA frame, float rounded outward,
+  // channels padded with zeros to P (a multiple of 16) for the SIMD bound.
+  std::vector<float> fbox_;
+  std::size_t P_ = 0;
+  // tree: each leaf's readings as 8-bit codes u in the leaf's box (PCA frame),
+  // x ~ lo + s * u, a quarter of the float blocks' bytes, scanned with 8-bit
+  // dot products: codes_ [nblocks, P/4, 16, 4] (knn_kernel.hpp); per slot cnu_ = |s u|^2
+  // and cerr_ >= |x - (lo + s u)| (padding: cnu_ 1e30); per leaf node
+  // lscale_ [nodes, P] = s and llonorm_ [nodes] = |lo|.
+  std::vector<uint8_t> codes_;
+  std::vector<float> cnu_, cerr_, lscale_, llonorm_;
   std::vector<double> rot_;     // tree: [C, C] PCA axes (columns)
   std::vector<double> rot_mean_;  // tree: [C]
   double rot_slack_ = 0.0;

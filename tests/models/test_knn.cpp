@@ -106,6 +106,46 @@ INSTANTIATE_TEST_SUITE_P(BruteAndTree, KnnSearch,
                          ::testing::Combine(::testing::Values(KnnAlgorithm::Brute, KnnAlgorithm::Tree),
                                             ::testing::Bool()));
 
+// The tree's leaves hold 8-bit codes; its bounds carry the quantisation error,
+// so it must stay exact where codes are coarsest or degenerate: duplicated
+// rows, a constant channel, channels a million times apart in scale, queries
+// on training rows (distance 0), more than 16 channels (two SIMD chunks), and
+// leaves of one reading up to 256.
+TEST(Knn, TreeStaysExactOnHardGeometry) {
+  for (const std::size_t C : {std::size_t(15), std::size_t(20)}) {
+    Data d = knn_data(1500, C, 3, 21);
+    for (std::size_t i = 0; i < d.n; ++i) {
+      float* x = d.X.data() + i * C;
+      x[1] = 3.0f;                                 // constant channel
+      x[2] *= 1000.0f;                             // wide
+      x[3] *= 0.001f;                              // narrow
+      if (i % 3 == 1) std::copy_n(x - C, C, x);    // duplicates of the previous row
+    }
+    for (std::size_t i = 1; i < d.n; i += 3) d.y[i] = d.y[i - 1];
+    Data q = knn_data(60, C, 3, 22);
+    for (std::size_t i = 0; i < q.n; ++i) {
+      float* z = q.X.data() + i * C;
+      if (i % 2 == 0) std::copy_n(d.X.data() + (i * 37 % d.n) * C, C, z);  // on a training row
+      else z[1] = 3.0f, z[2] *= 1000.0f, z[3] *= 0.001f;
+    }
+    for (const int leaf : {1, 5, 64, 256}) {
+      auto knn = make(d, 10, KnnWeights::Distance, KnnAlgorithm::Tree, leaf);
+      ASSERT_TRUE(knn->uses_tree());
+      std::vector<int32_t> idx(10);
+      std::vector<double> dist(10);
+      for (std::size_t i = 0; i < q.n; ++i) {
+        const float* z = q.X.data() + i * C;
+        knn->kneighbors(z, idx.data(), dist.data());
+        const auto ref = reference_neighbours(d, z, 10);
+        for (std::size_t j = 0; j < 10; ++j) {
+          ASSERT_EQ(idx[j], ref[j].second) << "C " << C << " leaf " << leaf << " query " << i << " rank " << j;
+          ASSERT_EQ(dist[j], std::sqrt(ref[j].first));
+        }
+      }
+    }
+  }
+}
+
 TEST(Knn, AutoPicksTreeForLargeSets) {
   const Data small = knn_data(100, 15, 4, 1), large = knn_data(KnnPredictor::kTreeMinRows, 15, 4, 2);
   EXPECT_FALSE(make(small, 10, KnnWeights::Distance, KnnAlgorithm::Auto)->uses_tree());
