@@ -48,9 +48,6 @@ class KnnPredictor final : public ClassicalPredictor {
  public:
   // Rows from which `auto` picks the tree (measured: bench/bench_knn.cpp).
   static constexpr std::size_t kTreeMinRows = 4096;
-  // Batches below this many training readings use the 8-query brute force
-  // even when the tree serves single readings (bench/bench_knn.cpp).
-  static constexpr std::size_t kBruteBatchMaxRows = 200000;
 
   // X: [n, C] standardised training readings; y: [n] class ids in [0, K).
   // Throws Error on a bad shape, k < 1 or k > n, a label out of range.
@@ -120,7 +117,7 @@ class KnnPredictor final : public ClassicalPredictor {
   std::size_t nblocks_ = 0;
   float gamma_ = 0.0f;          // relative error bound of the float distances
   std::vector<float> mu_;       // [C]
-  std::vector<float> Xb_;       // [nblocks, C, 16] (empty for a tree of kBruteBatchMaxRows or more)
+  std::vector<float> Xb_;       // [nblocks, C, 16] brute force only (a tree scans its codes)
   std::vector<float> nx_;       // [nblocks * 16], padding = 1e30
   std::vector<float> gnx_;      // [nblocks * 16] gamma * nx
 
