@@ -68,7 +68,7 @@ struct KnnPredictor::Scratch {
   float qnorm = 0.0f;          // tree: |qr|
   knn_kernel::LeafQuery lq;    // tree: the query against the leaf being scanned
   float slack = 0.0f;          // tree: pruning margin for the rotation's rounding
-  std::vector<std::pair<float, int32_t>> nodeq;  // tree: [nodes] best-first queue
+  std::vector<std::pair<float, int32_t>> nodeq;  // tree: the depth-first stack (pending far children)
   // brute, per lane (query of a batch of 8):
   std::vector<float> qm2;      // [lanes, C] -2 * (query - mean)
   std::vector<float> acc;      // [lanes, kChunk] kernel output
