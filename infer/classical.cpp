@@ -18,6 +18,11 @@ void ClassicalPredictor::predict_batch(const float* Z, std::size_t n, int* out) 
   for (std::size_t i = 0; i < n; ++i) out[i] = predict(Z + i * C);
 }
 
+int ClassicalPredictor::predict_with_proba(const float* z, float* proba) const noexcept {
+  predict_proba(z, proba);
+  return predict(z);
+}
+
 int ClassicalPredictor::predict(const float* z) const noexcept {
   // Stack scratch keeps this allocation-free; a model with more classes must
   // override predict().

@@ -319,10 +319,10 @@ bool Engine::push(const float* reading, Prediction& out) noexcept {
   ++s.step;
 
   if (!m.deep) {
-    out.label = s.pred->predict(s.z.data());
     if (m.classical_proba) {
-      s.pred->predict_proba(s.z.data(), s.proba.data());
+      out.label = s.pred->predict_with_proba(s.z.data(), s.proba.data());
     } else {
+      out.label = s.pred->predict(s.z.data());
       std::fill_n(s.proba.data(), s.K, 0.0f);
       s.proba[std::size_t(out.label)] = 1.0f;
     }

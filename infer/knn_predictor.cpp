@@ -717,6 +717,16 @@ void KnnPredictor::predict_proba(const float* z, float* proba) const noexcept {
   vote_proba(*scratch_, proba);
 }
 
+int KnnPredictor::predict_with_proba(const float* z, float* proba) const noexcept {
+  if (!finite(z)) {
+    std::fill_n(proba, K_, std::numeric_limits<float>::quiet_NaN());
+    return -1;
+  }
+  search(z, *scratch_);
+  vote_proba(*scratch_, proba);
+  return vote_mode(*scratch_);
+}
+
 int KnnPredictor::predict(const float* z) const noexcept {
   if (!finite(z)) return -1;
   search(z, *scratch_);

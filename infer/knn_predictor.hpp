@@ -66,6 +66,8 @@ class KnnPredictor final : public ClassicalPredictor {
   void predict_proba(const float* z, float* proba) const noexcept override;
   void predict_proba_batch(const float* Z, std::size_t n, float* P) const override;
   int predict(const float* z) const noexcept override;
+  // One search for both votes (predict_proba + predict would search twice).
+  int predict_with_proba(const float* z, float* proba) const noexcept override;
   void predict_batch(const float* Z, std::size_t n, int* out) const override;
   void save(ModelFile& m) const override;
   static std::unique_ptr<KnnPredictor> load(const ModelFile& m);

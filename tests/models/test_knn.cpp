@@ -190,15 +190,30 @@ TEST(Knn, DistanceWeightedProbabilities) {
   EXPECT_EQ(knn->predict(z), 0);
 }
 
+// Batches (8-query brute force below kTreeMinRows readings, the tree from
+// there) and the engine's one-search predict_with_proba give exactly what
+// the single-reading calls give.
 TEST(Knn, BatchEqualsSingle) {
-  const Data d = knn_data(2000, 15, 4, 5), q = knn_data(500, 15, 4, 6);
-  auto knn = make(d, 10, KnnWeights::Distance, KnnAlgorithm::Auto);
-  std::vector<float> P(q.n * 4), p(4);
-  knn->set_threads(2);
-  knn->predict_proba_batch(q.X.data(), q.n, P.data());
-  for (std::size_t i = 0; i < q.n; ++i) {
-    knn->predict_proba(q.X.data() + i * q.C, p.data());
-    for (int c = 0; c < 4; ++c) ASSERT_EQ(P[i * 4 + std::size_t(c)], p[std::size_t(c)]);
+  for (const std::size_t n : {std::size_t(2000), KnnPredictor::kTreeMinRows + 1000}) {
+    const Data d = knn_data(n, 15, 4, 5), q = knn_data(500, 15, 4, 6);
+    auto knn = make(d, 10, KnnWeights::Distance, KnnAlgorithm::Auto);
+    ASSERT_EQ(knn->uses_tree(), n >= KnnPredictor::kTreeMinRows);
+    std::vector<float> P(q.n * 4), p(4), pw(4);
+    std::vector<int> labels(q.n);
+    knn->set_threads(2);
+    knn->predict_proba_batch(q.X.data(), q.n, P.data());
+    knn->predict_batch(q.X.data(), q.n, labels.data());
+    for (std::size_t i = 0; i < q.n; ++i) {
+      const float* z = q.X.data() + i * q.C;
+      knn->predict_proba(z, p.data());
+      const int label = knn->predict(z);
+      ASSERT_EQ(labels[i], label) << "n " << n << " query " << i;
+      ASSERT_EQ(knn->predict_with_proba(z, pw.data()), label);
+      for (int c = 0; c < 4; ++c) {
+        ASSERT_EQ(P[i * 4 + std::size_t(c)], p[std::size_t(c)]);
+        ASSERT_EQ(pw[std::size_t(c)], p[std::size_t(c)]);
+      }
+    }
   }
 }
 
@@ -211,6 +226,7 @@ TEST(Knn, PredictProbaMakesNoHeapAllocation) {
     for (std::size_t i = 0; i < q.n; ++i) {
       knn->predict_proba(q.X.data() + i * q.C, p);
       (void)knn->predict(q.X.data() + i * q.C);
+      (void)knn->predict_with_proba(q.X.data() + i * q.C, p);
     }
     EXPECT_EQ(g_allocs.load() - before, 0) << knn_algorithm_name(algo);
   }
