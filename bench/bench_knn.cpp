@@ -10,6 +10,8 @@
 // brute-force query must read / 78 GB/s
 // (the brute force reads every training reading; the tree far fewer, so its
 // floor is the brute force's and it may beat it).
+// BM_knn_nanoflann: Debian's nanoflann KD-tree on the same arrays (search
+// only), the measurement behind using a tree of our own.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -18,6 +20,7 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <nanoflann.hpp>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -142,6 +145,38 @@ void BM_knn_single(benchmark::State& state, KnnAlgorithm algo, int leaf = 256) {
   state.counters["tree"] = knn->uses_tree();
 }
 
+// Debian's nanoflann (the library the issue names) on the same arrays: its
+// KD-tree's 10 nearest neighbours in float, search only (no vote, no exact
+// double re-rank), so it does less than plies' predict per reading.
+struct FlannRows {
+  const Fixture* f;
+  std::size_t kdtree_get_point_count() const { return f->n; }
+  float kdtree_get_pt(std::size_t i, std::size_t c) const { return f->X[i * f->C + c]; }
+  template <class Box>
+  bool kdtree_get_bbox(Box&) const { return false; }
+};
+
+void BM_knn_nanoflann(benchmark::State& state, int leaf) {
+  Fixture& f = fixture(std::size_t(state.range(0)));
+  using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, FlannRows>, FlannRows, -1,
+                                                   uint32_t>;
+  const FlannRows rows{&f};
+  Tree tree(int(f.C), rows, nanoflann::KDTreeSingleIndexAdaptorParams(std::size_t(leaf)));
+  uint32_t idx[10];
+  float d2[10];
+  std::size_t i = 0;
+  uint64_t sink = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (auto _ : state) {
+    tree.knnSearch(f.Q.data() + (i % f.m) * f.C, 10, idx, d2);
+    sink += idx[0];
+    ++i;
+  }
+  const double wall_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+  benchmark::DoNotOptimize(sink);
+  report(state, f, double(f.n * f.C * sizeof(float)));
+  state.counters["speedup"] = i ? f.sklearn_us / (wall_us / double(i)) : 0.0;
+}
 
 void BM_knn_batch(benchmark::State& state) {
   Fixture& f = fixture(std::size_t(state.range(0)));
@@ -166,6 +201,8 @@ BENCHMARK_CAPTURE(BM_knn_single, tree, KnnAlgorithm::Tree)->Arg(18838)->Arg(1000
 BENCHMARK_CAPTURE(BM_knn_single, tree_leaf64, KnnAlgorithm::Tree, 64)->Arg(18838)->Arg(1000000)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_knn_single, tree_leaf128, KnnAlgorithm::Tree, 128)->Arg(18838)->Arg(1000000)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_knn_single, auto, KnnAlgorithm::Auto)->Arg(18838)->Arg(1000000)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_knn_nanoflann, leaf10, 10)->Arg(18838)->Arg(1000000)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_knn_nanoflann, leaf32, 32)->Arg(18838)->Arg(1000000)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_knn_batch)->Arg(18838)->Unit(benchmark::kMillisecond);
 
 int main(int argc, char** argv) {
