@@ -18,23 +18,34 @@ void ClassicalPredictor::predict_batch(const float* Z, std::size_t n, int* out) 
   for (std::size_t i = 0; i < n; ++i) out[i] = predict(Z + i * C);
 }
 
-int ClassicalPredictor::predict_with_proba(const float* z, float* proba) const noexcept {
-  predict_proba(z, proba);
-  return predict(z);
-}
 
-int ClassicalPredictor::predict(const float* z) const noexcept {
-  // Stack scratch keeps this allocation-free; a model with more classes must
-  // override predict().
-  constexpr std::size_t kMaxK = 256;
-  const std::size_t K = num_classes();
-  float p[kMaxK];
+namespace {
+// Stack scratch keeps predict() allocation-free; a model with more classes
+// must override predict() (and predict_with_proba()).
+constexpr std::size_t kMaxK = 256;
+
+// The default predict() rule: the first class with the largest probability
+// (0 where K is 0 or above kMaxK, as predict() answers there).
+int first_argmax(const float* p, std::size_t K) noexcept {
   if (K > kMaxK || K == 0) return 0;
-  predict_proba(z, p);
   int best = 0;
   for (std::size_t c = 1; c < K; ++c)
     if (p[c] > p[std::size_t(best)]) best = int(c);
   return best;
+}
+}  // namespace
+
+int ClassicalPredictor::predict(const float* z) const noexcept {
+  const std::size_t K = num_classes();
+  float p[kMaxK];
+  if (K > kMaxK || K == 0) return 0;
+  predict_proba(z, p);
+  return first_argmax(p, K);
+}
+
+int ClassicalPredictor::predict_with_proba(const float* z, float* proba) const noexcept {
+  predict_proba(z, proba);
+  return first_argmax(proba, num_classes());
 }
 
 static bool is_classical_kind(const std::string& kind) {

@@ -39,9 +39,10 @@ class ClassicalPredictor {
   // The predicted class: scikit-learn's rule for the model (argmax of proba,
   // ties to the smallest class index, unless the model says otherwise).
   virtual int predict(const float* z) const noexcept;
-  // Both at once: writes proba [K] and returns predict(z)'s label. The
-  // default calls the two; a model whose two answers share their costly part
-  // (kNN's neighbour search) overrides it to do that part once.
+  // Both at once: writes proba [K] and returns predict(z)'s label, computing
+  // the probabilities once. The default is the argmax rule of the default
+  // predict(), so a model that overrides predict() overrides this too (kNN,
+  // SVM); tests/infer/test_engine.cpp checks the two agree for every kind.
   virtual int predict_with_proba(const float* z, float* proba) const noexcept;
   // Batch form of predict: Z [n, C], out [n]. May use threads and allocate;
   // the default calls predict() per reading.

@@ -128,7 +128,7 @@ class KnnPredictor final : public ClassicalPredictor {
     int32_t left, right;     // children, -1 for a leaf
     int32_t dim;
     double split;            // in the PCA frame
-    int32_t blo, bhi;        // leaf: its blocks in Xb_
+    int32_t blo, bhi;        // leaf: its blocks (in codes_ for a tree, Xb_ for the brute force)
   };
   std::vector<Node> nodes_;
   // tree: [nodes, 2, P] min then max in the PCA frame, float rounded outward,

@@ -186,6 +186,11 @@ void SvmPredictor::predict_proba_batch(const float* Z, std::size_t n, float* P) 
 
 int SvmPredictor::predict(const float* z) const noexcept { return w_.classes[std::size_t(vote(z, scratch_))]; }
 
+int SvmPredictor::predict_with_proba(const float* z, float* proba) const noexcept {
+  predict_proba(z, proba);
+  return predict(z);  // the vote, not the probabilities' argmax (scikit-learn's SVC.predict)
+}
+
 void SvmPredictor::save(ModelFile& m) const {
   const int64_t C = int64_t(w_.num_features), Kp = int64_t(w_.classes.size());
   const int64_t L = int64_t(w_.sv.size()) / C, P = Kp * (Kp - 1) / 2;

@@ -49,6 +49,7 @@ class SvmPredictor final : public ClassicalPredictor {
   void predict_proba(const float* z, float* proba) const noexcept override;
   void predict_proba_batch(const float* Z, std::size_t n, float* P) const override;
   int predict(const float* z) const noexcept override;  // the one-vs-one vote
+  int predict_with_proba(const float* z, float* proba) const noexcept override;  // proba + the vote
   void save(ModelFile& m) const override;
 
   // The P decision values libsvm's svm_predict_values gives (tests, tools).

@@ -114,8 +114,7 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
   // readings). Both searches are exact, so the neighbours are the same; the
   // tree, built per fold, still makes the 100-fold reference protocol ~18 %
   // faster than the 8-query brute force (1.48 s against 1.80 s, 1 thread).
-  const ModelSpec& fold_spec = spec;
-  const std::string fold_spec_text = fold_spec.str();
+  const std::string fold_spec_text = spec.str();
   r.simulated = ds.is_simulated();
   r.classes = ds.classes;
   r.folds.resize(splits.size());
