@@ -296,6 +296,7 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
     st.layers_at[c] = n;
     st.h0[c] = h;
   }
+  const int layers_on_skin = L == 0 ? 0 : *std::max_element(st.layers_at.begin(), st.layers_at.end());
 
   // ---- the pinch: force limit, contact centre, tilt --------------------------
   const double force_limit = kSqueezeForceN * spec.squeeze_scale;
@@ -337,6 +338,7 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
   out.force_n.resize(n);
   out.shear_n.resize(n);
   out.squeeze_force_n = f_eq[0];
+  out.layers_on_skin = layers_on_skin;
   out.grasp_begin = std::size_t(std::ceil(t_grasp * spec.rate_hz));
   out.grasp_end = std::min(n, out.grasp_begin + std::size_t(std::llround(spec.grasp_s * spec.rate_hz)));
 

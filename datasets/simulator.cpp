@@ -264,7 +264,7 @@ Dataset simulate_dataset(const SimConfig& cfg, const SimOptions& opt) {
   ds.reading_labels.reserve(total);
   MetaColumn m_cloth{"cloth", false, {}, {}}, m_layers{"layers", true, {}, {}}, m_h{"approach_height_mm", true, {}, {}},
       m_edge{"edge_depth_mm", true, {}, {}}, m_f{"squeeze_force_n", true, {}, {}},
-      m_inst{"sensor_instance", true, {}, {}}, m_seed{"seed", true, {}, {}};
+      m_skin{"layers_on_skin", true, {}, {}}, m_inst{"sensor_instance", true, {}, {}}, m_seed{"seed", true, {}, {}};
   std::vector<int32_t> rl;
   for (std::size_t e = 0; e < sig.size(); ++e) {
     const auto& s = sig[e];
@@ -276,10 +276,11 @@ Dataset simulate_dataset(const SimConfig& cfg, const SimOptions& opt) {
     m_h.numbers.push_back(specs[e].approach_height_mm);
     m_edge.numbers.push_back(specs[e].edge_depth_mm);
     m_f.numbers.push_back(s.squeeze_force_n);
+    m_skin.numbers.push_back(s.layers_on_skin);
     m_inst.numbers.push_back(specs[e].sensor_instance);
     m_seed.numbers.push_back(double(opt.seed));
   }
-  ds.episode_meta = {m_cloth, m_layers, m_h, m_edge, m_f, m_inst, m_seed};
+  ds.episode_meta = {m_cloth, m_layers, m_h, m_edge, m_f, m_skin, m_inst, m_seed};
   ds.validate("simulate");
   return ds;
 }

@@ -91,6 +91,10 @@ struct EpisodeSignal {
   std::vector<float> force_n;       // [n] normal force between the tips
   std::vector<float> shear_n;       // [n] tangential force on the skin
   double squeeze_force_n = 0.0;     // the force limit of this grasp
+  // Ground truth of what the skin can feel: pinched layers that cover at
+  // least one skin cell. Below layers_pinched when a thick stack's top
+  // layer was swept distally past the skin (docs/simulator.md, folded edges).
+  int layers_on_skin = 0;
   std::size_t size() const { return timestamps.size(); }
 };
 

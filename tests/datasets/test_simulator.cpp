@@ -238,9 +238,23 @@ TEST(SimDataset, DefaultMatchesTheReferenceScaleAndLabelsEverything) {
     EXPECT_NEAR(double(lab), 350.0, 12.0);
     EXPECT_EQ(ds.timestamps[b], 0.0);
   }
-  for (const char* m : {"cloth", "layers", "approach_height_mm", "edge_depth_mm", "squeeze_force_n", "sensor_instance", "seed"})
+  for (const char* m : {"cloth", "layers", "approach_height_mm", "edge_depth_mm", "squeeze_force_n",
+                        "layers_on_skin", "sensor_instance", "seed"})
     ASSERT_NE(ds.meta(m), nullptr) << m;
   for (double h : ds.meta("approach_height_mm")->numbers) EXPECT_LE(std::abs(h), 2.0);
+  // What the skin can feel: never more than is pinched, every layer of a
+  // thin stack, and some 3-layer grasps whose top layer was swept past it.
+  const auto& pinched = ds.meta("layers")->numbers;
+  const auto& felt = ds.meta("layers_on_skin")->numbers;
+  int swept = 0;
+  for (std::size_t e = 0; e < pinched.size(); ++e) {
+    EXPECT_LE(felt[e], pinched[e]);
+    if (pinched[e] <= 1) {
+      EXPECT_EQ(felt[e], pinched[e]);
+    }
+    swept += pinched[e] == 3 && felt[e] < 3;
+  }
+  EXPECT_GT(swept, 0);
 }
 
 TEST(SimDataset, LayerSubsetAndReadingCount) {
