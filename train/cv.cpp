@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <exception>
 #include <mutex>
+#include <numeric>
 #include <thread>
 
 #include "models/classical.hpp"
@@ -73,12 +74,22 @@ void check_model_matches(const ClassicalModel& m, const Dataset& ds, const std::
                 std::to_string(ds.classes.size()));
 }
 
+nlohmann::json episode_outcomes_json(const Evaluation& ev, const Dataset& ds) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const auto& o : ev.episodes)
+    out.push_back({{"episode", o.episode},
+                   {"label", ds.labels[o.episode]},
+                   {"vote", o.vote},
+                   {"reading_accuracy", o.readings ? double(o.correct) / double(o.readings) : 0.0}});
+  return out;
+}
+
 Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes) {
   const std::size_t C = ds.num_channels(), K = ds.num_classes();
   if (m.scaler.mean.size() != C || m.predictor->num_features() != C)
     throw Error("model has " + std::to_string(m.predictor->num_features()) + " channels, the data " +
                 std::to_string(C));
-  Evaluation ev{ConfusionMatrix(K), ConfusionMatrix(K)};
+  Evaluation ev{ConfusionMatrix(K), ConfusionMatrix(K), {}};
   // Standardise every labelled reading, predict them in one batch (the kNN
   // passes over its training set once per 8 readings), then vote per episode.
   ReadingSet te = gather_readings(ds, episodes);
@@ -92,6 +103,8 @@ Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const 
     if (i + 1 == te.size() || te.episode[i + 1] != te.episode[i]) {
       const auto mode = std::max_element(votes.begin(), votes.end()) - votes.begin();  // first max = smallest class
       ev.episode.add(ds.labels[te.episode[i]], int(mode));
+      ev.episodes.push_back({te.episode[i], int(mode), std::size_t(votes[std::size_t(ds.labels[te.episode[i]])]),
+                             std::size_t(std::accumulate(votes.begin(), votes.end(), int64_t(0)))});
       std::fill(votes.begin(), votes.end(), 0);
     }
   }
@@ -153,6 +166,7 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
         fold.train_episodes = s.train.size();
         fold.test_episodes = s.test.size();
         fold.test_episode_ids = s.test;
+        fold.episodes = episode_outcomes_json(ev, ds);
         for (std::size_t e : s.train) fold.train_readings += sizes[e];
         for (std::size_t e : s.test) fold.test_readings += sizes[e];
         fold.balanced_accuracy = ev.reading.balanced_accuracy();
@@ -249,7 +263,8 @@ nlohmann::json cv_json(const CvResult& r) {
                      {"test_readings", f.test_readings},
                      {"fit_seconds", f.fit_seconds},
                      {"predict_seconds", f.predict_seconds},
-                     {"test_episode_ids", f.test_episode_ids}});
+                     {"test_episode_ids", f.test_episode_ids},
+                     {"episodes", f.episodes}});
   j["per_fold"] = folds;
   return j;
 }

@@ -39,9 +39,20 @@ ReadingSet gather_readings(const Dataset& ds, const std::vector<std::size_t>& ep
 ClassicalModel fit_classical_model(const Dataset& ds, const std::vector<std::size_t>& train_episodes,
                                    const std::string& spec, uint64_t seed, int threads = 1);
 
+// One test episode's outcome: which episodes fail, not only how many.
+struct EpisodeOutcome {
+  std::size_t episode = 0;  // index in the dataset
+  int vote = 0;             // mode of its reading predictions (ties: smallest class)
+  std::size_t correct = 0, readings = 0;  // labelled readings predicted right / in all
+};
+
 struct Evaluation {
   ConfusionMatrix reading, episode;
+  std::vector<EpisodeOutcome> episodes;  // in evaluation order
 };
+
+// [{"episode", "label", "vote", "reading_accuracy"}] for reports and sweeps.
+nlohmann::json episode_outcomes_json(const Evaluation& ev, const Dataset& ds);
 // Predicts every labelled reading of `episodes`; the model's channels must
 // match the dataset's (Error naming both otherwise).
 Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes);
@@ -68,6 +79,7 @@ struct CvFold {
   double fit_seconds = 0, predict_seconds = 0;
   ConfusionMatrix reading, episode;
   std::vector<std::size_t> test_episode_ids;  // the fold's test episodes (peers replay the same splits)
+  nlohmann::json episodes;                     // episode_outcomes_json of the fold
 };
 
 struct CvResult {

@@ -21,7 +21,7 @@ Evaluation evaluate_deep(const DeepModel& m, const Dataset& ds, const std::vecto
   check_deep_model_matches(m, ds, "model", "data");
   const std::size_t K = ds.num_classes();
   DeepSequencePredictor pred(m);
-  Evaluation ev{ConfusionMatrix(K), ConfusionMatrix(K)};
+  Evaluation ev{ConfusionMatrix(K), ConfusionMatrix(K), {}};
   std::vector<float> proba;
   for (const Segment& s : labelled_segments(ds, episodes)) {
     proba.resize(s.length() * K);
@@ -35,7 +35,12 @@ Evaluation evaluate_deep(const DeepModel& m, const Dataset& ds, const std::vecto
       ev.reading.add(y, arg);
       ++votes[std::size_t(arg)];
     }
-    ev.episode.add(s.label, int(std::max_element(votes.begin(), votes.end()) - votes.begin()));
+    const int vote = int(std::max_element(votes.begin(), votes.end()) - votes.begin());
+    ev.episode.add(s.label, vote);
+    int64_t counted = 0;
+    for (auto v : votes) counted += v;
+    ev.episodes.push_back({s.episode, vote, std::size_t(s.label >= 0 ? votes[std::size_t(s.label)] : 0),
+                           std::size_t(counted)});
   }
   return ev;
 }

@@ -120,6 +120,23 @@ double balanced_accuracy_of(TactileNet& net, const DeepArch& a, const std::vecto
   return cm.balanced_accuracy();
 }
 
+// Jitters one standardised window [T, C] in place (DeepTrainOptions::aug_*).
+void augment_window(float* x, std::size_t T, std::size_t C, const DeepTrainOptions& o, Rng& rng) {
+  float offset[64], gain[64];
+  for (std::size_t c0 = 0; c0 < C; c0 += 64) {
+    const std::size_t n = std::min<std::size_t>(64, C - c0);
+    for (std::size_t c = 0; c < n; ++c) {
+      offset[c] = float(o.aug_offset * rng.normal());
+      gain[c] = float(1.0 + o.aug_gain * rng.normal());
+    }
+    for (std::size_t t = 0; t < T; ++t)
+      for (std::size_t c = 0; c < n; ++c) {
+        float& v = x[t * C + c0 + c];
+        v = v * gain[c] + offset[c] + (o.aug_noise > 0 ? float(o.aug_noise * rng.normal()) : 0.0f);
+      }
+  }
+}
+
 // ---- checkpoints: model, optimizer, best weights and progress, atomically.
 
 struct Progressed {
@@ -204,8 +221,13 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
                      const DeepTrainOptions& opt, const std::string& spec) {
   if (opt.epochs < 1) throw UsageError("--epochs must be at least 1");
   if (opt.batch < 1) throw UsageError("--batch must be at least 1");
+  if (opt.burn_in < 0 || opt.burn_in >= opt.window)
+    throw UsageError("--burn-in must be in [0, --window) (readings); got " + std::to_string(opt.burn_in));
   if (!(opt.lr > 0)) throw UsageError("--lr must be positive");
   if (!(opt.val_frac >= 0 && opt.val_frac < 1)) throw UsageError("--val-frac must be in [0, 1)");
+  for (const auto& [name, v] : {std::pair{"--aug-offset", opt.aug_offset}, std::pair{"--aug-gain", opt.aug_gain},
+                                std::pair{"--aug-noise", opt.aug_noise}})
+    if (!(v >= 0 && v <= 10)) throw UsageError(std::string(name) + " must be in [0, 10] (standardised units)");
   const int threads = set_torch_threads(opt.threads);
   const std::size_t C = ds.num_channels(), K = ds.num_classes();
   if (arch.channels != int(C) || arch.classes != int(K))
@@ -245,7 +267,9 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
   Progressed prog;
   const nlohmann::json identity = {{"spec", spec}, {"arch", arch.to_json()}, {"seed", opt.seed},
                                    {"episodes", train_episodes.size()}, {"window", opt.window},
-                                   {"stride", opt.stride}, {"batch", opt.batch}, {"epochs", opt.epochs}};
+                                   {"stride", opt.stride}, {"batch", opt.batch}, {"epochs", opt.epochs},
+                                   {"augment", {opt.aug_offset, opt.aug_gain, opt.aug_noise}},
+                                   {"burn_in", opt.burn_in}};
   {
     torch::NoGradGuard g;
     auto bp = best->named_parameters();
@@ -276,6 +300,8 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
     for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
     Rng rng(derive_seed(opt.seed, 0x20000 + uint64_t(epoch)));
     shuffle(order.begin(), order.end(), rng);
+    Rng aug_rng(derive_seed(opt.seed, 0x30000 + uint64_t(epoch)));
+    const bool augment = opt.aug_offset > 0 || opt.aug_gain > 0 || opt.aug_noise > 0;
     net->train();
     double loss_sum = 0;
     std::size_t correct = 0, counted = 0;
@@ -289,6 +315,8 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
         const std::size_t off = w.begin - s.seg.begin;
         std::copy_n(s.z.data() + off * C, T * C, xb.data() + b * T * C);
         std::copy_n(s.y.data() + off, T, yb.data() + b * T);
+        if (off > 0) std::fill_n(yb.data() + b * T, std::min<std::size_t>(T, std::size_t(opt.burn_in)), int64_t(-1));
+        if (augment) augment_window(xb.data() + b * T * C, T, C, opt, aug_rng);
       }
       auto x = torch::from_blob(xb.data(), {int64_t(B), int64_t(T), int64_t(C)}, torch::kFloat32);
       auto y = torch::from_blob(yb.data(), {int64_t(B * T)}, torch::kInt64);
@@ -347,6 +375,8 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
   m.training = {{"epochs_run", prog.epoch},   {"best_epoch", prog.best_epoch}, {"best_val_bacc", prog.best},
                 {"seed", opt.seed},           {"threads", threads},           {"window", opt.window},
                 {"stride", opt.stride},       {"batch", opt.batch},           {"lr", opt.lr},
+                {"burn_in", opt.burn_in},
+                {"augment", {{"offset", opt.aug_offset}, {"gain", opt.aug_gain}, {"noise", opt.aug_noise}}},
                 {"train_episodes", fit_eps.size()}, {"val_episodes", val_eps.size()},
                 {"source", ds.source}, {"history", prog.history}};
   // Throughput of this call's epochs (median), for benchmarks and logs.

@@ -24,9 +24,21 @@ struct DeepTrainOptions {
   double clip = 1.0;            // max gradient L2 norm (0 = off)
   int window = 128;             // readings per training window (T)
   int stride = 32;              // readings between window starts
+  // Readings at the start of each training window that does not begin at
+  // its segment's onset which feed the network but are not scored: there the
+  // causal convs see zero padding and the recurrent state is zero, which the
+  // streaming engine only ever sees at onset (0 = score every step).
+  int burn_in = 0;
   int patience = 8;             // epochs without a better validation score before stopping
   double val_frac = 0.15;       // of each class's training episodes, for early stopping
   bool balanced = true;         // class-weighted loss (inverse reading frequency)
+  // Augmentation of each training window, in standardised units (0 = off):
+  // a per-channel offset ~ N(0, aug_offset) and gain ~ 1 + N(0, aug_gain)
+  // held over the window (a board's baseline and sensitivity drift between
+  // sessions), plus white noise ~ N(0, aug_noise) on every value.
+  double aug_offset = 0.0;
+  double aug_gain = 0.0;
+  double aug_noise = 0.0;
   uint64_t seed = 0;
   int threads = 0;              // intra-op threads; 0 = all cores
   std::string checkpoint;       // file to checkpoint to after every epoch ("" = none)

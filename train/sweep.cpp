@@ -46,7 +46,8 @@ std::string json_scalar_text(const nlohmann::json& v) {
 
 void read_train_options(const nlohmann::json& t, DeepTrainOptions& o, const std::string& where) {
   static const std::set<std::string> known = {"epochs", "batch", "lr", "weight_decay", "clip", "window",
-                                              "stride", "patience", "val_frac", "balanced"};
+                                              "stride", "patience", "val_frac", "balanced",
+                                              "aug_offset", "aug_gain", "aug_noise", "burn_in"};
   for (auto it = t.begin(); it != t.end(); ++it)
     if (!known.count(it.key())) throw UsageError(where + ": unknown key train." + it.key());
   o.epochs = t.value("epochs", o.epochs);
@@ -59,6 +60,10 @@ void read_train_options(const nlohmann::json& t, DeepTrainOptions& o, const std:
   o.patience = t.value("patience", o.patience);
   o.val_frac = t.value("val_frac", o.val_frac);
   o.balanced = t.value("balanced", o.balanced);
+  o.aug_offset = t.value("aug_offset", o.aug_offset);
+  o.aug_gain = t.value("aug_gain", o.aug_gain);
+  o.aug_noise = t.value("aug_noise", o.aug_noise);
+  o.burn_in = t.value("burn_in", o.burn_in);
 }
 
 }  // namespace
@@ -192,7 +197,8 @@ nlohmann::json SweepConfig::to_json() const {
           {"train", {{"epochs", train.epochs}, {"batch", train.batch}, {"lr", train.lr},
                      {"weight_decay", train.weight_decay}, {"clip", train.clip}, {"window", train.window},
                      {"stride", train.stride}, {"patience", train.patience}, {"val_frac", train.val_frac},
-                     {"balanced", train.balanced}}}};
+                     {"balanced", train.balanced}, {"aug_offset", train.aug_offset},
+                     {"aug_gain", train.aug_gain}, {"aug_noise", train.aug_noise}, {"burn_in", train.burn_in}}}};
 }
 
 // ---------------------------------------------------------------- jobs
@@ -239,6 +245,7 @@ nlohmann::json run_sweep_job(const Dataset& ds, const SweepConfig& c, const Swee
     row["accuracy"] = cm.accuracy();
     row["confusion"] = cm.counts;
     row["episode_confusion"] = r.eval.episode.counts;
+    row["episodes"] = episode_outcomes_json(r.eval, ds);
     row["epochs_run"] = r.epochs_run;
     row["fit_seconds"] = r.fit_seconds;
     row["predict_seconds"] = r.predict_seconds;

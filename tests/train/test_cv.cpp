@@ -3,6 +3,8 @@
 // fit/evaluate helpers behave as `plies train` / `plies evaluate` need.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "src/error.hpp"
 #include "src/rng.hpp"
 #include "train/cv.hpp"
@@ -50,6 +52,21 @@ TEST(Cv, NoTestReadingReachesTraining) {
     EXPECT_EQ(f.test_readings, f.test_episodes * 35u);  // labelled readings only
     EXPECT_EQ(f.reading.total(), int64_t(f.test_readings));
     EXPECT_EQ(f.episode.total(), int64_t(f.test_episodes));
+  }
+  // Each fold names its test episodes' outcomes, and they add up to its matrices.
+  for (const auto& f : r.folds) {
+    ASSERT_EQ(f.episodes.size(), f.test_episodes);
+    ConfusionMatrix votes(3);
+    double correct = 0;
+    for (const auto& o : f.episodes) {
+      const auto e = o["episode"].get<std::size_t>();
+      EXPECT_NE(std::find(f.test_episode_ids.begin(), f.test_episode_ids.end(), e), f.test_episode_ids.end());
+      EXPECT_EQ(o["label"].get<int>(), ds.labels[e]);
+      votes.add(ds.labels[e], o["vote"].get<int>());
+      correct += o["reading_accuracy"].get<double>() * 35;
+    }
+    EXPECT_EQ(votes.counts, f.episode.counts);
+    EXPECT_NEAR(correct, double(f.reading.accuracy() * double(f.reading.total())), 1e-6);
   }
   // Sanity of the probe: evaluating on the training episodes themselves is perfect.
   std::vector<std::size_t> all(60);

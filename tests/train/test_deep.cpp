@@ -14,6 +14,7 @@
 #include "src/error.hpp"
 #include "src/rng.hpp"
 #include "tests/cli/cli_test_util.hpp"
+#include "train/deep_eval.hpp"
 #include "train/deep_trainer.hpp"
 #include "train/torchscript_export.hpp"
 
@@ -106,6 +107,34 @@ TEST(Deep, SameSeedSameWeights) {
   EXPECT_NE(a.weights.at("head.weight"), c.weights.at("head.weight"));
 }
 
+TEST(Deep, AugmentationAndBurnInAreSeededAndChecked) {
+  auto o = tiny_options();
+  o.aug_offset = 0.2;
+  o.aug_gain = 0.05;
+  o.aug_noise = 0.05;
+  const auto a = train_tiny(data(), "cnn-gru:conv=2,hidden=8,rnn=1", o);
+  const auto b = train_tiny(data(), "cnn-gru:conv=2,hidden=8,rnn=1", o);
+  for (const auto& [name, w] : a.weights) EXPECT_EQ(w, b.weights.at(name)) << name;
+  const auto plain = train_tiny(data(), "cnn-gru:conv=2,hidden=8,rnn=1");
+  EXPECT_NE(a.weights.at("head.weight"), plain.weights.at("head.weight"));  // the jitter reached the batches
+  EXPECT_EQ(a.training["augment"]["offset"], 0.2);
+  for (double bad : {-0.1, std::nan(""), 11.0}) {
+    auto ob = tiny_options();
+    ob.aug_noise = bad;
+    EXPECT_THROW(train_tiny(data(), "gru:hidden=8", ob), UsageError) << bad;
+  }
+  // Burn-in: unscored steps change what is learnt, deterministically; it
+  // must leave part of the window scored.
+  auto ob = tiny_options();
+  ob.burn_in = 6;
+  const auto burnt = train_tiny(data(), "cnn-gru:conv=2,hidden=8,rnn=1", ob);
+  const auto burnt2 = train_tiny(data(), "cnn-gru:conv=2,hidden=8,rnn=1", ob);
+  EXPECT_EQ(burnt.weights.at("head.weight"), burnt2.weights.at("head.weight"));
+  EXPECT_NE(burnt.weights.at("head.weight"), plain.weights.at("head.weight"));
+  ob.burn_in = ob.window;
+  EXPECT_THROW(train_tiny(data(), "gru:hidden=8", ob), UsageError);
+}
+
 TEST(Deep, LearnsTheSyntheticTask) {
   auto o = tiny_options();
   o.epochs = 40;
@@ -125,6 +154,26 @@ TEST(Deep, LearnsTheSyntheticTask) {
     }
   }
   EXPECT_GT(double(correct) / double(total), 0.8);
+}
+
+TEST(Deep, EvaluationNamesEachEpisodesOutcome) {
+  const auto m = train_tiny(data(), "gru:hidden=8,rnn=1");
+  const auto eps = all_episodes(data());
+  const Evaluation ev = evaluate_deep(m, data(), eps);
+  ASSERT_EQ(ev.episodes.size(), eps.size());
+  ConfusionMatrix votes(3);
+  int64_t correct = 0, readings = 0;
+  for (std::size_t i = 0; i < eps.size(); ++i) {
+    EXPECT_EQ(ev.episodes[i].episode, eps[i]);
+    EXPECT_EQ(ev.episodes[i].readings, 55u);  // the labelled readings of each episode
+    votes.add(data().labels[eps[i]], ev.episodes[i].vote);
+    correct += int64_t(ev.episodes[i].correct);
+    readings += int64_t(ev.episodes[i].readings);
+  }
+  EXPECT_EQ(votes.counts, ev.episode.counts);
+  EXPECT_EQ(readings, ev.reading.total());
+  EXPECT_NEAR(double(correct), ev.reading.accuracy() * double(readings), 1e-6);
+  EXPECT_EQ(episode_outcomes_json(ev, data()).size(), eps.size());
 }
 
 TEST(Deep, ResumeAfterStopGivesTheSameModel) {
