@@ -21,7 +21,7 @@ void add_cv(CLI::App& app) {
       "cv",
       "Cross-validate a model (classical or deep) with episode-grouped splits (no reading of a test episode reaches\n"
       "training or the scaler). Prints balanced accuracy (mean +- std over folds) at reading and episode\n"
-      "(mode vote) level, the average normalised confusion matrix and per-class accuracy.\n"
+      "(mode vote) level, the average normalised confusion matrix, per-class accuracy and the episodes voted wrong.\n"
       "Examples:\n"
       "  plies cv --model knn:k=10,weights=distance data.h5 --folds 100 --scheme paper\n"
       "  plies cv --model knn data.h5 --scheme group-kfold --folds 5 --group-column cloth --json cv.json\n"

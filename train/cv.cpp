@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdio>
 #include <exception>
+#include <map>
 #include <mutex>
 #include <numeric>
 #include <thread>
@@ -74,11 +75,11 @@ void check_model_matches(const ClassicalModel& m, const Dataset& ds, const std::
                 std::to_string(ds.classes.size()));
 }
 
-nlohmann::json episode_outcomes_json(const Evaluation& ev, const Dataset& ds) {
+nlohmann::json episode_outcomes_json(const std::vector<EpisodeOutcome>& outcomes) {
   nlohmann::json out = nlohmann::json::array();
-  for (const auto& o : ev.episodes)
+  for (const auto& o : outcomes)
     out.push_back({{"episode", o.episode},
-                   {"label", ds.labels[o.episode]},
+                   {"label", o.label},
                    {"vote", o.vote},
                    {"reading_accuracy", o.readings ? double(o.correct) / double(o.readings) : 0.0}});
   return out;
@@ -103,7 +104,8 @@ Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const 
     if (i + 1 == te.size() || te.episode[i + 1] != te.episode[i]) {
       const auto mode = std::max_element(votes.begin(), votes.end()) - votes.begin();  // first max = smallest class
       ev.episode.add(ds.labels[te.episode[i]], int(mode));
-      ev.episodes.push_back({te.episode[i], int(mode), std::size_t(votes[std::size_t(ds.labels[te.episode[i]])]),
+      ev.episodes.push_back({te.episode[i], ds.labels[te.episode[i]], int(mode),
+                             std::size_t(votes[std::size_t(ds.labels[te.episode[i]])]),
                              std::size_t(std::accumulate(votes.begin(), votes.end(), int64_t(0)))});
       std::fill(votes.begin(), votes.end(), 0);
     }
@@ -166,7 +168,7 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
         fold.train_episodes = s.train.size();
         fold.test_episodes = s.test.size();
         fold.test_episode_ids = s.test;
-        fold.episodes = episode_outcomes_json(ev, ds);
+        fold.episodes = ev.episodes;
         for (std::size_t e : s.train) fold.train_readings += sizes[e];
         for (std::size_t e : s.test) fold.test_readings += sizes[e];
         fold.balanced_accuracy = ev.reading.balanced_accuracy();
@@ -264,10 +266,58 @@ nlohmann::json cv_json(const CvResult& r) {
                      {"fit_seconds", f.fit_seconds},
                      {"predict_seconds", f.predict_seconds},
                      {"test_episode_ids", f.test_episode_ids},
-                     {"episodes", f.episodes}});
+                     {"episodes", episode_outcomes_json(f.episodes)}});
   j["per_fold"] = folds;
   return j;
 }
+
+namespace {
+
+// The episodes whose vote was wrong in at least one fold, most often wrong
+// first: which grasps a model cannot get, not only how many.
+std::string episodes_voted_wrong_markdown(const CvResult& r) {
+  struct Tally {
+    int label = 0;
+    std::size_t tested = 0, wrong = 0;
+    double reading_accuracy = 0;
+    std::map<int, std::size_t> votes;
+  };
+  std::map<std::size_t, Tally> by_episode;
+  for (const auto& f : r.folds)
+    for (const auto& o : f.episodes) {
+      Tally& t = by_episode[o.episode];
+      t.label = o.label;
+      ++t.tested;
+      t.wrong += o.vote != o.label;
+      t.reading_accuracy += o.readings ? double(o.correct) / double(o.readings) : 0.0;
+      ++t.votes[o.vote];
+    }
+  std::vector<std::pair<std::size_t, Tally>> wrong;
+  for (const auto& [e, t] : by_episode)
+    if (t.wrong > 0) wrong.emplace_back(e, t);
+  std::stable_sort(wrong.begin(), wrong.end(), [](const auto& a, const auto& b) {
+    return double(a.second.wrong) / double(a.second.tested) > double(b.second.wrong) / double(b.second.tested);
+  });
+  const auto name = [&](int k) { return k >= 0 && std::size_t(k) < r.classes.size() ? r.classes[std::size_t(k)] : "?"; };
+  std::string s = "\n## Episodes voted wrong (" + std::to_string(wrong.size()) + " of " +
+                  std::to_string(by_episode.size()) + " tested)\n\n";
+  if (wrong.empty()) return s + "None.\n";
+  s += "| episode | class | folds wrong / tested | votes | mean reading accuracy |\n|---|---|---|---|---|\n";
+  const std::size_t shown = std::min<std::size_t>(wrong.size(), 20);
+  for (std::size_t i = 0; i < shown; ++i) {
+    const auto& [e, t] = wrong[i];
+    std::string votes;
+    for (const auto& [k, n] : t.votes) votes += (votes.empty() ? "" : ", ") + name(k) + " x" + std::to_string(n);
+    char buf[160];
+    std::snprintf(buf, sizeof buf, " | %zu / %zu | %s | %.3f |\n", t.wrong, t.tested, votes.c_str(),
+                  t.reading_accuracy / double(t.tested));
+    s += "| " + std::to_string(e) + " | " + name(t.label) + buf;
+  }
+  if (wrong.size() > shown) s += "\n... and " + std::to_string(wrong.size() - shown) + " more (all in `--json`).\n";
+  return s;
+}
+
+}  // namespace
 
 std::string cv_markdown(const CvResult& r) {
   const std::size_t K = r.classes.size();
@@ -304,6 +354,7 @@ std::string cv_markdown(const CvResult& r) {
                   static_cast<long long>(es), es ? double(r.episode_pooled.at(k, k)) / double(es) : 0.0);
     s += buf;
   }
+  s += episodes_voted_wrong_markdown(r);
   return s;
 }
 

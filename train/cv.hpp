@@ -42,6 +42,7 @@ ClassicalModel fit_classical_model(const Dataset& ds, const std::vector<std::siz
 // One test episode's outcome: which episodes fail, not only how many.
 struct EpisodeOutcome {
   std::size_t episode = 0;  // index in the dataset
+  int label = 0;            // its class
   int vote = 0;             // mode of its reading predictions (ties: smallest class)
   std::size_t correct = 0, readings = 0;  // labelled readings predicted right / in all
 };
@@ -52,7 +53,7 @@ struct Evaluation {
 };
 
 // [{"episode", "label", "vote", "reading_accuracy"}] for reports and sweeps.
-nlohmann::json episode_outcomes_json(const Evaluation& ev, const Dataset& ds);
+nlohmann::json episode_outcomes_json(const std::vector<EpisodeOutcome>& outcomes);
 // Predicts every labelled reading of `episodes`; the model's channels must
 // match the dataset's (Error naming both otherwise).
 Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes);
@@ -79,7 +80,7 @@ struct CvFold {
   double fit_seconds = 0, predict_seconds = 0;
   ConfusionMatrix reading, episode;
   std::vector<std::size_t> test_episode_ids;  // the fold's test episodes (peers replay the same splits)
-  nlohmann::json episodes;                     // episode_outcomes_json of the fold
+  std::vector<EpisodeOutcome> episodes;        // each test episode's outcome
 };
 
 struct CvResult {

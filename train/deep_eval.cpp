@@ -39,7 +39,7 @@ Evaluation evaluate_deep(const DeepModel& m, const Dataset& ds, const std::vecto
     ev.episode.add(s.label, vote);
     int64_t counted = 0;
     for (auto v : votes) counted += v;
-    ev.episodes.push_back({s.episode, vote, std::size_t(s.label >= 0 ? votes[std::size_t(s.label)] : 0),
+    ev.episodes.push_back({s.episode, s.label, vote, std::size_t(s.label >= 0 ? votes[std::size_t(s.label)] : 0),
                            std::size_t(counted)});
   }
   return ev;

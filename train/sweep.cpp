@@ -245,7 +245,7 @@ nlohmann::json run_sweep_job(const Dataset& ds, const SweepConfig& c, const Swee
     row["accuracy"] = cm.accuracy();
     row["confusion"] = cm.counts;
     row["episode_confusion"] = r.eval.episode.counts;
-    row["episodes"] = episode_outcomes_json(r.eval, ds);
+    row["episodes"] = episode_outcomes_json(r.eval.episodes);
     row["epochs_run"] = r.epochs_run;
     row["fit_seconds"] = r.fit_seconds;
     row["predict_seconds"] = r.predict_seconds;

@@ -58,7 +58,7 @@ TEST(Cv, NoTestReadingReachesTraining) {
     ASSERT_EQ(f.episodes.size(), f.test_episodes);
     ConfusionMatrix votes(3);
     double correct = 0;
-    for (const auto& o : f.episodes) {
+    for (const auto& o : episode_outcomes_json(f.episodes)) {
       const auto e = o["episode"].get<std::size_t>();
       EXPECT_NE(std::find(f.test_episode_ids.begin(), f.test_episode_ids.end(), e), f.test_episode_ids.end());
       EXPECT_EQ(o["label"].get<int>(), ds.labels[e]);
@@ -68,6 +68,11 @@ TEST(Cv, NoTestReadingReachesTraining) {
     EXPECT_EQ(votes.counts, f.episode.counts);
     EXPECT_NEAR(correct, double(f.reading.accuracy() * double(f.reading.total())), 1e-6);
   }
+  // The report names the episodes voted wrong, most often wrong first.
+  const std::string md = cv_markdown(r);
+  const auto at = md.find("## Episodes voted wrong (");
+  ASSERT_NE(at, std::string::npos);
+  EXPECT_NE(md.find("| episode | class | folds wrong / tested | votes | mean reading accuracy |", at), std::string::npos);
   // Sanity of the probe: evaluating on the training episodes themselves is perfect.
   std::vector<std::size_t> all(60);
   for (std::size_t e = 0; e < 60; ++e) all[e] = e;

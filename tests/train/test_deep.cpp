@@ -173,7 +173,8 @@ TEST(Deep, EvaluationNamesEachEpisodesOutcome) {
   EXPECT_EQ(votes.counts, ev.episode.counts);
   EXPECT_EQ(readings, ev.reading.total());
   EXPECT_NEAR(double(correct), ev.reading.accuracy() * double(readings), 1e-6);
-  EXPECT_EQ(episode_outcomes_json(ev, data()).size(), eps.size());
+  EXPECT_EQ(episode_outcomes_json(ev.episodes).size(), eps.size());
+  for (std::size_t i = 0; i < eps.size(); ++i) EXPECT_EQ(ev.episodes[i].label, data().labels[eps[i]]);
 }
 
 TEST(Deep, ResumeAfterStopGivesTheSameModel) {
