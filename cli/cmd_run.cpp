@@ -13,6 +13,7 @@
 
 #include "cli/commands.hpp"
 #include "infer/engine.hpp"
+#include "infer/latency_json.hpp"
 #include "infer/realtime_loop.hpp"
 #include "infer/vote.hpp"
 #include "src/error.hpp"
@@ -46,12 +47,6 @@ void print_histogram(const char* name, const LatencyHistogram& h) {
   std::printf("  %-9s p50 %8.1f us  p99 %8.1f us  p99.9 %8.1f us  max %8.1f us  mean %8.1f us\n", name,
               double(h.percentile(0.5)) / 1e3, double(h.percentile(0.99)) / 1e3, double(h.percentile(0.999)) / 1e3,
               double(h.max()) / 1e3, h.mean() / 1e3);
-}
-
-nlohmann::json histogram_json(const LatencyHistogram& h) {
-  return {{"p50_us", double(h.percentile(0.5)) / 1e3},    {"p99_us", double(h.percentile(0.99)) / 1e3},
-          {"p999_us", double(h.percentile(0.999)) / 1e3}, {"max_us", double(h.max()) / 1e3},
-          {"mean_us", h.mean() / 1e3},                    {"count", h.count()}};
 }
 
 void run(const RunOptions& o) {
@@ -172,8 +167,8 @@ void run(const RunOptions& o) {
     j["wall_s"] = st.wall_s;
     j["deadline_misses"] = st.misses;
     j["miss_events"] = st.miss_events;
-    j["compute"] = histogram_json(st.compute);
-    j["response"] = histogram_json(st.response);
+    j["compute"] = latency_json(st.compute);
+    j["response"] = latency_json(st.response);
     j["episodes"] = episodes_done;
     j["episode_vote_accuracy"] = episodes_done ? double(episodes_right) / double(episodes_done) : 0.0;
     j["reading_accuracy"] = labelled ? double(correct) / double(labelled) : 0.0;

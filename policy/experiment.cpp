@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "infer/latency_json.hpp"
 #include "infer/vote.hpp"
 #include "src/error.hpp"
 #include "src/metrics.hpp"
@@ -140,17 +141,11 @@ std::string cell_json(const CellResult& r, bool with_trials) {
                       {"data", "simulated"}};
   if (r.spec.realtime) {
     const auto& s = r.loop.stats;
-    auto hist = [](const LatencyHistogram& h) {
-      return nlohmann::json{{"p50_us", double(h.percentile(0.5)) / 1e3},
-                            {"p99_us", double(h.percentile(0.99)) / 1e3},
-                            {"p999_us", double(h.percentile(0.999)) / 1e3},
-                            {"max_us", double(h.max()) / 1e3}};
-    };
     j["realtime"] = {{"readings", s.ticks},
                      {"deadline_misses", s.misses},
                      {"miss_events", s.miss_events},
-                     {"compute", hist(s.compute)},
-                     {"response", hist(s.response)}};
+                     {"compute", latency_json(s.compute)},
+                     {"response", latency_json(s.response)}};
   }
   if (with_trials) {
     nlohmann::json ts = nlohmann::json::array();
