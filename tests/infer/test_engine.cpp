@@ -19,6 +19,7 @@
 #include "src/hdf5_store.hpp"
 #include "tests/cli/cli_test_util.hpp"
 #include "tests/infer/engine_test_util.hpp"
+#include "tests/test_util.hpp"
 
 namespace fs = std::filesystem;
 using namespace plies;
@@ -26,22 +27,14 @@ namespace st = plies::stream;
 
 namespace {
 
-fs::path tmp(const std::string& name) {
-  auto d = fs::temp_directory_path() / ("plies_engine_" + std::to_string(::getpid()));
-  fs::create_directories(d);
-  return d / name;
-}
+fs::path tmp(const std::string& name) { return test::temp_file("plies_engine", name); }
 
 const Dataset& data() {
   static const Dataset ds = test::engine_synthetic(4, 80, 3);
   return ds;
 }
 
-float max_abs_diff(const float* a, const float* b, std::size_t n) {
-  float m = 0;
-  for (std::size_t i = 0; i < n; ++i) m = std::max(m, std::fabs(a[i] - b[i]));
-  return m;
-}
+using test::max_abs_diff;
 
 std::vector<float> run_logits(Engine& eng, const float* raw, std::size_t T) {
   std::vector<float> out(T * eng.classes());

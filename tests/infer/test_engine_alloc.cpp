@@ -15,6 +15,7 @@
 #include "models/classical.hpp"
 #include "models/scaler.hpp"
 #include "tests/infer/engine_test_util.hpp"
+#include "tests/test_util.hpp"
 
 // ---- counting allocator -------------------------------------------------------
 namespace {
@@ -78,11 +79,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-fs::path tmp(const std::string& name) {
-  auto d = fs::temp_directory_path() / ("plies_engine_alloc_" + std::to_string(::getpid()));
-  fs::create_directories(d);
-  return d / name;
-}
+fs::path tmp(const std::string& name) { return test::temp_file("plies_engine_alloc", name); }
 
 const Dataset& data() {
   static const Dataset ds = test::engine_synthetic(3, 120, 5);

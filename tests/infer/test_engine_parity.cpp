@@ -14,6 +14,7 @@
 #include "infer/engine.hpp"
 #include "models/deep_spec.hpp"
 #include "tests/infer/engine_test_util.hpp"
+#include "tests/test_util.hpp"
 #include "train/deep_trainer.hpp"
 #include "train/torchscript_export.hpp"
 
@@ -24,22 +25,14 @@ namespace {
 
 constexpr float kTol = 1e-4f;
 
-fs::path tmp(const std::string& name) {
-  auto d = fs::temp_directory_path() / ("plies_engine_parity_" + std::to_string(::getpid()));
-  fs::create_directories(d);
-  return d / name;
-}
+fs::path tmp(const std::string& name) { return test::temp_file("plies_engine_parity", name); }
 
 const Dataset& data() {
   static const Dataset ds = test::engine_synthetic(4, 90, 3);
   return ds;
 }
 
-float max_abs_diff(const float* a, const float* b, std::size_t n) {
-  float m = 0;
-  for (std::size_t i = 0; i < n; ++i) m = std::max(m, std::fabs(a[i] - b[i]));
-  return m;
-}
+using test::max_abs_diff;
 
 // Engine logits over T readings from reset: [T, K].
 std::vector<float> engine_logits(Engine& eng, const float* raw, std::size_t T) {
@@ -94,8 +87,9 @@ void check_parity(const DeepModel& m, const std::string& label) {
                 double(max_abs_diff(got.data(), stepped.data(), T * K)));
     EXPECT_LT(max_abs_diff(got.data(), want.data(), T * K), kTol) << label << " episode " << e << ": vs LibTorch module";
     EXPECT_LT(max_abs_diff(got.data(), stepped.data(), T * K), kTol) << label << " episode " << e << ": vs TorchScript step";
-    if (m.arch.causal())
+    if (m.arch.causal()) {
       EXPECT_LT(max_abs_diff(got.data(), fwd.data(), T * K), kTol) << label << " episode " << e << ": vs TorchScript forward";
+    }
   }
   // predict_window gives softmax of the same logits.
   const std::size_t T = 30;

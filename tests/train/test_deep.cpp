@@ -14,6 +14,7 @@
 #include "src/error.hpp"
 #include "src/rng.hpp"
 #include "tests/cli/cli_test_util.hpp"
+#include "tests/test_util.hpp"
 #include "train/deep_eval.hpp"
 #include "train/deep_trainer.hpp"
 #include "train/torchscript_export.hpp"
@@ -72,17 +73,9 @@ DeepModel train_tiny(const Dataset& ds, const std::string& spec_text, DeepTrainO
   return train_deep(ds, all_episodes(ds), arch, o, spec.str());
 }
 
-fs::path tmp(const std::string& name) {
-  auto d = fs::temp_directory_path() / ("plies_deep_" + std::to_string(::getpid()));
-  fs::create_directories(d);
-  return d / name;
-}
+fs::path tmp(const std::string& name) { return test::temp_file("plies_deep", name); }
 
-float max_abs_diff(const float* a, const float* b, std::size_t n) {
-  float m = 0;
-  for (std::size_t i = 0; i < n; ++i) m = std::max(m, std::fabs(a[i] - b[i]));
-  return m;
-}
+using test::max_abs_diff;
 
 std::vector<float> read_f32(const fs::path& p, std::size_t n) {
   std::vector<float> v(n);
