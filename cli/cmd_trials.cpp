@@ -31,6 +31,7 @@ void add_trials(CLI::App& app) {
   auto cloths = std::make_shared<std::string>(default_cloths_path());
   auto log = std::make_shared<bool>(false);
   auto world = std::make_shared<std::string>();
+  auto policy_set = std::make_shared<std::string>();
   sub->add_option("--method", spec->method, "fixed-open-loop | random-tactile | feedback-tactile | belief-tactile")
       ->required();
   sub->add_option("--layers", spec->layers, "Target layers to grasp (1 or 2; up to stack layers - 1)")->required();
@@ -50,14 +51,18 @@ void add_trials(CLI::App& app) {
   sub->add_option("--cloths", *cloths, "Cloth table (JSON)")->capture_default_str();
   sub->add_option("--world", *world,
                   "Trial-world parameters to change, key=value,... (docs/policy.md), e.g. position_sd_mm=0.8,slip=0.05");
+  sub->add_option("--policy", *policy_set,
+                  "Policy parameters to change, key=value,... (docs/policy.md), e.g. step_mm=1.5,accept_posterior=0.9");
   sub->add_option("--json", *json, "Write the cell (and every trial's attempts) as JSON to FILE");
   sub->add_flag("--log", *log, "Print one line per trial: outcome and heights");
   sub->callback([=] {
     const SimConfig cfg = load_sim_config(*cloths);
     policy::TrialWorldParams wp;
     policy::apply_world_overrides(wp, *world);
+    policy::PolicyParams pp = policy::policy_params_for(cfg, wp);
+    policy::apply_policy_overrides(pp, *policy_set);
     const auto m = EngineModel::load(*model);
-    const policy::CellResult r = policy::run_cell(*spec, m, cfg, wp, policy::policy_params_for(cfg, wp));
+    const policy::CellResult r = policy::run_cell(*spec, m, cfg, wp, pp);
     if (*log)
       for (std::size_t i = 0; i < r.trials.size(); ++i) {
         const auto& t = r.trials[i];
@@ -67,6 +72,8 @@ void add_trials(CLI::App& app) {
       }
     std::printf("%d-layer grasps, %s, model %s, seed %llu, T = %d  [SIMULATED]\n", spec->layers, spec->cloth.c_str(),
                 model->c_str(), (unsigned long long)spec->seed, spec->trial.max_attempts);
+    if (!world->empty()) std::printf("world: %s\n", world->c_str());
+    if (!policy_set->empty()) std::printf("policy: %s\n", policy_set->c_str());
     std::printf("| cloth | method | success (95%% CI) | prediction failure | grasp failure | attempts |\n");
     std::printf("|---|---|---|---|---|---|\n%s\n", policy::cell_markdown_row(r).c_str());
     if (const auto* ref = policy::reference_cell(spec->cloth, spec->method, spec->layers)) {

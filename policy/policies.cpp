@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "policy/overrides.hpp"
 #include "policy/stack_model.hpp"
 #include "src/error.hpp"
 
@@ -182,6 +183,72 @@ const std::vector<std::string>& policy_names() {
   static const std::vector<std::string> names = {"fixed-open-loop", "random-tactile", "feedback-tactile",
                                                  "belief-tactile"};
   return names;
+}
+
+void check_policy_params(const PolicyParams& p) {
+  auto bad = [](const std::string& what) { throw UsageError("policy: " + what); };
+  auto in = [](double v, double lo, double hi) { return v >= lo && v <= hi; };
+  if (!in(p.d1_mm, 0, 60) || !in(p.d2_mm, 0, 60)) bad("d1_mm and d2_mm must be in [0, 60] mm");
+  if (!(p.step_mm > 0 && p.step_mm <= 20)) bad("step_mm must be in (0, 20] mm");
+  if (!in(p.start_above_mm, -20, 20)) bad("start_above_mm must be in [-20, 20] mm");
+  if (!in(p.random_margin_mm, 0, 20)) bad("random_margin_mm must be in [0, 20] mm");
+  if (p.stack_layers < 3 || p.stack_layers > 8) bad("stack_layers must be 3..8");
+  if (!(p.thickness_lo_mm > 0 && p.thickness_lo_mm <= p.thickness_hi_mm && p.thickness_hi_mm <= 30))
+    bad("thickness_lo_mm and thickness_hi_mm must satisfy 0 < lo <= hi <= 30 mm");
+  if (!(p.thickness_step_mm > 0) || !(p.offset_step_mm > 0) || !(p.height_step_mm > 0) || !(p.reading_scale_step > 0))
+    bad("the grid steps (thickness_step_mm, offset_step_mm, height_step_mm, reading_scale_step) must be positive");
+  if ((p.thickness_hi_mm - p.thickness_lo_mm) / p.thickness_step_mm > 2000 ||
+      2 * p.offset_range_mm / p.offset_step_mm > 2000 || (p.height_hi_mm - p.height_lo_mm) / p.height_step_mm > 2000 ||
+      (p.reading_scale_hi - p.reading_scale_lo) / p.reading_scale_step > 2000)
+    bad("a belief grid would have more than 2000 points: use a coarser step");
+  if (!in(p.thickness_prior_sd_mm, 0, 30)) bad("thickness_prior_sd_mm must be in [0, 30] mm (0 = uniform)");
+  if (!in(p.training_thickness_mm, 0, 30)) bad("training_thickness_mm must be in [0, 30] mm");
+  if (!in(p.offset_range_mm, 0, 20)) bad("offset_range_mm must be in [0, 20] mm");
+  if (!(p.belief_sd_mm > 0 && p.belief_sd_mm <= 10)) bad("belief_sd_mm must be in (0, 10] mm");
+  if (!(p.belief_fold_capture > 0 && p.belief_fold_capture < 1)) bad("belief_fold_capture must be in (0, 1)");
+  if (!in(p.belief_surprise, 0, 0.5)) bad("belief_surprise must be in [0, 0.5]");
+  if (!in(p.evidence_floor, 0, 1)) bad("evidence_floor must be in [0, 1]");
+  if (!(p.reading_scale_lo > 0 && p.reading_scale_lo <= p.reading_scale_hi && p.reading_scale_hi <= 10))
+    bad("reading_scale_lo and reading_scale_hi must satisfy 0 < lo <= hi <= 10");
+  if (!in(p.reading_scale_prior_sd, 0, 10)) bad("reading_scale_prior_sd must be in [0, 10]");
+  if (!(p.accept_posterior > 0 && p.accept_posterior <= 1) || !(p.accept_posterior_last > 0 && p.accept_posterior_last <= 1))
+    bad("accept_posterior and accept_posterior_last must be in (0, 1]");
+  if (!(p.height_lo_mm >= 0 && p.height_lo_mm < p.height_hi_mm && p.height_hi_mm <= 100))
+    bad("height_lo_mm and height_hi_mm must satisfy 0 <= lo < hi <= 100 mm");
+}
+
+void apply_policy_overrides(PolicyParams& out, const std::string& overrides) {
+  PolicyParams p = out;
+  const std::vector<OverrideField> fields = {
+      {"d1_mm", &p.d1_mm, nullptr},
+      {"d2_mm", &p.d2_mm, nullptr},
+      {"step_mm", &p.step_mm, nullptr},
+      {"start_above_mm", &p.start_above_mm, nullptr},
+      {"random_margin_mm", &p.random_margin_mm, nullptr},
+      {"stack_layers", nullptr, &p.stack_layers},
+      {"thickness_lo_mm", &p.thickness_lo_mm, nullptr},
+      {"thickness_hi_mm", &p.thickness_hi_mm, nullptr},
+      {"thickness_step_mm", &p.thickness_step_mm, nullptr},
+      {"thickness_prior_sd_mm", &p.thickness_prior_sd_mm, nullptr},
+      {"training_thickness_mm", &p.training_thickness_mm, nullptr},
+      {"offset_range_mm", &p.offset_range_mm, nullptr},
+      {"offset_step_mm", &p.offset_step_mm, nullptr},
+      {"belief_sd_mm", &p.belief_sd_mm, nullptr},
+      {"belief_fold_capture", &p.belief_fold_capture, nullptr},
+      {"belief_surprise", &p.belief_surprise, nullptr},
+      {"evidence_floor", &p.evidence_floor, nullptr},
+      {"reading_scale_lo", &p.reading_scale_lo, nullptr},
+      {"reading_scale_hi", &p.reading_scale_hi, nullptr},
+      {"reading_scale_step", &p.reading_scale_step, nullptr},
+      {"reading_scale_prior_sd", &p.reading_scale_prior_sd, nullptr},
+      {"accept_posterior", &p.accept_posterior, nullptr},
+      {"accept_posterior_last", &p.accept_posterior_last, nullptr},
+      {"height_lo_mm", &p.height_lo_mm, nullptr},
+      {"height_hi_mm", &p.height_hi_mm, nullptr},
+      {"height_step_mm", &p.height_step_mm, nullptr}};
+  apply_overrides("--policy", fields, overrides);
+  check_policy_params(p);
+  out = p;
 }
 
 std::unique_ptr<Policy> make_policy(const std::string& name, const PolicyParams& p) {

@@ -84,6 +84,12 @@ class Policy {
   virtual Decision observe(double height_mm, const Evidence& ev, int attempt, int max_attempts) = 0;
 };
 
+// Throws plies::UsageError naming the first parameter out of its range.
+void check_policy_params(const PolicyParams& p);
+// `plies trials --policy key=value,...`: sets the named PolicyParams fields
+// (docs/policy.md lists them); `p` changes only if all are valid.
+void apply_policy_overrides(PolicyParams& p, const std::string& overrides);
+
 // The methods' names, in table order.
 const std::vector<std::string>& policy_names();
 // plies::UsageError for an unknown name (listing the known ones).

@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <cstring>
 
+#include "policy/overrides.hpp"
 #include "src/error.hpp"
 
 namespace plies::policy {
@@ -51,52 +52,22 @@ void check_params(const TrialWorldParams& p) {
 
 void apply_world_overrides(TrialWorldParams& out, const std::string& overrides) {
   TrialWorldParams p = out;  // `out` changes only if everything is valid
-  struct Field {
-    const char* key;
-    double* d;
-    int* i;
-  };
-  const Field fields[] = {{"stack_layers", nullptr, &p.stack_layers},
-                          {"height_variation_mm", &p.height_variation_mm, nullptr},
-                          {"edge_depth_max_mm", &p.edge_depth_max_mm, nullptr},
-                          {"position_sd_mm", &p.position_sd_mm, nullptr},
-                          {"fold_capture", &p.fold_capture, nullptr},
-                          {"push_apart", &p.push_apart, nullptr},
-                          {"squeeze_mm", &p.squeeze_mm, nullptr},
-                          {"slip", &p.slip, nullptr},
-                          {"hold_s", &p.hold_s, nullptr},
-                          {"rate_hz", &p.rate_hz, nullptr},
-                          {"d_slide_mm", &p.d_slide_mm, nullptr},
-                          {"d_lift_mm", &p.d_lift_mm, nullptr},
-                          {"attempt_s", &p.attempt_s, nullptr},
-                          {"sensor_instance", nullptr, &p.sensor_instance}};
-  std::size_t pos = 0;
-  while (pos < overrides.size()) {
-    std::size_t end = overrides.find(',', pos);
-    if (end == std::string::npos) end = overrides.size();
-    const std::string item = overrides.substr(pos, end - pos);
-    pos = end + 1;
-    if (item.empty()) continue;
-    const auto eq = item.find('=');
-    if (eq == std::string::npos) throw UsageError("--world: expected key=value, got '" + item + "'");
-    const std::string key = item.substr(0, eq), val = item.substr(eq + 1);
-    const Field* f = nullptr;
-    for (const auto& x : fields)
-      if (key == x.key) f = &x;
-    if (!f) {
-      std::string known;
-      for (const auto& x : fields) known += (known.empty() ? "" : ", ") + std::string(x.key);
-      throw UsageError("--world: unknown parameter '" + key + "' (known: " + known + ")");
-    }
-    char* e = nullptr;
-    const double v = std::strtod(val.c_str(), &e);
-    if (val.empty() || *e != '\0' || !std::isfinite(v)) throw UsageError("--world: " + key + " needs a number, got '" + val + "'");
-    if (f->d) *f->d = v;
-    else {
-      if (v != std::floor(v)) throw UsageError("--world: " + key + " needs an integer, got '" + val + "'");
-      *f->i = int(v);
-    }
-  }
+  const std::vector<OverrideField> fields = {
+      {"stack_layers", nullptr, &p.stack_layers},
+      {"height_variation_mm", &p.height_variation_mm, nullptr},
+      {"edge_depth_max_mm", &p.edge_depth_max_mm, nullptr},
+      {"position_sd_mm", &p.position_sd_mm, nullptr},
+      {"fold_capture", &p.fold_capture, nullptr},
+      {"push_apart", &p.push_apart, nullptr},
+      {"squeeze_mm", &p.squeeze_mm, nullptr},
+      {"slip", &p.slip, nullptr},
+      {"hold_s", &p.hold_s, nullptr},
+      {"rate_hz", &p.rate_hz, nullptr},
+      {"d_slide_mm", &p.d_slide_mm, nullptr},
+      {"d_lift_mm", &p.d_lift_mm, nullptr},
+      {"attempt_s", &p.attempt_s, nullptr},
+      {"sensor_instance", nullptr, &p.sensor_instance}};
+  apply_overrides("--world", fields, overrides);
   check_params(p);
   out = p;
 }

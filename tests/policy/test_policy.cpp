@@ -253,6 +253,28 @@ TEST(TrialWorld, PinchesWhatTheGeometrySaysAndStreamsTheHold) {
   EXPECT_EQ(wp.stack_layers, 5);
 }
 
+TEST(World, PolicyParameterOverrides) {
+  PolicyParams p;
+  EXPECT_NO_THROW(check_policy_params(p));  // the defaults are valid
+  apply_policy_overrides(p, "step_mm=1.5,stack_layers=5,accept_posterior=0.9");
+  EXPECT_DOUBLE_EQ(p.step_mm, 1.5);
+  EXPECT_EQ(p.stack_layers, 5);
+  EXPECT_DOUBLE_EQ(p.accept_posterior, 0.9);
+  const PolicyParams before = p;
+  for (const char* bad : {"stepmm=1", "step_mm", "step_mm=0", "step_mm=abc", "stack_layers=4.5",
+                          "thickness_step_mm=1e-6", "accept_posterior=1.5", "height_lo_mm=40,height_hi_mm=30"}) {
+    try {
+      apply_policy_overrides(p, bad);
+      ADD_FAILURE() << bad << " was accepted";
+    } catch (const UsageError& e) {
+      const std::string what = e.what();
+      EXPECT_TRUE(what.rfind("--policy: ", 0) == 0 || what.rfind("policy: ", 0) == 0) << what;
+    }
+    EXPECT_DOUBLE_EQ(p.step_mm, before.step_mm) << bad;  // unchanged by a refused override
+    EXPECT_DOUBLE_EQ(p.height_lo_mm, before.height_lo_mm) << bad;
+  }
+}
+
 TEST(Metrics, WilsonInterval) {
   const Interval a = wilson_interval(8, 10);
   EXPECT_NEAR(a.lo, 0.4902, 1e-4);
@@ -380,6 +402,24 @@ TEST_F(TrialCells, PliesTrialsPrintsTheRowAndWritesJson) {
                              *path_ + " --world slipp=0.1");
   EXPECT_EQ(bad_world.exit_code, 2);
   EXPECT_NE(bad_world.output.find("unknown parameter 'slipp'"), std::string::npos);
+  const auto bad_policy = run(plies::test::plies_bin() + " trials --method feedback-tactile --layers 1 --model " +
+                              *path_ + " --policy step_mm=-1");
+  EXPECT_EQ(bad_policy.exit_code, 2) << bad_policy.output;
+  EXPECT_NE(bad_policy.output.find("step_mm must be in (0, 20] mm"), std::string::npos) << bad_policy.output;
+  // --policy reaches the policy: feedback-tactile's step changes the heights it tries.
+  const std::string trials = " trials --method feedback-tactile --layers 1 --trials 4 --threads 1 --log --model " + *path_;
+  const auto plain = run(plies::test::plies_bin() + trials);
+  const auto stepped = run(plies::test::plies_bin() + trials + " --policy step_mm=0.7");
+  ASSERT_EQ(stepped.exit_code, 0) << stepped.output;
+  EXPECT_NE(stepped.output.find("policy: step_mm=0.7"), std::string::npos);
+  const auto heights = [](const std::string& out) {
+    std::string h;
+    for (std::size_t at = out.find("heights"); at != std::string::npos; at = out.find("heights", at + 1))
+      h += out.substr(at, out.find('\n', at) - at) + "\n";
+    return h;
+  };
+  EXPECT_FALSE(heights(plain.output).empty()) << plain.output;
+  EXPECT_NE(heights(plain.output), heights(stepped.output));
   const std::string missing_json = (dir / "never.json").string();
   const auto no_model = run(plies::test::plies_bin() + " trials --method feedback-tactile --layers 1 --model " +
                             (dir / "absent.plies").string() + " --json " + missing_json);
