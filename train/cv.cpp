@@ -81,8 +81,15 @@ nlohmann::json episode_outcomes_json(const std::vector<EpisodeOutcome>& outcomes
     out.push_back({{"episode", o.episode},
                    {"label", o.label},
                    {"vote", o.vote},
-                   {"reading_accuracy", o.readings ? double(o.correct) / double(o.readings) : 0.0}});
+                   {"reading_accuracy", o.reading_accuracy()}});
   return out;
+}
+
+void add_episode_votes(Evaluation& ev, std::size_t episode, int label, const std::vector<int64_t>& votes) {
+  const int vote = int(std::max_element(votes.begin(), votes.end()) - votes.begin());  // first max = smallest class
+  ev.episode.add(label, vote);
+  ev.episodes.push_back({episode, label, vote, std::size_t(votes[std::size_t(label)]),
+                         std::size_t(std::accumulate(votes.begin(), votes.end(), int64_t(0)))});
 }
 
 Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes) {
@@ -102,11 +109,7 @@ Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const 
     ev.reading.add(te.y[i], pred[i]);
     ++votes[std::size_t(pred[i])];
     if (i + 1 == te.size() || te.episode[i + 1] != te.episode[i]) {
-      const auto mode = std::max_element(votes.begin(), votes.end()) - votes.begin();  // first max = smallest class
-      ev.episode.add(ds.labels[te.episode[i]], int(mode));
-      ev.episodes.push_back({te.episode[i], ds.labels[te.episode[i]], int(mode),
-                             std::size_t(votes[std::size_t(ds.labels[te.episode[i]])]),
-                             std::size_t(std::accumulate(votes.begin(), votes.end(), int64_t(0)))});
+      add_episode_votes(ev, te.episode[i], ds.labels[te.episode[i]], votes);
       std::fill(votes.begin(), votes.end(), 0);
     }
   }
@@ -289,7 +292,7 @@ std::string episodes_voted_wrong_markdown(const CvResult& r) {
       t.label = o.label;
       ++t.tested;
       t.wrong += o.vote != o.label;
-      t.reading_accuracy += o.readings ? double(o.correct) / double(o.readings) : 0.0;
+      t.reading_accuracy += o.reading_accuracy();
       ++t.votes[o.vote];
     }
   std::vector<std::pair<std::size_t, Tally>> wrong;

@@ -45,12 +45,18 @@ struct EpisodeOutcome {
   int label = 0;            // its class
   int vote = 0;             // mode of its reading predictions (ties: smallest class)
   std::size_t correct = 0, readings = 0;  // labelled readings predicted right / in all
+  double reading_accuracy() const { return readings ? double(correct) / double(readings) : 0.0; }
 };
 
 struct Evaluation {
   ConfusionMatrix reading, episode;
   std::vector<EpisodeOutcome> episodes;  // in evaluation order
 };
+
+// Closes one episode of an evaluation: its vote (the mode of `votes`, the
+// per-class counts of its reading predictions; ties to the smallest class)
+// goes into ev.episode and its outcome into ev.episodes.
+void add_episode_votes(Evaluation& ev, std::size_t episode, int label, const std::vector<int64_t>& votes);
 
 // [{"episode", "label", "vote", "reading_accuracy"}] for reports and sweeps.
 nlohmann::json episode_outcomes_json(const std::vector<EpisodeOutcome>& outcomes);

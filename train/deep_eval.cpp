@@ -35,12 +35,7 @@ Evaluation evaluate_deep(const DeepModel& m, const Dataset& ds, const std::vecto
       ev.reading.add(y, arg);
       ++votes[std::size_t(arg)];
     }
-    const int vote = int(std::max_element(votes.begin(), votes.end()) - votes.begin());
-    ev.episode.add(s.label, vote);
-    int64_t counted = 0;
-    for (auto v : votes) counted += v;
-    ev.episodes.push_back({s.episode, s.label, vote, std::size_t(s.label >= 0 ? votes[std::size_t(s.label)] : 0),
-                           std::size_t(counted)});
+    add_episode_votes(ev, s.episode, s.label, votes);
   }
   return ev;
 }
