@@ -44,26 +44,33 @@ std::string json_scalar_text(const nlohmann::json& v) {
   return s.str();
 }
 
+// The DeepTrainOptions a sweep's "train" object may set, once for reading,
+// checking and writing them: f(key, member) for each.
+template <class Options, class F>
+void for_each_train_key(Options& o, F&& f) {
+  f("epochs", o.epochs);
+  f("batch", o.batch);
+  f("lr", o.lr);
+  f("weight_decay", o.weight_decay);
+  f("clip", o.clip);
+  f("window", o.window);
+  f("stride", o.stride);
+  f("patience", o.patience);
+  f("val_frac", o.val_frac);
+  f("balanced", o.balanced);
+  f("aug_offset", o.aug_offset);
+  f("aug_gain", o.aug_gain);
+  f("aug_noise", o.aug_noise);
+  f("burn_in", o.burn_in);
+}
+
 void read_train_options(const nlohmann::json& t, DeepTrainOptions& o, const std::string& where) {
-  static const std::set<std::string> known = {"epochs", "batch", "lr", "weight_decay", "clip", "window",
-                                              "stride", "patience", "val_frac", "balanced",
-                                              "aug_offset", "aug_gain", "aug_noise", "burn_in"};
-  for (auto it = t.begin(); it != t.end(); ++it)
-    if (!known.count(it.key())) throw UsageError(where + ": unknown key train." + it.key());
-  o.epochs = t.value("epochs", o.epochs);
-  o.batch = t.value("batch", o.batch);
-  o.lr = t.value("lr", o.lr);
-  o.weight_decay = t.value("weight_decay", o.weight_decay);
-  o.clip = t.value("clip", o.clip);
-  o.window = t.value("window", o.window);
-  o.stride = t.value("stride", o.stride);
-  o.patience = t.value("patience", o.patience);
-  o.val_frac = t.value("val_frac", o.val_frac);
-  o.balanced = t.value("balanced", o.balanced);
-  o.aug_offset = t.value("aug_offset", o.aug_offset);
-  o.aug_gain = t.value("aug_gain", o.aug_gain);
-  o.aug_noise = t.value("aug_noise", o.aug_noise);
-  o.burn_in = t.value("burn_in", o.burn_in);
+  for (auto it = t.begin(); it != t.end(); ++it) {
+    bool known = false;
+    for_each_train_key(o, [&](const char* key, auto&) { known = known || it.key() == key; });
+    if (!known) throw UsageError(where + ": unknown key train." + it.key());
+  }
+  for_each_train_key(o, [&](const char* key, auto& member) { member = t.value(key, member); });
 }
 
 }  // namespace
@@ -186,6 +193,8 @@ nlohmann::json SweepConfig::to_json() const {
     cs.push_back({{"spec", cell.spec}, {"label", cell.label}});
     if (cell.reference >= 0) refs[cell.label] = cell.reference;
   }
+  nlohmann::json train_json = nlohmann::json::object();
+  for_each_train_key(train, [&](const char* key, const auto& member) { train_json[key] = member; });
   return {{"name", name},
           {"title", title},
           {"reference_note", reference_note},
@@ -194,11 +203,7 @@ nlohmann::json SweepConfig::to_json() const {
           {"cv", {{"scheme", split_scheme_name(split.scheme)}, {"folds", split.folds}, {"train_frac", split.train_frac},
                   {"group_column", group_column}}},
           {"seeds", seeds},
-          {"train", {{"epochs", train.epochs}, {"batch", train.batch}, {"lr", train.lr},
-                     {"weight_decay", train.weight_decay}, {"clip", train.clip}, {"window", train.window},
-                     {"stride", train.stride}, {"patience", train.patience}, {"val_frac", train.val_frac},
-                     {"balanced", train.balanced}, {"aug_offset", train.aug_offset},
-                     {"aug_gain", train.aug_gain}, {"aug_noise", train.aug_noise}, {"burn_in", train.burn_in}}}};
+          {"train", train_json}};
 }
 
 // ---------------------------------------------------------------- jobs
