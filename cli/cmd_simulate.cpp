@@ -33,6 +33,10 @@ void add_simulate(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--sensor-instances", opt->sensor_instances, "Episodes cycle over this many boards (0 .. n-1)")
       ->capture_default_str();
+  sub->add_option("--sweep-tau", opt->sweep_tau_s,
+                  "Seconds the squeeze takes to sweep a thick stack's top fold off the skin (time constant after "
+                  "contact); 0 = swept by the time the tips meet")
+      ->capture_default_str();
   sub->add_option("--threads", opt->threads, "Worker threads (0 = all cores)")->capture_default_str();
   sub->add_flag("-q,--quiet", *quiet, "No progress bar");
   sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->required();
@@ -50,6 +54,7 @@ void add_simulate(CLI::App& app) {
     cmd += " --rate " + CLI::detail::to_string(opt->rate_hz) + " --layers ";
     for (std::size_t i = 0; i < opt->layers.size(); ++i) cmd += (i ? "," : "") + std::to_string(opt->layers[i]);
     if (opt->sensor_instances != 1) cmd += " --sensor-instances " + std::to_string(opt->sensor_instances);
+    if (opt->sweep_tau_s != 0) cmd += " --sweep-tau " + CLI::detail::to_string(opt->sweep_tau_s);
     if (*cloths != default_cloths_path()) cmd += " --cloths " + *cloths;
     opt->command = cmd;
     const SimConfig cfg = load_sim_config(*cloths);

@@ -5,8 +5,9 @@
 //
 // Grid: the skin is kGridN x kGridN cells of area A over [-8, 8]^2 mm; each
 // cell carries one magnetic dipole at the skin's mid-plane. Per episode the
-// contact is solved on a table of (force level k, creep level j); per reading
-// the deformation is interpolated from it and the field summed over dipoles.
+// contact is solved on a table of (force level k, stage j: creep and sweep
+// after contact); per reading the deformation is interpolated from it and
+// the field summed over dipoles.
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -27,7 +28,10 @@ constexpr double kCellArea = kCellMm * kCellMm;  // mm^2
 constexpr double kPi = 3.14159265358979323846;
 constexpr int kForceLevels = 16;                 // 0 .. kForceTop x force limit
 constexpr double kForceTop = 1.6;                // headroom for the closing overshoot
-constexpr int kCreepLevels = 4;
+// The slow state of a grasp after contact: the stack's creep and, for a
+// thick stack, the sweep of its top fold. The contact is solved at a few
+// stages of it and interpolated between (StageGrid).
+constexpr int kMaxStages = 11;
 constexpr int kTable = 96;                       // pressure samples of a compliance table
 constexpr double kPressureTopMpa = 1.5;
 
@@ -76,12 +80,11 @@ void blur(const double* in, double* out, double sigma_mm) {
 
 // The contact state tables of one episode.
 struct ContactTables {
-  // [kForceLevels * kCreepLevels][kCells]: skin compression (mm, blurred) and
+  // [kForceLevels * stages][kCells]: skin compression (mm, blurred) and
   // shear weight (blurred pressure over the total force, 1/mm^2: traction = Q x weight).
   std::vector<std::array<double, kCells>> uz, shear_w;
-  std::vector<double> gap;  // [kForceLevels * kCreepLevels] tip separation at the profile apex (mm)
+  std::vector<double> gap;  // [kForceLevels * stages] tip separation at the profile apex (mm)
   double force_step = 0;  // N between force levels
-  double creep_max = 0;   // creep fraction at the top creep level
 };
 
 // Gap closure w (mm) needed for pressure p at a point covered by a given
@@ -101,23 +104,98 @@ struct Compliance {
   }
 };
 
+// The pinched stack. Each layer's fold starts where the tips met it; a thick
+// stack's top fold is swept distally by the squeeze (the curved pad pushes
+// it out ahead of it like a wedge): by contact (the default), or over the
+// grasp with GraspSpec::sweep_tau_s, so that what the skin feels changes.
 struct StackGeometry {
-  std::vector<double> t0;      // [L] uncompressed layer thickness, sorted by fold position
-  std::vector<double> fold_y;  // [L] fold position (mm): layer covers y >= fold_y
-  std::array<int, kCells> layers_at{};  // layers covering each cell
-  std::array<double, kCells> h0{};      // uncompressed stack thickness at each cell
+  std::vector<double> t0;            // [L] uncompressed layer thickness
+  std::vector<double> fold_start_y;  // [L] fold position (mm) at contact: layer covers y >= fold
+  std::vector<double> retreat_mm;    // [L] how far the squeeze sweeps the fold distally in the end
   double total_mm = 0;
 };
 
+// The stack as the skin meets it once a fraction `swept` of the sweep has run.
+struct StackCover {
+  std::vector<double> t0;               // [L] thicknesses sorted by fold, so "n layers at a cell" is the first n
+  std::array<int, kCells> layers_at{};  // layers covering each cell
+  std::array<double, kCells> h0{};      // uncompressed stack thickness at each cell
+};
+
+StackCover cover_at(const StackGeometry& st, double swept) {
+  const std::size_t L = st.t0.size();
+  std::vector<double> fold(L);
+  for (std::size_t l = 0; l < L; ++l) fold[l] = st.fold_start_y[l] + swept * st.retreat_mm[l];
+  std::vector<std::size_t> order(L);
+  std::iota(order.begin(), order.end(), std::size_t(0));
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return fold[a] < fold[b]; });
+  StackCover sc;
+  for (std::size_t i : order) sc.t0.push_back(st.t0[i]);
+  for (int c = 0; c < kCells; ++c) {
+    int n = 0;
+    double h = 0;
+    for (std::size_t i : order)
+      if (cell_y(c) >= fold[i]) ++n, h += st.t0[i];
+    sc.layers_at[c] = n;
+    sc.h0[c] = h;
+  }
+  return sc;
+}
+
+// The stages at which the contact is tabulated, and where a reading falls
+// between them. Without a timed sweep (sweep_tau = 0: the fold is swept
+// by contact) the stages are four creep levels, evenly spaced in creep.
+// With one, they are times after contact: dense while the fold moves, then
+// at the old creep levels' times (the creep goes on after the sweep).
+struct StageGrid {
+  int n = 0;
+  std::array<double, kMaxStages> creep{};  // creep fraction of the stage (0 .. creep_max)
+  std::array<double, kMaxStages> swept{};  // how far the fold has been swept (0 .. 1)
+  std::array<double, kMaxStages> t{};      // s after contact (timed sweep only)
+  double creep_tau = 1, creep_max = 0;
+  bool timed = false;
+
+  StageGrid(double creep_max_, double creep_tau_, double sweep_tau) : creep_tau(creep_tau_), creep_max(creep_max_) {
+    timed = sweep_tau > 0;
+    if (!timed) {
+      n = 4;
+      for (int j = 0; j < n; ++j) creep[j] = creep_max * j / (n - 1), swept[j] = 1.0;
+      return;
+    }
+    std::vector<double> ts;
+    for (double u : {0.0, 0.25, 0.5, 0.8, 1.2, 1.8, 2.8, 5.0}) ts.push_back(u * sweep_tau);
+    for (double u : {0.405, 1.1, 3.0}) ts.push_back(u * creep_tau);
+    std::sort(ts.begin(), ts.end());
+    for (double x : ts)
+      if (n == 0 || x > t[n - 1] * 1.05) t[n++] = x;
+    for (int j = 0; j < n; ++j) {
+      creep[j] = creep_max * (1.0 - std::exp(-t[j] / creep_tau));
+      swept[j] = 1.0 - std::exp(-t[j] / sweep_tau);
+    }
+  }
+  // Fractional stage of a reading `since` s after contact, in [0, n - 1).
+  double at(double since) const {
+    if (!timed) {
+      if (creep_max <= 0) return 0.0;
+      const double c = 1.0 - std::exp(-std::max(0.0, since) / creep_tau);
+      return std::min(c * (n - 1), n - 1 - 1e-9);
+    }
+    if (since <= 0) return 0.0;
+    for (int j = 1; j < n; ++j)
+      if (since < t[j]) return (j - 1) + (since - t[j - 1]) / (t[j] - t[j - 1]);
+    return n - 1 - 1e-9;  // creep and sweep all but done
+  }
+};
+
 ContactTables solve_contact(const Cloth& cl, const StackGeometry& st, double force_limit, double skin_t,
-                            double cx, double cy, double tilt) {
+                            double cx, double cy, double tilt, const StageGrid& grid) {
   const int L = int(st.t0.size());
   ContactTables tab;
   tab.force_step = kForceTop * force_limit / (kForceLevels - 1);
-  tab.creep_max = L > 0 ? cl.creep : 0.0;
-  tab.uz.resize(kForceLevels * kCreepLevels);
-  tab.shear_w.resize(kForceLevels * kCreepLevels);
-  tab.gap.resize(kForceLevels * kCreepLevels);
+  const int J = grid.n;
+  tab.uz.resize(std::size_t(kForceLevels * J));
+  tab.shear_w.resize(std::size_t(kForceLevels * J));
+  tab.gap.resize(std::size_t(kForceLevels * J));
   // Upper fingertip surface height above the undeformed skin, less the gap d.
   std::array<double, kCells> profile;
   for (int c = 0; c < kCells; ++c) {
@@ -125,37 +203,38 @@ ContactTables solve_contact(const Cloth& cl, const StackGeometry& st, double for
     profile[c] = dx * dx / (2 * kTipRadiusXMm) + dy * dy / (2 * kTipRadiusYMm) + tilt * dy;
   }
   const double pc = cl.compression_kpa * 1e-3;
-  for (int j = 0; j < kCreepLevels; ++j) {
-    const double creep = tab.creep_max * j / (kCreepLevels - 1);
+  for (int j = 0; j < J; ++j) {
+    const double creep = grid.creep[j];
+    const StackCover sc = cover_at(st, grid.swept[j]);
     std::vector<Compliance> comp(std::size_t(L) + 1);
     for (int n = 0; n <= L; ++n)
       for (int m = 0; m < kTable; ++m) {
         const double p = kPressureTopMpa * double(m) * m / double((kTable - 1) * (kTable - 1));
         double w = skin_compression(p, skin_t);
-        for (int l = 0; l < n; ++l) w += st.t0[l] - layer_thickness(p, st.t0[l], cl.min_thickness_mm, pc, creep);
+        for (int l = 0; l < n; ++l) w += sc.t0[l] - layer_thickness(p, sc.t0[l], cl.min_thickness_mm, pc, creep);
         comp[n].p[m] = p;
         comp[n].w[m] = w;
       }
     double d_hi = -1e9;
-    for (int c = 0; c < kCells; ++c) d_hi = std::max(d_hi, st.h0[c] - profile[c]);
+    for (int c = 0; c < kCells; ++c) d_hi = std::max(d_hi, sc.h0[c] - profile[c]);
     std::array<double, kCells> p;
     auto force_at = [&](double d) {
       double f = 0;
       for (int c = 0; c < kCells; ++c) {
-        p[c] = comp[st.layers_at[c]].pressure(st.h0[c] - profile[c] - d);
+        p[c] = comp[sc.layers_at[c]].pressure(sc.h0[c] - profile[c] - d);
         f += p[c];
       }
       return f * kCellArea;  // MPa * mm^2 = N
     };
     for (int k = 0; k < kForceLevels; ++k) {
-      auto& uz = tab.uz[k * kCreepLevels + j];
-      auto& sw = tab.shear_w[k * kCreepLevels + j];
+      auto& uz = tab.uz[k * J + j];
+      auto& sw = tab.shear_w[k * J + j];
       const double target = tab.force_step * k;
       if (k == 0) {
         // Shear weight at vanishing force: where contact would begin.
         p.fill(0.0);
-        for (int c = 0; c < kCells; ++c) p[c] = std::max(0.0, st.h0[c] - profile[c] - d_hi + 0.05);
-        tab.gap[k * kCreepLevels + j] = d_hi;
+        for (int c = 0; c < kCells; ++c) p[c] = std::max(0.0, sc.h0[c] - profile[c] - d_hi + 0.05);
+        tab.gap[k * J + j] = d_hi;
       } else {
         double lo = d_hi - 6.0, hi = d_hi;
         for (int it = 0; it < 44; ++it) {
@@ -163,7 +242,7 @@ ContactTables solve_contact(const Cloth& cl, const StackGeometry& st, double for
           (force_at(mid) > target ? lo : hi) = mid;
         }
         force_at(0.5 * (lo + hi));
-        tab.gap[k * kCreepLevels + j] = 0.5 * (lo + hi);
+        tab.gap[k * J + j] = 0.5 * (lo + hi);
       }
       std::array<double, kCells> us;
       for (int c = 0; c < kCells; ++c) us[c] = k == 0 ? 0.0 : skin_compression(p[c], skin_t);  // k = 0: no load
@@ -220,6 +299,7 @@ void check_spec(const GraspSpec& g) {
     bad("phase durations must be >= 0.05 s and below 600 s in total");
   if (g.sensor_instance < 0) bad("sensor_instance must be >= 0");
   if (!(g.lift_mm_s >= 0 && g.lift_mm_s < 100)) bad("lift_mm_s must be in [0, 100)");
+  if (!(g.sweep_tau_s >= 0 && g.sweep_tau_s <= 10)) bad("sweep_tau_s must be in [0, 10] s");
 }
 
 }  // namespace
@@ -277,46 +357,34 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
     below += st.t0[std::size_t(l)];
     const double retreat = kInsertionPerMm * std::max(0.0, below - kNominalStackMm) * rng.uniform(0.0, 2.0);
     const double stagger = l == 0 ? 0.0 : cl.edge_stagger_mm * rng.uniform() * l;
-    st.fold_y.push_back(kFoldBaseMm + spec.edge_depth_mm + stagger + retreat);
+    st.fold_start_y.push_back(kFoldBaseMm + spec.edge_depth_mm + stagger);
+    st.retreat_mm.push_back(retreat);
   }
-  {  // sort layers by fold position so "n layers at a cell" is always the first n
-    std::vector<int> order(static_cast<std::size_t>(L));
-    std::iota(order.begin(), order.end(), 0);
-    std::sort(order.begin(), order.end(), [&](int a, int b) { return st.fold_y[a] < st.fold_y[b]; });
-    std::vector<double> t0s, fys;
-    for (int i : order) t0s.push_back(st.t0[i]), fys.push_back(st.fold_y[i]);
-    st.t0 = t0s;
-    st.fold_y = fys;
-  }
-  for (int c = 0; c < kCells; ++c) {
-    int n = 0;
-    double h = 0;
-    for (int l = 0; l < L; ++l)
-      if (cell_y(c) >= st.fold_y[l]) ++n, h += st.t0[l];
-    st.layers_at[c] = n;
-    st.h0[c] = h;
-  }
-  const int layers_on_skin = L == 0 ? 0 : *std::max_element(st.layers_at.begin(), st.layers_at.end());
+  const StackCover swept_cover = cover_at(st, 1.0);
+  const int layers_on_skin = L == 0 ? 0 : *std::max_element(swept_cover.layers_at.begin(), swept_cover.layers_at.end());
 
   // ---- the pinch: force limit, contact centre, tilt --------------------------
   const double force_limit = kSqueezeForceN * spec.squeeze_scale;
   const double cx = rng.normal(0.0, kContactJitterMm);
   const double cy = kHeightShiftPerMm * spec.approach_height_mm + rng.normal(0.0, kContactJitterMm);
   const double tilt = kTiltRadPerMm * spec.approach_height_mm;
-  const ContactTables tab = solve_contact(cl, st, force_limit, skin_t, cx, cy, tilt);
+  const double creep_tau = cl.creep_tau_s * (1.0 + 0.3 * std::max(0, L - 1));
+  const StageGrid grid(L > 0 ? cl.creep : 0.0, creep_tau, spec.sweep_tau_s);
+  const ContactTables tab = solve_contact(cl, st, force_limit, skin_t, cx, cy, tilt, grid);
+  const int J = grid.n;
   // The compliant close: the finger is commanded kGripOverlapMm past the
   // point where the tips would meet and pushes with its link stiffness,
-  // F = k (gap(F) + overlap), capped by the force limit. Per creep level j:
-  // as the stack creeps thinner the force relaxes (unless capped).
+  // F = k (gap(F) + overlap), capped by the force limit. Per stage j: as
+  // the stack creeps thinner (or its fold leaves) the force relaxes (unless capped).
   const double k_grip = kGripStiffnessNmm * std::exp(0.08 * rng.normal());
   const double overlap = kGripOverlapMm * spec.squeeze_scale;  // a harder squeeze closes further
-  std::array<double, kCreepLevels> f_eq;
-  for (int j = 0; j < kCreepLevels; ++j) {
+  std::array<double, kMaxStages> f_eq{};
+  for (int j = 0; j < J; ++j) {
     f_eq[j] = force_limit;
     for (int k = 1; k < kForceLevels; ++k) {
-      const double f = tab.force_step * k, need = k_grip * (tab.gap[k * kCreepLevels + j] + overlap);
+      const double f = tab.force_step * k, need = k_grip * (tab.gap[k * J + j] + overlap);
       if (f >= need) {  // crossed: interpolate between levels k-1 and k
-        const double f0 = tab.force_step * (k - 1), n0 = k_grip * (tab.gap[(k - 1) * kCreepLevels + j] + overlap);
+        const double f0 = tab.force_step * (k - 1), n0 = k_grip * (tab.gap[(k - 1) * J + j] + overlap);
         const double a = (n0 - f0) / std::max(1e-9, (n0 - f0) - (need - f));
         f_eq[j] = std::min(force_limit, f0 + a * (f - f0));
         break;
@@ -345,7 +413,6 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
   // Closing mode: softer, thicker stacks lower the natural frequency and add damping.
   const double omega = 2 * kPi * kNaturalHz / std::sqrt(1.0 + 0.6 * L);
   const double zeta = kBaseDamping + cl.damping * L;
-  const double creep_tau = cl.creep_tau_s * (1.0 + 0.3 * std::max(0, L - 1));
   const double mu_s = L > 0 ? cl.friction : 1.0;
   const double k_t = cl.shear_stiffness_n_mm / (1.0 + 0.5 * std::max(0, L - 1));  // N/mm
 
@@ -394,9 +461,8 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
     }
     if (t < t_contact) x = v = 0;  // no contact yet: the tips are apart
     if (t >= t_release && (x <= 1e-4 || released)) released = true, x = v = 0;  // opened: the tips part
-    const double creep_now = tab.creep_max > 0 ? 1.0 - std::exp(-(std::max(0.0, t - t_contact)) / creep_tau) : 0.0;
-    const double fj = creep_now * (kCreepLevels - 1);
-    const int fj0 = std::min(int(fj), kCreepLevels - 2);
+    const double fj = grid.at(t - t_contact);
+    const int fj0 = std::min(int(fj), J - 2);
     const double f_target = f_eq[std::size_t(fj0)] + (fj - fj0) * (f_eq[std::size_t(fj0) + 1] - f_eq[std::size_t(fj0)]);
     const double F = std::max(0.0, x) * f_target;
     out.force_n[i] = float(F);
@@ -439,23 +505,27 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
       const double fk = std::min(F / tab.force_step, double(kForceLevels - 1) - 1e-9);
       const int k0 = int(fk);
       const double a = fk - k0;
-      const double creep = tab.creep_max > 0 ? tab.creep_max * (1.0 - std::exp(-(t - t_contact) / creep_tau)) : 0.0;
-      const double cj = tab.creep_max > 0 ? std::min(creep / tab.creep_max * (kCreepLevels - 1), kCreepLevels - 1 - 1e-9) : 0.0;
+      const double cj = grid.at(t - t_contact);
       const int j0 = int(cj);
       const double bj = cj - j0;
+      // Creep alone barely moves the shear weights: the lower stage's serve.
+      // A moving fold moves them: interpolate.
+      const double bs = grid.timed ? bj : 0.0;
       const double skin_creep = 1.0 + kSkinCreep * (1.0 - std::exp(-(t - t_contact) / kSkinCreepTauS));
-      const int j1 = std::min(j0 + 1, kCreepLevels - 1);
-      const auto& u00 = tab.uz[k0 * kCreepLevels + j0];
-      const auto& u10 = tab.uz[(k0 + 1) * kCreepLevels + j0];
-      const auto& u01 = tab.uz[k0 * kCreepLevels + j1];
-      const auto& u11 = tab.uz[(k0 + 1) * kCreepLevels + j1];
-      const auto& s0 = tab.shear_w[k0 * kCreepLevels + j0];
-      const auto& s1 = tab.shear_w[(k0 + 1) * kCreepLevels + j0];
+      const int j1 = std::min(j0 + 1, J - 1);
+      const auto& u00 = tab.uz[k0 * J + j0];
+      const auto& u10 = tab.uz[(k0 + 1) * J + j0];
+      const auto& u01 = tab.uz[k0 * J + j1];
+      const auto& u11 = tab.uz[(k0 + 1) * J + j1];
+      const auto& s00 = tab.shear_w[k0 * J + j0];
+      const auto& s10 = tab.shear_w[(k0 + 1) * J + j0];
+      const auto& s01 = tab.shear_w[k0 * J + j1];
+      const auto& s11 = tab.shear_w[(k0 + 1) * J + j1];
       const double G = kSkinModulusMpa / 3.0;  // incompressible: shear modulus = E / 3
       for (int c = 0; c < kCells; ++c) {
         const double uzc = (1 - a) * ((1 - bj) * u00[c] + bj * u01[c]) + a * ((1 - bj) * u10[c] + bj * u11[c]);
         uz[c] = uzc * skin_creep;
-        const double w = (1 - a) * s0[c] + a * s1[c];  // 1/mm^2
+        const double w = (1 - a) * ((1 - bs) * s00[c] + bs * s01[c]) + a * ((1 - bs) * s10[c] + bs * s11[c]);  // 1/mm^2
         ux[c] = skin_t * Qx * w / G;                   // N/mm^2 = MPa -> strain x thickness
         uy[c] = skin_t * Qy * w / G;
       }

@@ -122,6 +122,7 @@ GraspSpec plan_episode(const SimOptions& opt, uint64_t episode, int layers) {
   g.grasp_s = std::round(r.uniform(340.0, 360.0)) / 400.0;
   g.release_s = r.uniform(0.9, 1.1);
   g.lift_mm_s = r.uniform(1.0, 2.0);
+  g.sweep_tau_s = opt.sweep_tau_s;
   g.session_time_s = double(episode) * 15.0;  // one grasp + reset every ~15 s
   g.session_seed = derive_seed(opt.seed, 0xD41F7ull);
   return g;
@@ -141,6 +142,8 @@ void check_options(const SimOptions& opt) {
   if (opt.episodes_per_class > 1'000'000) throw UsageError("--episodes-per-class: at most 1e6");
   if (!(opt.rate_hz >= 10 && opt.rate_hz <= 10000)) throw UsageError("--rate must be 10..10000 Hz");
   if (opt.sensor_instances < 1) throw UsageError("--sensor-instances must be at least 1");
+  if (!(opt.sweep_tau_s >= 0 && opt.sweep_tau_s <= 10))
+    throw UsageError("--sweep-tau must be in [0, 10] s, got " + nlohmann::json(opt.sweep_tau_s).dump());
   if (opt.threads < 0) throw UsageError("--threads must be >= 0");
 }
 

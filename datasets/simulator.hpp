@@ -78,6 +78,10 @@ struct GraspSpec {
   double grasp_s = 0.875;            // labelled grasp (350 readings at 400 Hz)
   double release_s = 1.0;            // release and retreat after the grasp
   double lift_mm_s = 1.5;            // tangential pull of the cloth during the grasp (lift)
+  // How long the squeeze takes to sweep a thick stack's top fold distally
+  // (time constant, s after contact). 0: swept by the time the tips meet,
+  // the default; > 0: the skin feels the fold leave during the grasp.
+  double sweep_tau_s = 0.0;
   double session_time_s = 0.0;       // time since the session start (drift, temperature)
   uint64_t session_seed = 0;         // fixes the session's slow drift and temperature course
 };
@@ -116,6 +120,7 @@ struct SimOptions {
   double rate_hz = 400.0;
   uint64_t seed = 1;
   int sensor_instances = 1;  // episodes cycle over boards 0 .. n-1
+  double sweep_tau_s = 0.0;  // GraspSpec::sweep_tau_s of every episode
   int threads = 0;           // 0 = hardware_concurrency
   bool progress = true;
   std::string command;       // recorded in Dataset::source after "simulated: "

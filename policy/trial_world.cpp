@@ -46,6 +46,7 @@ void check_params(const TrialWorldParams& p) {
   if (!(p.hold_s >= 0.05 && p.hold_s <= 5)) bad("hold_s must be in [0.05, 5] s");
   if (!(p.rate_hz >= 10 && p.rate_hz <= 10000)) bad("rate_hz must be 10..10000");
   if (!(p.attempt_s >= 0 && p.attempt_s <= 120)) bad("attempt_s must be in [0, 120] s");
+  if (!(p.sweep_tau_s >= 0 && p.sweep_tau_s <= 10)) bad("sweep_tau_s must be in [0, 10] s");
   if (p.sensor_instance < 0) bad("sensor_instance must be >= 0");
 }
 
@@ -65,6 +66,7 @@ void apply_world_overrides(TrialWorldParams& out, const std::string& overrides) 
       {"d_slide_mm", &p.d_slide_mm, nullptr},
       {"d_lift_mm", &p.d_lift_mm, nullptr},
       {"attempt_s", &p.attempt_s, nullptr},
+      {"sweep_tau_s", &p.sweep_tau_s, nullptr},
       {"sensor_instance", nullptr, &p.sensor_instance}};
   apply_overrides("--world", fields, overrides);
   check_params(p);
@@ -141,6 +143,7 @@ void SimGripper::close() {
   g.grasp_s = p_.hold_s;
   g.release_s = 0.05;
   g.lift_mm_s = p_.d_lift_mm / p_.hold_s;
+  g.sweep_tau_s = p_.sweep_tau_s;
   g.session_time_s = double(attempts_) * p_.attempt_s;
   g.session_seed = derive_seed(seed_, 0x5E55ull);
   grasp_ = simulate_grasp(cfg_, g, r);

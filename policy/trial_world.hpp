@@ -36,6 +36,7 @@ struct TrialWorldParams {
   double d_slide_mm = 15.0;          // tuned by hand in the reference work; recorded, no effect on the pinch model
   double d_lift_mm = 2.0;
   double attempt_s = 8.0;            // wall time of one attempt (motions + hold), advances the sensor's drift
+  double sweep_tau_s = 0.0;          // the simulator's timed sweep of a thick stack's top fold (0 = by contact)
   int sensor_instance = 0;           // the board the classifier was trained on (the simulator's default)
   std::string training_cloth = "gray_towel";  // the cloth the hand-tuned heights d1, d2 were tuned on
 };

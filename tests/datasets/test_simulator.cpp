@@ -205,6 +205,40 @@ TEST(SimPhysics, GraspCarriesTimeStructure) {
   EXPECT_EQ(s.force_n.back(), 0.0f);  // released
 }
 
+TEST(SimPhysics, TimedSweepShowsTheFoldLeavingDuringTheGrasp) {
+  // A 3-layer grasp whose top fold ends up swept past the skin.
+  GraspSpec g;
+  g.layers_pinched = 3;
+  uint64_t seed = 1;
+  for (;; ++seed) {
+    Rng rng(seed);
+    if (simulate_grasp(config(), g, rng).layers_on_skin < 3) break;
+    ASSERT_LT(seed, 500u) << "no swept 3-layer grasp found";
+  }
+  Rng r0(seed), r1(seed);
+  const EpisodeSignal at_contact = simulate_grasp(config(), g, r0);
+  g.sweep_tau_s = 0.15;
+  const EpisodeSignal timed = simulate_grasp(config(), g, r1);
+  // Same draws: identical before contact, and the same ground truth.
+  ASSERT_EQ(timed.size(), at_contact.size());
+  EXPECT_EQ(timed.layers_on_skin, at_contact.layers_on_skin);
+  for (std::size_t i = 0; i < 200 * kSimChannels; ++i) ASSERT_EQ(timed.readings[i], at_contact.readings[i]) << i;
+  // The distal chip (1, +y) still feels the third layer at grasp onset, and
+  // by the grasp's end the two agree (the sweep is done).
+  auto gap = [&](std::size_t b, std::size_t e) {
+    const auto a = chip_mean(timed, b, e, 1), c = chip_mean(at_contact, b, e, 1);
+    return std::hypot(a[0] - c[0], a[1] - c[1], a[2] - c[2]);
+  };
+  const double early = gap(timed.grasp_begin, timed.grasp_begin + 20);
+  const double late = gap(timed.grasp_end - 50, timed.grasp_end);
+  EXPECT_GT(early, 20.0);
+  EXPECT_LT(late, 0.2 * early);
+  // Out of range: a usage error.
+  g.sweep_tau_s = -0.1;
+  Rng r2(seed);
+  EXPECT_THROW(simulate_grasp(config(), g, r2), UsageError);
+}
+
 // ---- the data set ---------------------------------------------------------------------
 
 TEST(SimDataset, DefaultMatchesTheReferenceScaleAndLabelsEverything) {
@@ -296,6 +330,10 @@ TEST(SimCli, WritesAReadableSimulatedDataset) {
   EXPECT_EQ(ds.num_episodes(), 4u);
   EXPECT_EQ(ds.source.rfind("simulated: plies simulate --cloth gray_towel --seed 5", 0), 0u) << ds.source;
   EXPECT_EQ(ds.meta("cloth")->texts[0], "gray_towel");
+  // A timed sweep is part of the recorded command.
+  const auto [rc2, text2] = run_plies("simulate --episodes-per-class 1 --seed 5 --sweep-tau 0.15 -q -o " + out);
+  ASSERT_EQ(rc2, 0) << text2;
+  EXPECT_NE(read_dataset(out).source.find(" --sweep-tau 0.15"), std::string::npos);
 }
 
 TEST(SimCli, BadArgumentsGiveOneLineAndExit2) {
@@ -311,6 +349,7 @@ TEST(SimCli, BadArgumentsGiveOneLineAndExit2) {
       {"--layers 0,9", "--layers"},
       {"--episodes-per-class 2 --readings 100", "readings"},
       {"--rate 0", "--rate"},
+      {"--sweep-tau -1", "--sweep-tau"},
   };
   for (const auto& c : cases) {
     const auto [rc, text] = run_plies("simulate " + c.args + " -q -o " + out);

@@ -248,9 +248,11 @@ TEST(TrialWorld, PinchesWhatTheGeometrySaysAndStreamsTheHold) {
   EXPECT_THROW(apply_world_overrides(wp, "position_sd_mm=-1"), UsageError);
   EXPECT_THROW(apply_world_overrides(wp, "nonsense=1"), UsageError);
   EXPECT_THROW(apply_world_overrides(wp, "slip"), UsageError);
-  apply_world_overrides(wp, "slip=0.05,stack_layers=5");
+  EXPECT_THROW(apply_world_overrides(wp, "sweep_tau_s=-0.1"), UsageError);
+  apply_world_overrides(wp, "slip=0.05,stack_layers=5,sweep_tau_s=0.15");
   EXPECT_DOUBLE_EQ(wp.slip, 0.05);
   EXPECT_EQ(wp.stack_layers, 5);
+  EXPECT_DOUBLE_EQ(wp.sweep_tau_s, 0.15);
 }
 
 TEST(World, PolicyParameterOverrides) {
