@@ -277,7 +277,7 @@ SweepOutcome run_table_sweep(const Dataset& gray, const std::string& table, cons
   ro.threads_per_job = 1;
   ro.progress = !o.quiet;
   out.rows = run_sweep(gray, c, ro);
-  write_sweep_report(c, out.rows, dir.string(), "data/gray_towel.h5", gray.is_simulated());
+  write_sweep_report(c, out.rows, dir.string(), "data/gray_towel.h5", gray.is_simulated(), &gray);
   out.seconds = seconds_since(t0);
   return out;
 }

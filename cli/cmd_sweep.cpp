@@ -70,12 +70,13 @@ void add_sweep(CLI::App& app) {
       return;
     }
     const Dataset ds = read_dataset(data_path);
+    check_sweep_against_data(c, ds);
     bool root = true;
     std::vector<nlohmann::json> rows =
         launched_by_mpi() ? run_sweep_mpi(ds, c, *opt, root) : run_sweep(ds, c, *opt);
     if (!root) return;
     write_text_atomic((std::filesystem::path(opt->out_dir) / "config.json").string(), c.to_json().dump(2) + "\n");
-    write_sweep_report(c, rows, opt->out_dir, data_path, ds.is_simulated());
+    write_sweep_report(c, rows, opt->out_dir, data_path, ds.is_simulated(), &ds);
     const std::size_t total = sweep_jobs(c).size();
     std::size_t failed = 0;
     for (const auto& r : rows) failed += r.value("status", "") != "ok";

@@ -15,6 +15,7 @@
 #include <set>
 #include <sstream>
 #include <thread>
+#include <tuple>
 
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
@@ -80,7 +81,8 @@ void read_train_options(const nlohmann::json& t, DeepTrainOptions& o, const std:
 SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& where) {
   if (!j.is_object()) throw UsageError(where + ": expected a JSON object");
   static const std::set<std::string> known = {"name", "title", "reference_note", "base", "grid", "cells",
-                                              "cv", "seeds", "train", "references"};
+                                              "cv", "seeds", "train", "references", "baseline",
+                                              "episode_groups"};
   for (auto it = j.begin(); it != j.end(); ++it)
     if (!known.count(it.key())) throw UsageError(where + ": unknown key '" + it.key() + "'");
   SweepConfig c;
@@ -123,6 +125,8 @@ SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& w
     c.split.train_frac = cv.value("train_frac", 0.8);
     c.group_column = cv.value("group_column", "");
     if (j.contains("seeds")) c.seeds = j["seeds"].get<std::vector<uint64_t>>();
+    c.baseline = j.value("baseline", "");
+    c.episode_groups = j.value("episode_groups", "");
     read_train_options(j.value("train", nlohmann::json::object()), c.train, where);
   } catch (const nlohmann::json::exception& e) {
     throw UsageError(where + ": " + e.what());
@@ -130,6 +134,12 @@ SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& w
   if (c.cells.empty()) throw UsageError(where + ": no cells (give \"base\" + \"grid\" or \"cells\")");
   if (c.seeds.empty()) throw UsageError(where + ": \"seeds\" is empty");
   if (c.split.folds < 1) throw UsageError(where + ": cv.folds must be at least 1");
+  if (!c.baseline.empty() &&
+      std::none_of(c.cells.begin(), c.cells.end(), [&](const SweepCell& x) { return x.label == c.baseline; })) {
+    std::string labels;
+    for (const auto& x : c.cells) labels += (labels.empty() ? "" : ", ") + x.label;
+    throw UsageError(where + ": baseline '" + c.baseline + "' is not a cell label (cells: " + labels + ")");
+  }
   return c;
 }
 
@@ -203,7 +213,9 @@ nlohmann::json SweepConfig::to_json() const {
           {"cv", {{"scheme", split_scheme_name(split.scheme)}, {"folds", split.folds}, {"train_frac", split.train_frac},
                   {"group_column", group_column}}},
           {"seeds", seeds},
-          {"train", train_json}};
+          {"train", train_json},
+          {"baseline", baseline},
+          {"episode_groups", episode_groups}};
 }
 
 // ---------------------------------------------------------------- jobs
@@ -413,8 +425,102 @@ std::string sweep_markdown(const SweepConfig& c, const std::vector<nlohmann::jso
   return s.str();
 }
 
+void check_sweep_against_data(const SweepConfig& c, const Dataset& ds) {
+  if (c.episode_groups.empty() || ds.meta(c.episode_groups)) return;
+  std::string names;
+  for (const auto& m : ds.episode_meta) names += (names.empty() ? "" : ", ") + m.name;
+  throw UsageError("episode_groups: the data has no episode column '" + c.episode_groups + "' (it has: " +
+                   (names.empty() ? "none" : names) + ")");
+}
+
+std::string sweep_analysis_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows, const Dataset& ds) {
+  std::map<std::string, std::size_t> index;
+  for (std::size_t k = 0; k < c.cells.size(); ++k) index[c.cells[k].spec] = k;
+  std::ostringstream s;
+  char buf[512];
+  if (!c.baseline.empty()) {
+    std::size_t base = 0;
+    while (c.cells[base].label != c.baseline) ++base;
+    std::vector<std::map<std::pair<uint64_t, std::size_t>, double>> score(c.cells.size());
+    for (const auto& r : rows) {
+      const auto it = index.find(r.value("cell", ""));
+      if (it == index.end() || r.value("status", "") != "ok") continue;
+      score[it->second][{r["seed"].get<uint64_t>(), r["fold"].get<std::size_t>()}] = r["reading_bacc"].get<double>();
+    }
+    s << "\n### Paired against " << c.baseline
+      << "\n\nReading-level balanced accuracy minus the baseline's on the same (seed, fold): mean +- its standard "
+         "error, and on how many splits the cell was better / worse.\n\n"
+      << "| model | minus " << c.baseline << " | better / worse | splits |\n|---|---|---|---|\n";
+    for (std::size_t k = 0; k < c.cells.size(); ++k) {
+      if (k == base) continue;
+      std::vector<double> d;
+      std::size_t better = 0, worse = 0;
+      for (const auto& [key, v] : score[k]) {
+        const auto b = score[base].find(key);
+        if (b == score[base].end()) continue;
+        d.push_back(v - b->second);
+        better += d.back() > 1e-9;
+        worse += d.back() < -1e-9;
+      }
+      if (d.empty()) {
+        std::snprintf(buf, sizeof buf, "| %s | - | - | 0 |\n", c.cells[k].label.c_str());
+      } else {
+        // Standard error from the sample standard deviation (n - 1).
+        const MeanStd m = mean_std(d);
+        const double n = double(d.size());
+        const double se = d.size() > 1 ? m.std * std::sqrt(n / (n - 1)) / std::sqrt(n) : 0.0;
+        std::snprintf(buf, sizeof buf, "| %s | %+.3f +- %.3f | %zu / %zu | %zu |\n", c.cells[k].label.c_str(), m.mean,
+                      se, better, worse, d.size());
+      }
+      s << buf;
+    }
+  }
+  // Per-episode outcomes, grouped by (class, group value).
+  const MetaColumn* groups = c.episode_groups.empty() ? nullptr : ds.meta(c.episode_groups);
+  struct Tally {
+    std::size_t right = 0, n = 0;
+    double acc = 0;
+  };
+  using Key = std::tuple<int32_t, double, std::string>;  // class, numeric group value, its text
+  std::map<Key, std::vector<Tally>> tally;
+  for (const auto& r : rows) {
+    const auto it = index.find(r.value("cell", ""));
+    if (it == index.end() || r.value("status", "") != "ok" || !r.contains("episodes")) continue;
+    for (const auto& o : r["episodes"]) {
+      const auto e = o["episode"].get<std::size_t>();
+      if (e >= ds.num_episodes()) continue;
+      const Key key{o["label"].get<int32_t>(), groups && groups->is_numeric ? groups->numbers[e] : 0.0,
+                    groups ? groups->text(e) : ""};
+      auto& t = tally[key];
+      t.resize(c.cells.size());
+      t[it->second].right += o["vote"] == o["label"];
+      t[it->second].n += 1;
+      t[it->second].acc += o["reading_accuracy"].get<double>();
+    }
+  }
+  if (tally.empty()) return s.str();
+  s << "\n### Per-episode outcomes\n\nTest episodes over all jobs: votes right / episodes, mean reading accuracy; by class"
+    << (groups ? " and " + c.episode_groups : "") << ".\n\n| test episodes |";
+  for (const auto& cell : c.cells) s << ' ' << cell.label << " |";
+  s << "\n|---|";
+  for (std::size_t k = 0; k < c.cells.size(); ++k) s << "---|";
+  s << '\n';
+  for (const auto& [key, t] : tally) {
+    const auto label = std::size_t(std::get<0>(key));
+    s << "| " << (label < ds.classes.size() ? ds.classes[label] : std::to_string(label))
+      << (groups ? ", " + c.episode_groups + " " + std::get<2>(key) : "") << " |";
+    for (const auto& x : t) {
+      if (x.n) std::snprintf(buf, sizeof buf, " %zu/%zu, %.3f |", x.right, x.n, x.acc / double(x.n));
+      else std::snprintf(buf, sizeof buf, " - |");
+      s << buf;
+    }
+    s << '\n';
+  }
+  return s.str();
+}
+
 void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>& rows, const std::string& out_dir,
-                        const std::string& data_name, bool simulated) {
+                        const std::string& data_name, bool simulated, const Dataset* ds) {
   const auto st = cell_stats(c, rows);
   std::ostringstream csv;
   csv << "label,spec,jobs,failed,reading_bacc_mean,reading_bacc_std,episode_bacc_mean,episode_bacc_std,reference\n";
@@ -443,7 +549,8 @@ void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>&
                         (c.title.empty() ? c.name : c.title) + (simulated ? " [SIMULATED]" : ""),
                         "balanced accuracy");
   std::string md = "# Sweep " + c.name + "\n\n- data: `" + data_name + "`\n- results: `results.jsonl` (one row per job), `results.csv`\n\n" +
-                   sweep_markdown(c, rows, simulated) + "\n![balanced accuracy per cell](bars.png)\n";
+                   sweep_markdown(c, rows, simulated) + (ds ? sweep_analysis_markdown(c, rows, *ds) : "") +
+                   "\n![balanced accuracy per cell](bars.png)\n";
   write_text_atomic((fs::path(out_dir) / "report.md").string(), md);
 }
 

@@ -36,6 +36,11 @@ struct SweepConfig {
   SplitOptions split;          // scheme, folds, train_frac (seed: each entry of `seeds`)
   std::string group_column;
   std::vector<uint64_t> seeds = {0};
+  // Optional analyses in report.md: every cell paired against the cell of
+  // this label (by seed and fold), and per-episode outcomes grouped by
+  // class and by this episode column of the data (e.g. layers_on_skin).
+  std::string baseline;
+  std::string episode_groups;
   DeepTrainOptions train;      // for deep cells
 
   // Throws UsageError("<where>: ...") naming the bad key.
@@ -85,10 +90,17 @@ std::vector<nlohmann::json> run_sweep_mpi(const Dataset& ds, const SweepConfig& 
                                           bool& is_root);
 
 // report.md (Tables 3.4-3.6 layout: mean +- std over folds and seeds, reading
-// and episode level, beside the reference figure), results.csv, bars.png.
+// and episode level, beside the reference figure; then sweep_analysis_markdown
+// when `ds` is given), results.csv, bars.png.
 void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>& rows, const std::string& out_dir,
-                        const std::string& data_name, bool simulated);
+                        const std::string& data_name, bool simulated, const Dataset* ds = nullptr);
 // The Markdown table alone.
 std::string sweep_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows, bool simulated);
+// The paired comparison against c.baseline (if set) and the per-episode
+// outcomes: votes right / test episodes and mean reading accuracy per cell,
+// by class (and by c.episode_groups's value if set), over all jobs.
+std::string sweep_analysis_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows, const Dataset& ds);
+// Throws UsageError if c.episode_groups names no episode column of `ds`.
+void check_sweep_against_data(const SweepConfig& c, const Dataset& ds);
 
 }  // namespace plies

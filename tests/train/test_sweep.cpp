@@ -146,3 +146,49 @@ TEST(Sweep, SameRowsForAnyWorkerCount) {
   };
   EXPECT_EQ(run(1, "w1"), run(3, "w3"));
 }
+
+TEST(SweepReport, PairsAgainstTheBaselineAndTalliesEpisodesByGroup) {
+  Dataset ds;
+  ds.classes = {"a", "b"};
+  ds.labels = {0, 1, 1};
+  MetaColumn felt;
+  felt.name = "felt";
+  felt.is_numeric = true;
+  felt.numbers = {0, 1, 1};
+  ds.episode_meta.push_back(felt);
+  const auto c = SweepConfig::from_json({{"cells", {{{"spec", "knn:k=1"}, {"label", "A"}}, {{"spec", "knn:k=3"}, {"label", "B"}}}},
+                                         {"baseline", "B"},
+                                         {"episode_groups", "felt"}},
+                                        "test");
+  auto row = [](const std::string& cell, std::size_t fold, double bacc) {
+    return nlohmann::json{{"cell", cell}, {"seed", 0}, {"fold", fold}, {"status", "ok"}, {"reading_bacc", bacc}};
+  };
+  std::vector<nlohmann::json> rows = {row("knn:k=1", 0, 0.9), row("knn:k=1", 1, 0.8), row("knn:k=3", 0, 0.7),
+                                      row("knn:k=3", 1, 0.8)};
+  rows[0]["episodes"] = {{{"episode", 0}, {"label", 0}, {"vote", 0}, {"reading_accuracy", 1.0}},
+                         {{"episode", 1}, {"label", 1}, {"vote", 0}, {"reading_accuracy", 0.25}}};
+  rows[1]["episodes"] = {{{"episode", 2}, {"label", 1}, {"vote", 1}, {"reading_accuracy", 0.75}}};
+  check_sweep_against_data(c, ds);
+  const std::string md = sweep_analysis_markdown(c, rows, ds);
+  // Differences +0.2 and 0.0: mean 0.1, sample sd 0.141, standard error 0.1.
+  EXPECT_NE(md.find("| A | +0.100 +- 0.100 | 1 / 0 | 2 |"), std::string::npos) << md;
+  EXPECT_EQ(md.find("| B | +"), std::string::npos) << md;  // the baseline is not paired with itself
+  EXPECT_NE(md.find("| a, felt 0 | 1/1, 1.000 | - |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| b, felt 1 | 1/2, 0.500 | - |"), std::string::npos) << md;
+
+  // A baseline that is no cell, and a group column the data lacks: usage errors naming them.
+  try {
+    SweepConfig::from_json({{"cells", {"knn:k=1"}}, {"baseline", "Z"}}, "cfg.json");
+    FAIL() << "no error";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("baseline 'Z'"), std::string::npos) << e.what();
+  }
+  auto bad = c;
+  bad.episode_groups = "nope";
+  try {
+    check_sweep_against_data(bad, ds);
+    FAIL() << "no error";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("'nope' (it has: felt)"), std::string::npos) << e.what();
+  }
+}
