@@ -144,15 +144,7 @@ TEST(ForestPredict, PredictProbaMakesNoAllocation) {
   const Split s = blob_split(800, 15, 4, 3);
   auto p = fit_classical(ModelSpec::parse("forest:trees=30"), s.train_x.data(), s.train_y.data(), s.train_y.size(), 15,
                          4, 0, 2);
-  std::vector<float> proba(4);
-  const long before = g_allocations.load();
-  int sink = 0;
-  for (std::size_t i = 0; i < 100; ++i) {
-    p->predict_proba(s.test_x.data() + i * 15, proba.data());
-    sink += p->predict(s.test_x.data() + i * 15);
-  }
-  EXPECT_EQ(g_allocations.load() - before, 0);
-  EXPECT_GE(sink, 0);
+  EXPECT_EQ(allocations_while_predicting(*p, s.test_x.data(), 100, 15, 4), 0);
 }
 
 TEST(ForestSpec, BadParametersAreUsageErrors) {

@@ -116,15 +116,13 @@ TEST(LogregModel, SaveLoadRoundTripAnyShape) {
 TEST(LogregPredict, PredictProbaMakesNoAllocation) {
   const Split s = blob_split(600, 15, 4, 3);
   auto p = fit_classical(ModelSpec::parse("logreg"), s.train_x.data(), s.train_y.data(), s.train_y.size(), 15, 4, 0, 1);
-  std::vector<float> proba(4);
-  const long before = g_allocations.load();
-  int sink = 0;
-  for (std::size_t i = 0; i < 100; ++i) {
-    p->predict_proba(s.test_x.data() + i * 15, proba.data());
-    sink += p->predict(s.test_x.data() + i * 15);
-  }
-  EXPECT_EQ(g_allocations.load() - before, 0);
-  EXPECT_GE(sink, 0);
+  EXPECT_EQ(allocations_while_predicting(*p, s.test_x.data(), 100, 15, 4), 0);
+  // The check itself sees an allocation when there is one.
+  struct Allocating {
+    void predict_proba(const float*, float* out) const { out[0] = float(std::vector<float>(8, 1.0f)[3]); }
+    int predict(const float*) const { return 0; }
+  };
+  EXPECT_EQ(allocations_while_predicting(Allocating{}, s.test_x.data(), 10, 15, 4), 10);
 }
 
 TEST(LogregSpec, BadParametersAreUsageErrors) {

@@ -307,15 +307,7 @@ TEST(SvmPredict, PredictProbaMakesNoAllocation) {
   const Split s = blob_split(800, C, K, 9);
   for (const char* text : {"svm", "svm:probability=1"}) {
     auto p = fit_classical(ModelSpec::parse(text), s.train_x.data(), s.train_y.data(), s.train_y.size(), C, K, 0, 2);
-    std::vector<float> proba(K);
-    const long before = g_allocations.load();
-    int sink = 0;
-    for (std::size_t i = 0; i < 200; ++i) {
-      p->predict_proba(s.test_x.data() + i * C, proba.data());
-      sink += p->predict(s.test_x.data() + i * C);
-    }
-    EXPECT_EQ(g_allocations.load() - before, 0) << text;
-    EXPECT_GE(sink, 0);
+    EXPECT_EQ(allocations_while_predicting(*p, s.test_x.data(), 200, C, K), 0) << text;
   }
 }
 
