@@ -369,9 +369,15 @@ struct CellStats {
   std::string first_error;
 };
 
-std::vector<CellStats> cell_stats(const SweepConfig& c, const std::vector<nlohmann::json>& rows) {
+// A row's cell (its "cell" spec) -> the cell's index in c.cells.
+std::map<std::string, std::size_t> cell_index(const SweepConfig& c) {
   std::map<std::string, std::size_t> index;
   for (std::size_t k = 0; k < c.cells.size(); ++k) index[c.cells[k].spec] = k;
+  return index;
+}
+
+std::vector<CellStats> cell_stats(const SweepConfig& c, const std::vector<nlohmann::json>& rows) {
+  const auto index = cell_index(c);
   std::vector<std::vector<double>> rb(c.cells.size()), eb(c.cells.size());
   std::vector<CellStats> out(c.cells.size());
   for (const auto& r : rows) {
@@ -434,8 +440,7 @@ void check_sweep_against_data(const SweepConfig& c, const Dataset& ds) {
 }
 
 std::string sweep_analysis_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows, const Dataset& ds) {
-  std::map<std::string, std::size_t> index;
-  for (std::size_t k = 0; k < c.cells.size(); ++k) index[c.cells[k].spec] = k;
+  const auto index = cell_index(c);
   std::ostringstream s;
   char buf[512];
   if (!c.baseline.empty()) {
