@@ -461,9 +461,9 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
     }
     if (t < t_contact) x = v = 0;  // no contact yet: the tips are apart
     if (t >= t_release && (x <= 1e-4 || released)) released = true, x = v = 0;  // opened: the tips part
-    const double fj = grid.at(t - t_contact);
-    const int fj0 = std::min(int(fj), J - 2);
-    const double f_target = f_eq[std::size_t(fj0)] + (fj - fj0) * (f_eq[std::size_t(fj0) + 1] - f_eq[std::size_t(fj0)]);
+    const double stage = grid.at(t - t_contact);  // where this reading falls on the stage grid
+    const int fj0 = std::min(int(stage), J - 2);
+    const double f_target = f_eq[std::size_t(fj0)] + (stage - fj0) * (f_eq[std::size_t(fj0) + 1] - f_eq[std::size_t(fj0)]);
     const double F = std::max(0.0, x) * f_target;
     out.force_n[i] = float(F);
 
@@ -505,9 +505,8 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
       const double fk = std::min(F / tab.force_step, double(kForceLevels - 1) - 1e-9);
       const int k0 = int(fk);
       const double a = fk - k0;
-      const double cj = grid.at(t - t_contact);
-      const int j0 = int(cj);
-      const double bj = cj - j0;
+      const int j0 = int(stage);
+      const double bj = stage - j0;
       // Creep alone barely moves the shear weights: the lower stage's serve.
       // A moving fold moves them: interpolate.
       const double bs = grid.timed ? bj : 0.0;

@@ -470,10 +470,9 @@ std::string sweep_analysis_markdown(const SweepConfig& c, const std::vector<nloh
       if (d.empty()) {
         std::snprintf(buf, sizeof buf, "| %s | - | - | 0 |\n", c.cells[k].label.c_str());
       } else {
-        // Standard error from the sample standard deviation (n - 1).
+        // Standard error: the sample sd over sqrt(n), i.e. mean_std's population sd over sqrt(n - 1).
         const MeanStd m = mean_std(d);
-        const double n = double(d.size());
-        const double se = d.size() > 1 ? m.std * std::sqrt(n / (n - 1)) / std::sqrt(n) : 0.0;
+        const double se = d.size() > 1 ? m.std / std::sqrt(double(d.size() - 1)) : 0.0;
         std::snprintf(buf, sizeof buf, "| %s | %+.3f +- %.3f | %zu / %zu | %zu |\n", c.cells[k].label.c_str(), m.mean,
                       se, better, worse, d.size());
       }
