@@ -3,6 +3,11 @@
 # Warnings and CPU flags for a plies target (target-scoped, never global).
 function(plies_target_defaults target)
   target_compile_options(${target} PRIVATE -Wall -Wextra -Wno-unused-parameter)
+  # GCC 12 reports -Wrestrict inside libstdc++ for `"literal" + std::string&&`
+  # at -O2 and above, a false positive (GCC bug 105329, fixed in GCC 13).
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    target_compile_options(${target} PRIVATE -Wno-restrict)
+  endif()
   if(PLIES_NATIVE)
     target_compile_options(${target} PRIVATE -march=native)
   endif()

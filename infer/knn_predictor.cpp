@@ -3,6 +3,10 @@
 // scikit-learn's (no fused multiply-add).
 #include "infer/knn_predictor.hpp"
 
+// Eigen's AVX-512 kernels trip GCC 12's -Wmaybe-uninitialized inside
+// avx512fintrin.h: a false positive (GCC bug 105593, fixed in GCC 13).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>

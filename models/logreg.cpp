@@ -1,5 +1,10 @@
 #include "models/logreg.hpp"
 
+// GCC 12 warns -Wmaybe-uninitialized inside its own AVX-512 intrinsics
+// (avx512fintrin.h) wherever Eigen's vectorised kernels inline into this file:
+// a false positive, GCC bug 105593, fixed in GCC 13.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>

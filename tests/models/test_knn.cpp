@@ -4,12 +4,10 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstdlib>
 #include <limits>
 #include <filesystem>
-#include <new>
 #include <numeric>
 
 #include "infer/classical.hpp"
@@ -17,16 +15,7 @@
 #include "models/knn.hpp"
 #include "src/error.hpp"
 #include "src/rng.hpp"
-
-// ---- allocation counter (whole binary) -------------------------------------
-static std::atomic<long> g_allocs{0};
-void* operator new(std::size_t n) {
-  g_allocs.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#include "tests/models/alloc_counter.hpp"
 
 using namespace plies;
 
@@ -221,14 +210,11 @@ TEST(Knn, PredictProbaMakesNoHeapAllocation) {
   for (auto algo : {KnnAlgorithm::Brute, KnnAlgorithm::Tree}) {
     const Data d = knn_data(5000, 15, 4, 8), q = knn_data(50, 15, 4, 9);
     auto knn = make(d, 10, KnnWeights::Distance, algo);
+    EXPECT_EQ(test::allocations_while_predicting(*knn, q.X.data(), q.n, q.C, 4), 0) << knn_algorithm_name(algo);
     float p[4];
-    const long before = g_allocs.load();
-    for (std::size_t i = 0; i < q.n; ++i) {
-      knn->predict_proba(q.X.data() + i * q.C, p);
-      (void)knn->predict(q.X.data() + i * q.C);
-      (void)knn->predict_with_proba(q.X.data() + i * q.C, p);
-    }
-    EXPECT_EQ(g_allocs.load() - before, 0) << knn_algorithm_name(algo);
+    const long before = test::g_allocations.load();
+    for (std::size_t i = 0; i < q.n; ++i) (void)knn->predict_with_proba(q.X.data() + i * q.C, p);
+    EXPECT_EQ(test::g_allocations.load() - before, 0) << "predict_with_proba, " << knn_algorithm_name(algo);
   }
 }
 

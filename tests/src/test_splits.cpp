@@ -76,8 +76,9 @@ TEST(Splits, GroupsNeverStraddle) {
       expect_disjoint_groups(s, sp);
       for (auto e : sp.test) ++tested[e];
     }
-    if (scheme != SplitScheme::Paper)  // k-fold: every episode tested exactly once
+    if (scheme != SplitScheme::Paper) {  // k-fold: every episode tested exactly once
       for (int t : tested) EXPECT_EQ(t, 1);
+    }
   }
 }
 
