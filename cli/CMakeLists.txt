@@ -1,17 +1,28 @@
-add_executable(plies main.cpp cmd_import.cpp cmd_info.cpp)
+# Two binaries at the top of the build tree (./build/plies, ./build/plies-torch).
+# LibTorch's static initialisers cost 0.5-4 s at every start, so `plies` links
+# none: it runs the commands that never need it and hands the others to
+# plies-torch, which has every command (cli/main.cpp).
+
+# The commands both binaries run: no LibTorch behind them.
+add_library(plies_cli_base OBJECT cmd_import.cpp cmd_info.cpp cmd_simulate.cpp cmd_plot.cpp cmd_run.cpp cmd_trials.cpp)
+plies_target_defaults(plies_cli_base)
+target_link_libraries(plies_cli_base PUBLIC plies::datasets plies::plot plies::policy plies::core CLI11::CLI11
+                                            nlohmann_json::nlohmann_json)
+
+add_executable(plies main.cpp)
 plies_target_defaults(plies)
-target_link_libraries(plies PRIVATE plies::datasets plies::core CLI11::CLI11 nlohmann_json::nlohmann_json)
-# Put the binary at the top of the build tree: ./build/plies
-set_target_properties(plies PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
-# Classical models: cv, train, evaluate, predict (issue 4 part A).
-target_sources(plies PRIVATE cmd_cv.cpp cmd_train.cpp cmd_evaluate.cpp cmd_predict.cpp)
-target_link_libraries(plies PRIVATE plies::train plies::plot)
-target_sources(plies PRIVATE cmd_simulate.cpp cmd_plot.cpp)  # simulator + plots (issue 3)
-target_sources(plies PRIVATE cmd_export.cpp)  # deep models (issue 5)
-target_link_libraries(plies PRIVATE plies::train_deep)
-target_sources(plies PRIVATE cmd_sweep.cpp)  # ablation sweeps (issue 7)
-target_link_libraries(plies PRIVATE plies::sweep)
-target_sources(plies PRIVATE cmd_run.cpp)  # the 400 Hz engine loop (issue 6)
-target_sources(plies PRIVATE cmd_trials.cpp)  # grasp-policy trials (issue 8)
-target_link_libraries(plies PRIVATE plies::policy)
-target_sources(plies PRIVATE cmd_reproduce.cpp)  # the main job: every table of the reference work
+target_compile_definitions(plies PRIVATE PLIES_CLI_WITH_TORCH=0)
+target_link_libraries(plies PRIVATE plies_cli_base)
+
+add_executable(plies_torch main.cpp
+  cmd_cv.cpp cmd_train.cpp cmd_evaluate.cpp cmd_predict.cpp  # classical and deep models
+  cmd_export.cpp                                             # TorchScript and native files
+  cmd_sweep.cpp                                              # ablation sweeps (MPI)
+  cmd_reproduce.cpp)                                         # the main job: every table of the reference work
+plies_target_defaults(plies_torch)
+target_compile_definitions(plies_torch PRIVATE PLIES_CLI_WITH_TORCH=1)
+target_link_libraries(plies_torch PRIVATE plies_cli_base plies::train plies::train_deep plies::sweep)
+
+set_target_properties(plies plies_torch PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+set_target_properties(plies_torch PROPERTIES OUTPUT_NAME plies-torch)
+add_dependencies(plies plies_torch)  # building plies builds the binary it hands off to

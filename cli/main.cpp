@@ -1,14 +1,59 @@
 // plies: training stack and real-time engine for tactile cloth-layer sensing.
 // Exit codes: 0 ok, 1 runtime failure (bad file, bad data), 2 usage error.
+//
+// Two binaries come from this file. LibTorch's static initialisers take 0.5-4 s
+// on every start, so `plies` itself links no LibTorch: it runs the commands
+// that never train or export a deep model (import, info, simulate, plot, run,
+// trials) and hands every other command, unchanged, to `plies-torch` beside it
+// (PLIES_CLI_WITH_TORCH=1: every command). A user only ever types `plies`.
+#include <unistd.h>
+
+#include <cerrno>
+#include <climits>
 #include <cstdio>
+#include <cstring>
 #include <exception>
 #include <string>
+#include <string_view>
 #include <utility>
 
 #include "cli/commands.hpp"
 #include "src/error.hpp"
 
+namespace {
+
+#if !PLIES_CLI_WITH_TORCH
+// The subcommands this binary runs itself; anything else goes to plies-torch.
+bool runs_without_torch(std::string_view arg) {
+  for (std::string_view c : {"import", "info", "simulate", "plot", "run", "trials", "--version"})
+    if (arg == c) return true;
+  return false;
+}
+
+// Replaces this process with plies-torch from this binary's folder, same
+// arguments (so `mpirun ... plies sweep` ranks become plies-torch ranks).
+int hand_off_to_torch_build(char** argv) {
+  char self[PATH_MAX];
+  const ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
+  if (n <= 0) {
+    std::fprintf(stderr, "plies: error: cannot find this binary's folder (/proc/self/exe: %s)\n", std::strerror(errno));
+    return 1;
+  }
+  std::string path(self, std::size_t(n));
+  path = path.substr(0, path.rfind('/') + 1) + "plies-torch";
+  execv(path.c_str(), argv);
+  std::fprintf(stderr, "plies: error: cannot run %s, which '%s' needs: %s\n", path.c_str(), argv[1] ? argv[1] : "--help",
+               std::strerror(errno));
+  return 1;
+}
+#endif
+
+}  // namespace
+
 int main(int argc, char** argv) {
+#if !PLIES_CLI_WITH_TORCH
+  if (argc < 2 || !runs_without_torch(argv[1])) return hand_off_to_torch_build(argv);
+#endif
   CLI::App app{
       "plies: learn what a robot's fingertip feels.\n"
       "Training stack and real-time inference engine for tactile (ReSkin) cloth-layer classification.\n"
@@ -20,15 +65,21 @@ int main(int argc, char** argv) {
   plies::cli::add_info(app);
   plies::cli::add_simulate(app);
   plies::cli::add_plot(app);
+#if PLIES_CLI_WITH_TORCH
   plies::cli::add_cv(app);
   plies::cli::add_train(app);
   plies::cli::add_evaluate(app);
   plies::cli::add_predict(app);
   plies::cli::add_export(app);
+#endif
   plies::cli::add_run(app);
+#if PLIES_CLI_WITH_TORCH
   plies::cli::add_sweep(app);
+#endif
   plies::cli::add_trials(app);
+#if PLIES_CLI_WITH_TORCH
   plies::cli::add_reproduce(app);
+#endif
   // CLI11 reports a misspelt subcommand as "a subcommand is required"; name it instead.
   if (argc > 1 && argv[1][0] != '-') {
     std::string known;

@@ -103,6 +103,27 @@ TEST(Cli, HelpListsSubcommandsAndExitsZero) {
   EXPECT_NE(r.output.find("--label-column"), std::string::npos);
 }
 
+// `plies` links no LibTorch (its start-up costs seconds) and hands the
+// commands that need it to plies-torch, unchanged: the user sees one tool.
+TEST(Cli, PliesLinksNoLibTorchAndHandsTheOtherCommandsOver) {
+  auto r = run("ldd " + plies_bin());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(r.output.find("libtorch"), std::string::npos) << r.output;
+  EXPECT_NE(run("ldd " + plies_bin() + "-torch").output.find("libtorch"), std::string::npos);
+  r = run(plies_bin() + " --help");  // handed over: every subcommand listed
+  EXPECT_EQ(r.exit_code, 0);
+  for (const char* sub : {"import", "info", "simulate", "cv", "train", "export", "run", "sweep", "reproduce"})
+    EXPECT_NE(r.output.find(std::string("  ") + sub), std::string::npos) << sub << ": " << r.output;
+  r = run(plies_bin() + " cv --help");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.output.find("Cross-validate"), std::string::npos) << r.output;
+  r = run(plies_bin() + " train --model knn:k=abc x.h5 -o y.plies");  // exit codes survive the hand-over
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_EQ(count_lines(r.output), 1) << r.output;
+  r = run(plies_bin() + " --version");
+  EXPECT_EQ(r.output, "plies 0.1.0\n");
+}
+
 TEST(Cli, RuntimeErrorsExitOneAndLeaveNoFile) {
   const auto dir = fresh_dir("bad");
   // An episode with a non-numeric cell, next to a valid one.
