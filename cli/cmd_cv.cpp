@@ -39,7 +39,8 @@ void add_cv(CLI::App& app) {
                   "mlp, cnn, lstm, bilstm, gru, cnn-lstm, cnn-gru (docs/deep-models.md)")
       ->required();
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
-  sub->add_option("--folds", *folds, "Folds (paper: random splits); default 100 for paper, 5 otherwise");
+  sub->add_option("--folds", *folds, "Folds (paper: random splits); default 100 for paper, 5 otherwise")
+      ->check(CLI::PositiveNumber);
   sub->add_option("--scheme", *scheme, "paper | group-kfold | stratified-group-kfold")->capture_default_str();
   sub->add_option("--train-frac", opt->split.train_frac, "paper: fraction of each class's episodes (groups) to train on")
       ->capture_default_str();

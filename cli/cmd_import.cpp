@@ -13,13 +13,18 @@ static void report(const Dataset& ds, const std::string& out) {
 }
 
 void add_import(CLI::App& app) {
-  auto* imp = app.add_subcommand("import", "Import recordings into a plies dataset (HDF5)");
+  auto* imp = app.add_subcommand("import", "Import recordings into a plies dataset (HDF5).\n"
+                                           "Examples:\n"
+                                           "  plies import reskin-dir recordings/ -o gray.h5\n"
+                                           "  plies import csv ../shared/data/eflesh/slip --labels ../shared/data/eflesh/slip/labels.csv "
+                                           "--label-column slip -o slip.h5");
   imp->require_subcommand(1);
 
   {
     auto* sub = imp->add_subcommand("reskin-dir",
                                     "The reference work's layout: DIR/<class>/<episode>/reskin_data_cmd.csv\n"
-                                    "(no header; 15 magnetometer columns, label = layers + 1, one more column)");
+                                    "(no header; 15 magnetometer columns, label = layers + 1, one more column).\n"
+                                    "Example: plies import reskin-dir recordings/ -o gray.h5");
     auto dir = std::make_shared<std::string>();
     auto out = std::make_shared<std::string>();
     auto opt = std::make_shared<ReskinDirOptions>();

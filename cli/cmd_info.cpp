@@ -58,8 +58,11 @@ static void print_text(const Dataset& ds, const std::string& path) {
 }
 
 void add_info(CLI::App& app) {
-  auto* sub = app.add_subcommand("info", "Print what a dataset holds: episodes and readings per class, channels, "
-                                         "rate, per-channel mean and std, metadata columns");
+  auto* sub = app.add_subcommand("info", "Print what a dataset holds: episodes and labelled readings per class, all "
+                                         "readings, channels, rate, per-channel mean and std, metadata columns.\n"
+                                         "Examples:\n"
+                                         "  plies info gray.h5\n"
+                                         "  plies info gray.h5 --json > gray.json");
   auto path = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
   sub->add_option("DATA", *path, "Dataset file (.h5)")->required();

@@ -127,7 +127,10 @@ void plot_confusion(const std::string& json_path, const std::string& png, std::s
 }  // namespace
 
 void add_plot(CLI::App& app) {
-  auto* plt = app.add_subcommand("plot", "Draw PNG plots of a dataset");
+  auto* plt = app.add_subcommand("plot", "Draw PNG plots of a dataset or a confusion matrix.\n"
+                                         "Examples:\n"
+                                         "  plies plot episodes gray.h5 -o docs/img/\n"
+                                         "  plies plot confusion knn.json -o knn_confusion.png");
   plt->require_subcommand(1);
   auto* sub = plt->add_subcommand("episodes",
                                   "The channels of one episode per class over time: episode_<class>.png (one panel "
@@ -140,7 +143,8 @@ void add_plot(CLI::App& app) {
   sub->callback([o] { plot_episodes(*o); });
 
   auto* cm = plt->add_subcommand("confusion", "A confusion matrix (JSON with \"classes\" and \"confusion\", as "
-                                              "scripts/check_sim_knn.py --json writes) as an annotated heatmap");
+                                              "scripts/check_sim_knn.py --json writes) as an annotated heatmap.\n"
+                                              "Example: plies plot confusion knn.json -o docs/img/knn_confusion_gray.png");
   auto in = std::make_shared<std::string>(), out = std::make_shared<std::string>(), title = std::make_shared<std::string>();
   cm->add_option("JSON", *in, "Confusion JSON file")->required();
   cm->add_option("-o,--output", *out, "PNG file to write")->required();

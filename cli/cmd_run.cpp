@@ -184,7 +184,10 @@ void run(const RunOptions& o) {
 void add_run(CLI::App& app) {
   auto* sub = app.add_subcommand(
       "run", "The real-time loop: replay a dataset's readings at the real rate through the engine and print the "
-             "latency histogram (p50, p99, p99.9, max), deadline misses and predictions per episode");
+             "latency histogram (p50, p99, p99.9, max), deadline misses and predictions per episode.\n"
+             "Examples:\n"
+             "  plies run --model knn.plies --replay gray.h5 --duration 10\n"
+             "  plies run --model cnn_lstm.plies --replay gray.h5 --rate 400 --json latency.json");
   auto o = std::make_shared<RunOptions>();
   sub->add_option("--model", o->model, "Native model file (deep or classical)")->required();
   sub->add_option("--replay", o->replay, "Dataset to replay (.h5)")->required();

@@ -24,8 +24,8 @@ void add_sweep(CLI::App& app) {
       "reference work's figure), DIR/results.csv and DIR/bars.png. Config format: docs/sweeps.md.\n"
       "Examples:\n"
       "  plies sweep --preset table3.5 --quick data.h5 -o sweeps/depth\n"
-      "  plies sweep docs/sweeps/hidden.json data.h5 -o sweeps/hidden\n"
-      "  mpirun -np 8 --hostfile hosts plies sweep docs/sweeps/hidden.json /shared/data.h5 -o /shared/sweep");
+      "  plies sweep docs/sweeps/table3.4-3x10.json data.h5 -o sweeps/table3.4\n"
+      "  mpirun -np 8 --hostfile hosts plies sweep docs/sweeps/table3.4-3x10.json /shared/data.h5 -o /shared/sweep");
   auto config = std::make_shared<std::string>();
   auto data = std::make_shared<std::string>();
   auto preset = std::make_shared<std::string>();
@@ -43,7 +43,7 @@ void add_sweep(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--threads-per-job", opt->threads_per_job, "Intra-op threads of each job")->capture_default_str();
   sub->add_option("--max-jobs", opt->max_jobs, "Run at most N new jobs, then stop (rerun to continue)");
-  sub->add_option("--folds", *folds, "Override the config's folds");
+  sub->add_option("--folds", *folds, "Override the config's folds")->check(CLI::PositiveNumber);
   sub->add_option("--epochs", *epochs, "Override the config's epochs for deep cells");
   sub->add_flag("--dry-run", *dry, "List the jobs (and which are done) without running any");
   sub->add_flag("-q,--quiet", [opt](std::int64_t) { opt->progress = false; }, "No progress bar");

@@ -36,8 +36,8 @@ void add_train(CLI::App& app) {
   sub->add_option("--train-frac", *frac, "Fraction of each class's episodes to train on (1 = all)")
       ->capture_default_str();
   sub->add_option("--seed", *seed, "Seed of the split and the model")->capture_default_str();
-  sub->add_option("--threads", *threads, "Threads for fitting (deep models: intra-op threads, default all cores)")
-      ->capture_default_str();
+  sub->add_option("--threads", *threads,
+                  "Threads for fitting; default 1 for classical models, all cores (intra-op) for deep models");
   add_deep_train_options(sub, *deep, true);
   sub->callback([=] {
     const ModelSpec ms = ModelSpec::parse(*spec);

@@ -33,7 +33,9 @@ inline void add_deep_train_options(CLI::App* sub, DeepTrainOptions& o, bool chec
       ->capture_default_str()->group(g);
   sub->add_option("--aug-noise", o.aug_noise, "Augment: white noise ~ N(0, SD) on every standardised value (0 = off)")
       ->capture_default_str()->group(g);
-  sub->add_flag("--no-balance{false}", o.balanced, "Unweighted loss (default: inverse class frequency)")->group(g);
+  sub->add_flag_callback("--no-balance", [&o] { o.balanced = false; },
+                         "Unweighted loss (default: weighted by inverse class frequency)")
+      ->group(g);
   if (!checkpointing) return;
   sub->add_option("--checkpoint", o.checkpoint, "Checkpoint FILE after every epoch")->group(g);
   sub->add_flag("--resume", o.resume, "Continue from --checkpoint if it exists")->group(g);

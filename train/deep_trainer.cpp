@@ -176,9 +176,18 @@ bool load_checkpoint(const std::string& path, TactileNet& net, torch::optim::Ada
     c10::IValue m;
     ar.read("meta", m);
     meta = nlohmann::json::parse(m.toStringRef());
-    if (meta.at("identity") != identity)
-      throw Error(path + ": checkpoint is of another model or data (" + meta.at("identity").dump() +
-                  "); delete it or choose another --checkpoint");
+    if (const auto& was = meta.at("identity"); was != identity) {
+      // Name what differs: a resumed run must be the run that was cut short
+      // (the learning-rate schedule, for one, depends on the epoch count).
+      std::string diff;
+      for (auto it = identity.begin(); it != identity.end(); ++it)
+        if (!was.contains(it.key()) || was[it.key()] != it.value())
+          diff += (diff.empty() ? "" : ", ") + it.key() + " " +
+                  (was.contains(it.key()) ? was[it.key()].dump() : "unset") + " in the checkpoint, " +
+                  it.value().dump() + " now";
+      throw Error(path + ": checkpoint is of another run (" + diff +
+                  "); resume with the same settings, or delete it or choose another --checkpoint");
+    }
     ar.read("model", model);
     ar.read("optim", optim);
     ar.read("best", best_ar);

@@ -74,6 +74,16 @@ void read_train_options(const nlohmann::json& t, DeepTrainOptions& o, const std:
   for_each_train_key(o, [&](const char* key, auto& member) { member = t.value(key, member); });
 }
 
+// A typo in a config key must not silently run the default.
+void require_known_keys(const nlohmann::json& obj, const std::set<std::string>& known, const std::string& what) {
+  for (auto it = obj.begin(); it != obj.end(); ++it)
+    if (!known.count(it.key())) {
+      std::string list;
+      for (const auto& k : known) list += (list.empty() ? "" : ", ") + k;
+      throw UsageError(what + ": unknown key '" + it.key() + "' (known: " + list + ")");
+    }
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------- config
@@ -83,8 +93,8 @@ SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& w
   static const std::set<std::string> known = {"name", "title", "reference_note", "base", "grid", "cells",
                                               "cv", "seeds", "train", "references", "baseline",
                                               "episode_groups"};
-  for (auto it = j.begin(); it != j.end(); ++it)
-    if (!known.count(it.key())) throw UsageError(where + ": unknown key '" + it.key() + "'");
+  require_known_keys(j, known, where);
+  if (j.contains("grid") && !j.contains("base")) throw UsageError(where + ": \"grid\" needs a \"base\" model SPEC");
   SweepConfig c;
   try {
     c.name = j.value("name", c.name);
@@ -116,10 +126,15 @@ SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& w
       for (const auto& [spec, label] : combos) add_cell(spec, label.empty() ? spec : label);
     }
     for (const auto& cell : j.value("cells", nlohmann::json::array())) {
-      if (cell.is_string()) add_cell(cell.get<std::string>(), cell.get<std::string>());
-      else add_cell(cell.at("spec").get<std::string>(), cell.value("label", cell.at("spec").get<std::string>()));
+      if (cell.is_string()) {
+        add_cell(cell.get<std::string>(), cell.get<std::string>());
+        continue;
+      }
+      if (cell.is_object()) require_known_keys(cell, {"spec", "label"}, where + ": a cell");
+      add_cell(cell.at("spec").get<std::string>(), cell.value("label", cell.at("spec").get<std::string>()));
     }
     const auto cv = j.value("cv", nlohmann::json::object());
+    require_known_keys(cv, {"scheme", "folds", "train_frac", "group_column"}, where + ": cv");
     c.split.scheme = parse_split_scheme(cv.value("scheme", "paper"));
     c.split.folds = cv.value("folds", std::size_t(3));
     c.split.train_frac = cv.value("train_frac", 0.8);

@@ -185,6 +185,14 @@ TEST(Deep, ResumeAfterStopGivesTheSameModel) {
   const auto resumed = train_tiny(data(), "gru:hidden=8,rnn=1", o);
   for (const auto& [name, w] : straight.weights) EXPECT_EQ(w, resumed.weights.at(name)) << name;
   EXPECT_EQ(resumed.training["epochs_run"], 4);
+  // Another run's checkpoint is refused, naming what differs.
+  o.epochs = 5;
+  try {
+    train_tiny(data(), "gru:hidden=8,rnn=1", o);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("epochs 4 in the checkpoint, 5 now"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Deep, NativeFileRoundTrip) {

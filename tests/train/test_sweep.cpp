@@ -63,6 +63,19 @@ TEST(SweepConfig, GridExpandsAndStrictKeys) {
   EXPECT_THROW(SweepConfig::from_json({{"base", "knn"}, {"grdi", {{"k", {1}}}}}, "x"), UsageError);
   EXPECT_THROW(SweepConfig::from_json({{"cells", {"knn:q=1"}}}, "x"), UsageError);
   EXPECT_THROW(SweepConfig::from_json({{"cells", {"knn"}}, {"train", {{"epoch", 3}}}}, "x"), UsageError);
+  // Typos one level down are errors too, naming the key: none runs a default.
+  const auto message = [](const nlohmann::json& j) {
+    try {
+      SweepConfig::from_json(j, "x");
+    } catch (const UsageError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message({{"cells", {"knn"}}, {"cv", {{"foldz", 7}}}}).find("x: cv: unknown key 'foldz'"), std::string::npos);
+  EXPECT_NE(message({{"cells", {{{"spec", "knn"}, {"lable", "K"}}}}}).find("a cell: unknown key 'lable'"),
+            std::string::npos);
+  EXPECT_NE(message({{"cells", {"knn"}}, {"grid", {{"k", {1}}}}}).find("\"grid\" needs a \"base\""), std::string::npos);
   const auto p = SweepConfig::preset("table3.5", true);
   ASSERT_EQ(p.cells.size(), 4u);
   EXPECT_EQ(p.cells[3].label, "conv=8");
