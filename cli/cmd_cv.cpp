@@ -40,7 +40,7 @@ void add_cv(CLI::App& app) {
       ->required();
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
   sub->add_option("--folds", *folds, "Folds (paper: random splits); default 100 for paper, 5 otherwise")
-      ->check(CLI::PositiveNumber);
+      ->check(at_least_one());
   sub->add_option("--scheme", *scheme, "paper | group-kfold | stratified-group-kfold")->capture_default_str();
   sub->add_option("--train-frac", opt->split.train_frac, "paper: fraction of each class's episodes (groups) to train on")
       ->capture_default_str();

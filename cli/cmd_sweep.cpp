@@ -43,7 +43,7 @@ void add_sweep(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--threads-per-job", opt->threads_per_job, "Intra-op threads of each job")->capture_default_str();
   sub->add_option("--max-jobs", opt->max_jobs, "Run at most N new jobs, then stop (rerun to continue)");
-  sub->add_option("--folds", *folds, "Override the config's folds")->check(CLI::PositiveNumber);
+  sub->add_option("--folds", *folds, "Override the config's folds")->check(at_least_one());
   sub->add_option("--epochs", *epochs, "Override the config's epochs for deep cells");
   sub->add_flag("--dry-run", *dry, "List the jobs (and which are done) without running any");
   sub->add_flag("-q,--quiet", [opt](std::int64_t) { opt->progress = false; }, "No progress bar");

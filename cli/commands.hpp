@@ -8,6 +8,21 @@
 
 namespace plies::cli {
 
+// A count option that must be at least 1 (CLI::PositiveNumber's message prints
+// the whole double range).
+inline CLI::Validator at_least_one() {
+  return CLI::Validator(
+      [](std::string& v) {
+        try {
+          std::size_t used = 0;
+          if (std::stoll(v, &used) >= 1 && used == v.size()) return std::string();
+        } catch (const std::exception&) {
+        }
+        return "must be a whole number of at least 1, not '" + v + "'";
+      },
+      "N >= 1");
+}
+
 void add_import(CLI::App& app);
 void add_info(CLI::App& app);
 void add_simulate(CLI::App& app);  // cmd_simulate.cpp

@@ -104,6 +104,7 @@ TEST(CliClassical, BadInputIsOneLineError) {
       {"cv --model knn:k=50000 " + data + " --folds 2", 2, "larger than the training set"},
       {"cv --model knn " + data + " --group-column nope", 2, "no such per-episode column"},
       {"cv --model knn " + data + " --scheme group-kfold --folds 500", 2, "more than the 137 groups"},
+      {"cv --model knn " + data + " --folds 0", 2, "--folds: must be a whole number of at least 1, not '0'"},
       {"cv --model knn " + (dir / "missing.h5").string(), 1, "missing.h5"},
       {"evaluate " + data + " " + data, 1, "not a plies model file"},
       {"train --model knn " + data + " --train-frac 1.5 -o " + (dir / "m.plies").string(), 2, "--train-frac"},
