@@ -29,6 +29,13 @@ inline RunResult run(const std::string& cmd) {
   return r;
 }
 
+// Lines in a command's output (an error must be one line).
+inline int count_lines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
 inline std::string plies_bin() { return std::string(PLIES_BINARY_DIR) + "/plies"; }
 inline std::string shared_dir() { return PLIES_SHARED_DIR; }
 

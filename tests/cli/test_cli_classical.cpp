@@ -9,6 +9,7 @@
 #include "tests/cli/cli_test_util.hpp"
 
 namespace fs = std::filesystem;
+using plies::test::count_lines;
 using plies::test::fresh_dir;
 using plies::test::plies_bin;
 using plies::test::run;
@@ -27,12 +28,6 @@ const fs::path& slip_h5() {
     return out;
   }();
   return p;
-}
-
-int lines(const std::string& s) {
-  int n = 0;
-  for (char c : s) n += c == '\n';
-  return n;
 }
 
 }  // namespace
@@ -114,7 +109,7 @@ TEST(CliClassical, BadInputIsOneLineError) {
     const auto r = run(plies_bin() + " " + c.args + (json ? " --json " + (dir / "out.json").string() : ""));
     EXPECT_EQ(r.exit_code, c.code) << c.args << "\n" << r.output;
     EXPECT_NE(r.output.find(c.says), std::string::npos) << c.args << "\n" << r.output;
-    EXPECT_EQ(lines(r.output), 1) << c.args << "\n" << r.output;
+    EXPECT_EQ(count_lines(r.output), 1) << c.args << "\n" << r.output;
     EXPECT_FALSE(fs::exists(dir / "out.json")) << c.args;
   }
 }
@@ -138,5 +133,5 @@ TEST(CliClassical, ClassWithTooFewEpisodes) {
   const auto r = run(plies_bin() + " cv --model knn " + h5 + " --folds 3");
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("class '0' has 1 episode"), std::string::npos) << r.output;
-  EXPECT_EQ(lines(r.output), 1) << r.output;
+  EXPECT_EQ(count_lines(r.output), 1) << r.output;
 }

@@ -8,6 +8,7 @@
 #include "tests/cli/cli_test_util.hpp"
 
 namespace fs = std::filesystem;
+using plies::test::count_lines;
 using plies::test::fresh_dir;
 using plies::test::plies_bin;
 using plies::test::run;
@@ -19,12 +20,6 @@ std::string slip_dir() { return plies::test::shared_dir() + "/data/eflesh/slip";
 std::string import_slip(const fs::path& out) {
   return plies_bin() + " import csv " + slip_dir() + " --labels " + slip_dir() +
          "/labels.csv --label-column slip -o " + out.string();
-}
-
-int count_lines(const std::string& s) {
-  int n = 0;
-  for (char c : s) n += c == '\n';
-  return n;
 }
 
 }  // namespace
