@@ -40,11 +40,11 @@ void add_cv(CLI::App& app) {
       ->required();
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
   sub->add_option("--folds", *folds, "Folds (paper: random splits); default 100 for paper, 5 otherwise")
-      ->check(at_least_one());
+      ->check(whole_number(1, kMaxFolds));
   sub->add_option("--scheme", *scheme, "paper | group-kfold | stratified-group-kfold")->capture_default_str();
   sub->add_option("--train-frac", opt->split.train_frac, "paper: fraction of each class's episodes (groups) to train on")
       ->capture_default_str();
-  sub->add_option("--seed", opt->split.seed, "Seed of the splits and the models")->capture_default_str();
+  sub->add_option("--seed", opt->split.seed, "Seed of the splits and the models")->capture_default_str()->check(whole_number(0));
   sub->add_option("--group-column", opt->group_column,
                   "Group episodes by: episode (default), groups (stored), or a per-episode metadata column");
   sub->add_option("--threads", opt->threads, "Worker threads (folds run in parallel); 0 = all cores")
@@ -53,6 +53,7 @@ void add_cv(CLI::App& app) {
   sub->add_option("--report", *report, "Write report.md, cv.json and confusion heatmaps (PNG) into DIR");
   add_deep_train_options(sub, *deep, false);
   sub->callback([=] {
+    check_outputs_spare_inputs({{"--json", *json}}, {*data});
     opt->split.scheme = parse_split_scheme(*scheme);
     opt->split.folds = *folds ? *folds : (opt->split.scheme == SplitScheme::Paper ? 100 : 5);
     check_model_spec(opt->spec);

@@ -1,12 +1,14 @@
 // plies evaluate model data.h5 [--json FILE]
 #include <cstdio>
 #include <fstream>
+#include <numeric>
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.hpp"
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
+#include "src/splits.hpp"
 #include "train/cv.hpp"
 #include "train/deep_eval.hpp"
 
@@ -26,8 +28,12 @@ void add_evaluate(CLI::App& app) {
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
   sub->add_option("--json", *json, "Write the result as JSON to FILE");
   sub->callback([=] {
+    check_outputs_spare_inputs({{"--json", *json}}, {*model, *data});
     const ModelFile mf = read_model_file(*model);
     const Dataset ds = read_dataset(*data);
+    const auto sizes = labelled_sizes(ds);
+    if (std::accumulate(sizes.begin(), sizes.end(), std::size_t(0)) == 0)
+      throw Error(*data + ": no labelled readings to evaluate on");
     std::vector<std::size_t> all(ds.num_episodes());
     for (std::size_t e = 0; e < all.size(); ++e) all[e] = e;
     Evaluation ev;

@@ -2,8 +2,10 @@
 #include <cstdio>
 
 #include "cli/commands.hpp"
+#include "infer/classical.hpp"
 #include "infer/deep_model.hpp"
 #include "infer/model_file.hpp"
+#include "src/atomic_file.hpp"
 #include "src/error.hpp"
 #include "train/torchscript_export.hpp"
 
@@ -27,6 +29,7 @@ void add_export(CLI::App& app) {
       ->check(CLI::IsMember({"torchscript", "native"}));
   sub->add_option("-o,--output", *out, "File to write")->required();
   sub->callback([=] {
+    check_outputs_spare_inputs({{"-o", *out}}, {*model});
     const ModelFile f = read_model_file(*model);
     if (*format == "torchscript") {
       if (f.kind != "deep")
@@ -34,7 +37,10 @@ void add_export(CLI::App& app) {
                          " model (use --format native)");
       export_torchscript(deep_model_from_file(f), *out);
     } else {
-      if (f.kind == "deep") (void)deep_model_from_file(f);  // full shape check before rewriting
+      // The checks evaluate and the engine make, so export never writes a
+      // file they would refuse.
+      if (f.kind == "deep") (void)deep_model_from_file(f);
+      else (void)classical_model_from_file(f);
       write_model_file(f, *out);
     }
     std::printf("wrote %s (%s, %s model)\n", out->c_str(), format->c_str(), f.kind.c_str());

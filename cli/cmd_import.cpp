@@ -3,6 +3,7 @@
 
 #include "cli/commands.hpp"
 #include "datasets/importers.hpp"
+#include "src/atomic_file.hpp"
 #include "src/hdf5_store.hpp"
 
 namespace plies::cli {
@@ -30,9 +31,10 @@ void add_import(CLI::App& app) {
     auto opt = std::make_shared<ReskinDirOptions>();
     sub->add_option("DIR", *dir, "Folder with one folder per class")->required();
     sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->required();
-    sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(CLI::PositiveNumber);
+    sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(finite_number(0, true));
     sub->add_option("--file", opt->file_name, "Episode file name inside each episode folder")->capture_default_str();
     sub->callback([=] {
+      check_outputs_spare_inputs({{"-o", *out}}, files_below(*dir, ".csv"));
       const Dataset ds = import_reskin_dir(*dir, *opt);
       write_dataset(ds, *out);
       report(ds, *out);
@@ -57,9 +59,12 @@ void add_import(CLI::App& app) {
         ->delimiter(',');
     sub->add_option("--classes", opt->classes, "Class names in order (comma-separated); other labels are errors")
         ->delimiter(',');
-    sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(CLI::PositiveNumber);
+    sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(finite_number(0, true));
     sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->required();
     sub->callback([=] {
+      auto inputs = files_below(*dir, ".csv");
+      inputs.push_back(opt->labels_file);
+      check_outputs_spare_inputs({{"-o", *out}}, inputs);
       const Dataset ds = import_csv_dir(*dir, *opt);
       write_dataset(ds, *out);
       report(ds, *out);

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.hpp"
+#include "src/atomic_file.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
 #include "src/plot.hpp"
@@ -120,6 +121,15 @@ void plot_confusion(const std::string& json_path, const std::string& png, std::s
     }
   }
   if (j.value("simulated", false)) title += " [simulated]";
+  // The heatmap would name the PNG in its complaint; the fault is in the JSON.
+  if (classes.empty()) throw Error(json_path + ": \"classes\" is empty");
+  if (cm.size() != classes.size())
+    throw Error(json_path + ": \"confusion\" has " + std::to_string(cm.size()) + " rows, expected one per class (" +
+                std::to_string(classes.size()) + ")");
+  for (std::size_t r = 0; r < cm.size(); ++r)
+    if (cm[r].size() != classes.size())
+      throw Error(json_path + ": \"confusion\" row " + std::to_string(r) + " has " + std::to_string(cm[r].size()) +
+                  " cells, expected " + std::to_string(classes.size()));
   plot::write_heatmap(png, cm, classes, classes, title);
   std::printf("wrote %s\n", png.c_str());
 }
@@ -138,7 +148,7 @@ void add_plot(CLI::App& app) {
   auto o = std::make_shared<EpisodePlotOptions>();
   sub->add_option("DATA", o->data, "Dataset file (.h5)")->required();
   sub->add_option("-o,--output", o->out_dir, "Output directory")->required();
-  sub->add_option("--nth", o->nth, "Plot the n-th episode of each class (0 = first)")->capture_default_str()->check(CLI::NonNegativeNumber);
+  sub->add_option("--nth", o->nth, "Plot the n-th episode of each class (0 = first)")->capture_default_str()->check(whole_number(0));
   sub->add_flag("--raw", o->raw, "Absolute values (default: change from the episode's first 0.25 s)");
   sub->callback([o] { plot_episodes(*o); });
 
@@ -149,7 +159,10 @@ void add_plot(CLI::App& app) {
   cm->add_option("JSON", *in, "Confusion JSON file")->required();
   cm->add_option("-o,--output", *out, "PNG file to write")->required();
   cm->add_option("--title", *title, "Title (default: from the file)");
-  cm->callback([=] { plot_confusion(*in, *out, *title); });
+  cm->callback([=] {
+    check_outputs_spare_inputs({{"-o", *out}}, {*in});
+    plot_confusion(*in, *out, *title);
+  });
 }
 
 }  // namespace plies::cli

@@ -18,6 +18,7 @@ static void predict_deep_csv(const ModelFile& file, const std::string& model, co
                              const std::string& out) {
   const DeepModel m = deep_model_from_file(file);
   const Dataset ds = read_dataset(data);
+  if (ds.num_readings() == 0) throw Error(data + ": holds no readings to predict");
   check_deep_model_matches(m, ds, model, data);
   const std::size_t K = ds.num_classes();
   DeepSequencePredictor pred(m);
@@ -73,10 +74,12 @@ void add_predict(CLI::App& app) {
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
   sub->add_option("-o,--output", *out, "CSV file to write")->required();
   sub->callback([=] {
+    check_outputs_spare_inputs({{"-o", *out}}, {*model, *data});
     const ModelFile mf = read_model_file(*model);  // read once; the kind picks the path
     if (mf.kind == "deep") return predict_deep_csv(mf, *model, *data, *out);
     const ClassicalModel m = classical_model_from_file(mf);
     const Dataset ds = read_dataset(*data);
+    if (ds.num_readings() == 0) throw Error(*data + ": holds no readings to predict");
     check_model_matches(m, ds, *model, *data);
     const std::size_t C = ds.num_channels(), K = ds.num_classes();
     AtomicOutput ao(*out);

@@ -851,7 +851,7 @@ void add_reproduce(CLI::App& app) {
   sub->add_flag("--quick", o->quick, "Small sweeps and 20 CV splits (the policy trials keep --trials)");
   sub->add_option("-o,--output", o->out, "Output folder (created; this run's entries in it are replaced)")->required();
   sub->add_option("--seed", o->seed, "Seed of everything: data (cloth i: seed + i), splits, models, trials")
-      ->capture_default_str();
+      ->capture_default_str()->check(whole_number(0));
   sub->add_option("--trials", o->trials, "Trials per policy cell (method x cloth x layers)")->capture_default_str();
   sub->add_option("--threads", o->threads, "Worker threads (0 = all cores)")->capture_default_str();
   sub->add_flag("-q,--quiet", o->quiet, "No progress bars");

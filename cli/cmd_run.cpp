@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.hpp"
+#include "src/atomic_file.hpp"
 #include "infer/engine.hpp"
 #include "infer/latency_json.hpp"
 #include "infer/realtime_loop.hpp"
@@ -57,6 +58,7 @@ void run(const RunOptions& o) {
   if (o.duration < 0) throw UsageError("--duration: must be >= 0 seconds");
   if (o.vote < 1) throw UsageError("--vote: must be >= 1");
   if (o.spin_us < 0 || o.spin_us * 1e-6 * o.rate >= 1) throw UsageError("--spin-us: must be >= 0 and below the period");
+  check_outputs_spare_inputs({{"--json", o.json}}, {o.model, o.replay});
   const Dataset ds = read_dataset(o.replay);
   Engine eng = Engine::open(o.model, eo);
   if (ds.num_channels() != eng.channels())
@@ -191,19 +193,19 @@ void add_run(CLI::App& app) {
   auto o = std::make_shared<RunOptions>();
   sub->add_option("--model", o->model, "Native model file (deep or classical)")->required();
   sub->add_option("--replay", o->replay, "Dataset to replay (.h5)")->required();
-  sub->add_option("--rate", o->rate, "Readings per second")->capture_default_str();
+  sub->add_option("--rate", o->rate, "Readings per second")->capture_default_str()->check(finite_number(0, true));
   sub->add_option("--duration", o->duration, "Replay for this many seconds, wrapping around the dataset (0 = one pass)")
-      ->capture_default_str();
+      ->capture_default_str()->check(finite_number(0));
   sub->add_flag("--loop", o->loop, "Wrap around the dataset until --duration ends or Ctrl-C");
   sub->add_option("--precision", o->precision, "Deep weights: fp32, bf16 or int8")->capture_default_str();
   sub->add_option("--vote", o->vote, "Predictions per vote (the policy's mode window)")->capture_default_str();
-  sub->add_option("--cpu", o->cpu, "Pin the loop to this CPU (-1 = no pinning)")->capture_default_str();
+  sub->add_option("--cpu", o->cpu, "Pin the loop to this CPU (-1 = no pinning)")->capture_default_str()->check(whole_number(-1));
   sub->add_flag("--realtime", o->realtime, "SCHED_FIFO priority 80 and mlockall (needs privileges)");
   sub->add_option("--spin-us", o->spin_us,
                   "Wake this many us before each release and busy-wait to it (hides kernel wake-up latency)")
-      ->capture_default_str();
+      ->capture_default_str()->check(finite_number(0));
   sub->add_option("--episodes-shown", o->episodes_shown, "Episodes listed in the per-episode table")
-      ->capture_default_str();
+      ->capture_default_str()->check(whole_number(0));
   sub->add_option("--json", o->json, "Also write the results as JSON to this file");
   sub->callback([o] { run(*o); });
 }

@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include "cli/commands.hpp"
+#include "src/atomic_file.hpp"
 #include "datasets/simulator.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
@@ -27,7 +28,7 @@ void add_simulate(CLI::App& app) {
   auto* o_rd = sub->add_option("--readings", opt->readings, "Simulate enough episodes for this many readings in total");
   o_epc->excludes(o_rd);
   sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str();
-  sub->add_option("--seed", opt->seed, "Random seed: same seed and arguments, identical readings")->capture_default_str();
+  sub->add_option("--seed", opt->seed, "Random seed: same seed and arguments, identical readings")->capture_default_str()->check(whole_number(0));
   sub->add_option("--layers", opt->layers, "Layer counts to simulate, one class each in this order (e.g. 0,1,2,3)")
       ->delimiter(',')
       ->capture_default_str();
@@ -41,6 +42,7 @@ void add_simulate(CLI::App& app) {
   sub->add_flag("-q,--quiet", *quiet, "No progress bar");
   sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->required();
   sub->callback([=, &app] {
+    check_outputs_spare_inputs({{"-o", *out}}, {*cloths});
     if (o_epc->count() && *epc <= 0) throw UsageError("--episodes-per-class must be positive, got " + std::to_string(*epc));
     if (o_epc->count() && *epc > 1'000'000) throw UsageError("--episodes-per-class: at most 1000000");
     if (o_rd->count() && opt->readings <= 0)

@@ -40,10 +40,10 @@ void add_sweep(CLI::App& app) {
   sub->add_flag("--quick", *quick, "Shrink a preset (2 folds, 1 seed, 6 epochs): for the main job");
   sub->add_option("-o,--output", opt->out_dir, "Folder for results.jsonl and the report")->required();
   sub->add_option("--workers", opt->workers, "Jobs at once in this process (0 = cores / threads-per-job)")
-      ->capture_default_str();
-  sub->add_option("--threads-per-job", opt->threads_per_job, "Intra-op threads of each job")->capture_default_str();
-  sub->add_option("--max-jobs", opt->max_jobs, "Run at most N new jobs, then stop (rerun to continue)");
-  sub->add_option("--folds", *folds, "Override the config's folds")->check(at_least_one());
+      ->capture_default_str()->check(whole_number(0));
+  sub->add_option("--threads-per-job", opt->threads_per_job, "Intra-op threads of each job")->capture_default_str()->check(whole_number(1));
+  sub->add_option("--max-jobs", opt->max_jobs, "Run at most N new jobs, then stop (rerun to continue)")->check(whole_number(0));
+  sub->add_option("--folds", *folds, "Override the config's folds")->check(whole_number(1, kMaxFolds));
   sub->add_option("--epochs", *epochs, "Override the config's epochs for deep cells");
   sub->add_flag("--dry-run", *dry, "List the jobs (and which are done) without running any");
   sub->add_flag("-q,--quiet", [opt](std::int64_t) { opt->progress = false; }, "No progress bar");

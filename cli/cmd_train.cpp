@@ -2,6 +2,7 @@
 #include <cstdio>
 
 #include "cli/commands.hpp"
+#include "src/atomic_file.hpp"
 #include "cli/deep_options.hpp"
 #include "models/deep_spec.hpp"
 #include "models/classical.hpp"
@@ -35,11 +36,13 @@ void add_train(CLI::App& app) {
   sub->add_option("-o,--output", *out, "Model file to write")->required();
   sub->add_option("--train-frac", *frac, "Fraction of each class's episodes to train on (1 = all)")
       ->capture_default_str();
-  sub->add_option("--seed", *seed, "Seed of the split and the model")->capture_default_str();
+  sub->add_option("--seed", *seed, "Seed of the split and the model")->capture_default_str()->check(whole_number(0));
   sub->add_option("--threads", *threads,
-                  "Threads for fitting; default 1 for classical models, all cores (intra-op) for deep models");
+                  "Threads for fitting->check(whole_number(0)); default 1 for classical models, all cores (intra-op) for deep models");
   add_deep_train_options(sub, *deep, true);
   sub->callback([=] {
+    check_outputs_spare_inputs({{"-o", *out}, {"--metrics", deep->metrics_log}, {"--checkpoint", deep->checkpoint}},
+                               {*data});
     const ModelSpec ms = ModelSpec::parse(*spec);
     check_model_spec(*spec);
     if (!(*frac > 0.0 && *frac <= 1.0)) throw UsageError("--train-frac must be in (0, 1]");

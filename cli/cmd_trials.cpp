@@ -39,15 +39,15 @@ void add_trials(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--trials", spec->trials, "Trials")->capture_default_str();
   sub->add_option("--model", *model, "Native model file (plies train / plies export --format native)")->required();
-  sub->add_option("--seed", spec->seed, "Seed of the worlds (the same seed gives the same trials)")->capture_default_str();
+  sub->add_option("--seed", spec->seed, "Seed of the worlds (the same seed gives the same trials)")->capture_default_str()->check(whole_number(0));
   sub->add_option("--max-attempts", spec->trial.max_attempts, "T: attempts per trial")->capture_default_str();
   sub->add_option("--vote", spec->trial.vote, "Predictions the mode is taken over")->capture_default_str();
-  sub->add_option("--threads", spec->threads, "Trials in parallel (0 = all cores; --realtime: 1)")->capture_default_str();
+  sub->add_option("--threads", spec->threads, "Trials in parallel (0 = all cores->check(whole_number(0)); --realtime: 1)")->capture_default_str();
   sub->add_flag("--realtime", spec->realtime,
                 "Pace the readings at 400 Hz on absolute deadlines and report latency and deadline misses");
   sub->add_option("--spin-us", spec->spin_us,
                   "--realtime: busy-wait this many us before each release (hides the kernel's wake-up latency)")
-      ->capture_default_str();
+      ->capture_default_str()->check(finite_number(0));
   sub->add_option("--cloths", *cloths, "Cloth table (JSON)")->capture_default_str();
   sub->add_option("--world", *world,
                   "Trial-world parameters to change, key=value,... (docs/policy.md), e.g. position_sd_mm=0.8,slip=0.05");
@@ -56,6 +56,7 @@ void add_trials(CLI::App& app) {
   sub->add_option("--json", *json, "Write the cell (and every trial's attempts) as JSON to FILE");
   sub->add_flag("--log", *log, "Print one line per trial: outcome and heights");
   sub->callback([=] {
+    check_outputs_spare_inputs({{"--json", *json}}, {*model, *cloths});
     const SimConfig cfg = load_sim_config(*cloths);
     policy::TrialWorldParams wp;
     policy::apply_world_overrides(wp, *world);

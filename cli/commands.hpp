@@ -5,22 +5,45 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <climits>
+#include <cmath>
+#include <string>
 
 namespace plies::cli {
 
-// A count option that must be at least 1 (CLI::PositiveNumber's message prints
-// the whole double range).
-inline CLI::Validator at_least_one() {
+// A whole-number option in [lo, hi]; checked on the text, so "-1" is not
+// wrapped to 2^64 - 1 by an unsigned option (CLI11's own range checks print
+// the whole double range in their message).
+inline CLI::Validator whole_number(long long lo, long long hi = LLONG_MAX) {
+  const std::string range = hi == LLONG_MAX ? ">= " + std::to_string(lo)
+                                            : "in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
   return CLI::Validator(
-      [](std::string& v) {
+      [lo, hi, range](std::string& v) {
         try {
           std::size_t used = 0;
-          if (std::stoll(v, &used) >= 1 && used == v.size()) return std::string();
+          const long long x = std::stoll(v, &used);
+          if (used == v.size() && x >= lo && x <= hi) return std::string();
         } catch (const std::exception&) {
         }
-        return "must be a whole number of at least 1, not '" + v + "'";
+        return "must be a whole number " + range + ", not '" + v + "'";
       },
-      "N >= 1");
+      range);
+}
+
+// A finite real option >= lo (or > lo when `above`): refuses nan and inf.
+inline CLI::Validator finite_number(double lo, bool above = false) {
+  const std::string range = std::string(above ? "> " : ">= ") + CLI::detail::to_string(lo);
+  return CLI::Validator(
+      [lo, above, range](std::string& v) {
+        try {
+          std::size_t used = 0;
+          const double x = std::stod(v, &used);
+          if (used == v.size() && std::isfinite(x) && (above ? x > lo : x >= lo)) return std::string();
+        } catch (const std::exception&) {
+        }
+        return "must be a finite number " + range + ", not '" + v + "'";
+      },
+      range);
 }
 
 void add_import(CLI::App& app);

@@ -80,18 +80,23 @@ int main(int argc, char** argv) {
 #if PLIES_CLI_WITH_TORCH
   plies::cli::add_reproduce(app);
 #endif
-  // CLI11 reports a misspelt subcommand as "a subcommand is required"; name it instead.
-  if (argc > 1 && argv[1][0] != '-') {
+  // CLI11 reports a misspelt subcommand as "a subcommand is required"; name
+  // it instead, at the top and one level down (`plies import foo`).
+  const CLI::App* level = &app;
+  std::string path = "plies";
+  for (int i = 1; i < argc && argv[i][0] != '-' && !std::as_const(*level).get_subcommands({}).empty(); ++i) {
     std::string known;
-    bool found = false;
-    for (const auto* sub : std::as_const(app).get_subcommands({})) {
+    const CLI::App* next = nullptr;
+    for (const auto* sub : std::as_const(*level).get_subcommands({})) {
       known += (known.empty() ? "" : ", ") + sub->get_name();
-      found |= sub->get_name() == argv[1];
+      if (sub->get_name() == argv[i]) next = sub;
     }
-    if (!found) {
-      std::fprintf(stderr, "plies: unknown subcommand '%s' (known: %s)\n", argv[1], known.c_str());
+    if (!next) {
+      std::fprintf(stderr, "%s: unknown subcommand '%s' (known: %s)\n", path.c_str(), argv[i], known.c_str());
       return 2;
     }
+    path += std::string(" ") + argv[i];
+    level = next;
   }
   try {
     app.parse(argc, argv);

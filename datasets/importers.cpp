@@ -146,6 +146,10 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
   // Classes: explicit, or the sorted distinct labels (numerically if all integers).
   Dataset ds;
   if (!opt.classes.empty()) {
+    for (std::size_t i = 0; i < opt.classes.size(); ++i)
+      for (std::size_t k = 0; k < i; ++k)
+        if (opt.classes[i] == opt.classes[k])
+          throw UsageError("--classes names '" + opt.classes[i] + "' twice; each class once, in order");
     ds.classes = opt.classes;
   } else {
     std::set<std::string> distinct(label_text.begin(), label_text.end());

@@ -1,5 +1,7 @@
 #include "infer/classical.hpp"
 
+#include <cmath>
+
 #include "infer/forest_predictor.hpp"
 #include "infer/knn_predictor.hpp"
 #include "infer/logreg_predictor.hpp"
@@ -86,6 +88,18 @@ ClassicalModel load_classical_model(const std::string& path) {
   return classical_model_from_file(read_model_file(path));
 }
 
+Scaler read_scaler(const ModelFile& f, int64_t C) {
+  Scaler s;
+  s.mean = f.get_f32("scaler.mean", {C});
+  s.scale = f.get_f32("scaler.scale", {C});
+  for (int64_t c = 0; c < C; ++c)
+    if (!std::isfinite(s.mean[std::size_t(c)]) || !(std::isfinite(s.scale[std::size_t(c)]) && s.scale[std::size_t(c)] > 0))
+      throw Error((f.path.empty() ? std::string("model") : f.path) + ": scaler channel " + std::to_string(c) +
+                  " has mean " + std::to_string(s.mean[std::size_t(c)]) + " and scale " +
+                  std::to_string(s.scale[std::size_t(c)]) + "; expected a finite mean and a finite scale > 0");
+  return s;
+}
+
 ClassicalModel classical_model_from_file(const ModelFile& f) {
   const std::string& path = f.path.empty() ? std::string("classical model") : f.path;
   if (!is_classical_kind(f.kind) || f.config.value("family", std::string()) != "classical")
@@ -99,8 +113,7 @@ ClassicalModel classical_model_from_file(const ModelFile& f) {
     throw Error(path + ": model config lacks spec, classes or channels (" + e.what() + ")");
   }
   const int64_t C = int64_t(m.channels.size());
-  m.scaler.mean = f.get_f32("scaler.mean", {C});
-  m.scaler.scale = f.get_f32("scaler.scale", {C});
+  m.scaler = read_scaler(f, C);
   m.predictor = load_classical_predictor(f);
   if (m.predictor->num_features() != m.channels.size() || m.predictor->num_classes() != m.classes.size())
     throw Error(path + ": the " + f.kind + " predictor has " + std::to_string(m.predictor->num_features()) +

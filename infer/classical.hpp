@@ -23,6 +23,11 @@ struct Scaler {
   }
 };
 
+// Reads a model file's scaler ([C] means and scales) and refuses one that
+// would turn every reading into NaN or inf: a non-finite mean, a scale that
+// is not finite and positive. Throws plies::Error naming the file.
+Scaler read_scaler(const ModelFile& f, int64_t C);
+
 // One fitted classifier over standardised readings.
 class ClassicalPredictor {
  public:

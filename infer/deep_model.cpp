@@ -1,5 +1,7 @@
 #include "infer/deep_model.hpp"
 
+#include <cmath>
+
 #include "src/error.hpp"
 
 namespace plies {
@@ -126,9 +128,12 @@ DeepModel deep_model_from_file(const ModelFile& f) {
     throw Error(where + ": class or channel names do not match the architecture's sizes");
   m.training = f.config.value("training", nlohmann::json::object());
   const int64_t C = m.arch.channels;
-  m.scaler.mean = f.get_f32("scaler.mean", {C});
-  m.scaler.scale = f.get_f32("scaler.scale", {C});
-  for (const auto& [name, shape] : m.arch.weight_shapes()) m.weights[name] = f.get_f32(name, shape);
+  m.scaler = read_scaler(f, C);
+  for (const auto& [name, shape] : m.arch.weight_shapes()) {
+    m.weights[name] = f.get_f32(name, shape);
+    for (float w : m.weights[name])
+      if (!std::isfinite(w)) throw Error(where + ": weight tensor '" + name + "' holds NaN or inf; the file is damaged");
+  }
   return m;
 }
 

@@ -131,8 +131,7 @@ std::shared_ptr<const EngineModel> EngineModel::from_file(const ModelFile& f, En
     throw Error(where + ": " + std::to_string(m->classes.size()) + " classes, the engine holds at most " +
                 std::to_string(kMaxClasses));
   const auto C = int64_t(m->channels.size());
-  m->scaler.mean = f.get_f32("scaler.mean", {C});
-  m->scaler.scale = f.get_f32("scaler.scale", {C});
+  m->scaler = read_scaler(f, C);
   const auto probe = load_classical_predictor(f);  // validates the predictor's tensors now, not at first push
   if (probe->num_features() != m->channels.size() || probe->num_classes() != m->classes.size())
     throw Error(where + ": the " + f.kind + " predictor has " + std::to_string(probe->num_features()) +

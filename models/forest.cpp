@@ -163,7 +163,8 @@ ForestOptions forest_options(const ModelSpec& spec) {
   spec.require_known({"trees", "max_depth", "min_samples_split", "max_features", "seed"});
   ForestOptions o;
   o.trees = spec.get_int("trees", 100);
-  if (o.trees < 1) throw UsageError("model 'forest': trees must be at least 1, got " + std::to_string(o.trees));
+  if (o.trees < 1 || o.trees > 100000)
+    throw UsageError("model 'forest': trees must be in [1, 100000], got " + std::to_string(o.trees));
   o.max_depth = spec.get_int("max_depth", 0);
   if (o.max_depth < 0) throw UsageError("model 'forest': max_depth must be >= 0 (0 = unlimited), got " + std::to_string(o.max_depth));
   o.min_samples_split = spec.get_int("min_samples_split", 2);

@@ -14,6 +14,7 @@
 namespace plies {
 
 AtomicOutput::AtomicOutput(std::string target) : target_(std::move(target)) {
+  if (target_.empty()) throw UsageError("the output path is empty");
   const std::filesystem::path p(target_);
   if (p.filename().empty()) throw Error(target_ + ": output path names a directory, expected a file");
   const auto dir = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
@@ -36,6 +37,28 @@ void AtomicOutput::commit() {
   if (std::rename(temp_.c_str(), target_.c_str()) != 0)
     throw Error(target_ + ": cannot rename temporary into place: " + std::strerror(errno));
   committed_ = true;
+}
+
+void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std::vector<std::string>& inputs) {
+  for (const auto& out : outputs) {
+    if (out.path.empty()) continue;
+    for (const auto& in : inputs) {
+      std::error_code ec;
+      if (!in.empty() && std::filesystem::equivalent(out.path, in, ec))
+        throw UsageError(out.option + " " + out.path + " is an input of this command" +
+                         (in == out.path ? std::string() : " (" + in + ")") +
+                         "; writing it would destroy it: choose another path");
+    }
+  }
+}
+
+std::vector<std::string> files_below(const std::string& dir, const std::string& extension) {
+  std::vector<std::string> files;
+  std::error_code ec;
+  for (auto it = std::filesystem::recursive_directory_iterator(dir, ec);
+       !ec && it != std::filesystem::recursive_directory_iterator(); it.increment(ec))
+    if (it->is_regular_file(ec) && it->path().extension() == extension) files.push_back(it->path().string());
+  return files;
 }
 
 void write_text_atomic(const std::string& path, const std::string& text) {

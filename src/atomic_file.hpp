@@ -4,6 +4,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 namespace plies {
 
@@ -25,6 +26,20 @@ class AtomicOutput {
   std::string temp_;
   bool committed_ = false;
 };
+
+// A command's output must never replace one of its own inputs (`predict
+// model.plies data.h5 -o data.h5` would destroy the data). Throws UsageError
+// naming the option when an output path is the same file as an input
+// (hard links and symlinks included); empty paths are skipped. Commands call
+// it before any work. `outputs`: {option, path}; `inputs`: files read.
+struct NamedPath {
+  std::string option, path;
+};
+void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std::vector<std::string>& inputs);
+
+// The regular files below `dir` whose name ends in `extension` (".csv"):
+// what an importer reads.
+std::vector<std::string> files_below(const std::string& dir, const std::string& extension);
 
 // Writes `text` to `path` atomically (a report, a JSON result). Throws plies::Error.
 void write_text_atomic(const std::string& path, const std::string& text);

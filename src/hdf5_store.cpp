@@ -9,6 +9,7 @@
 #include <cstring>
 #include <filesystem>
 #include <memory>
+#include <type_traits>
 #include <vector>
 
 #include "src/atomic_file.hpp"
@@ -127,6 +128,15 @@ class Reader {
     const int r = H5Sget_simple_extent_ndims(space);
     if (r != rank)
       throw Error(path_ + ": '" + name + "' has rank " + std::to_string(r) + ", expected " + std::to_string(rank));
+    // HDF5 converts on read, truncating 0.5 offsets to 0 or turning text into
+    // garbage: only integers become integers, only numbers become floats.
+    Handle type(H5Dget_type(set), H5Tclose);
+    const H5T_class_t stored = H5Tget_class(type);
+    const bool want_int = std::is_integral_v<T>;
+    if (!(stored == H5T_INTEGER || (!want_int && stored == H5T_FLOAT)))
+      throw Error(path_ + ": '" + name + "' is stored as " +
+                  (stored == H5T_FLOAT ? "floating point" : stored == H5T_STRING ? "text" : "a non-numeric type") +
+                  ", expected " + (want_int ? "integers" : "numbers"));
     std::vector<hsize_t> dims(static_cast<std::size_t>(rank), 0);
     H5Sget_simple_extent_dims(space, dims.data(), nullptr);
     hsize_t total = 1;

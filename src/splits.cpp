@@ -115,7 +115,8 @@ std::vector<Split> make_splits(const std::vector<int32_t>& labels, const std::ve
                                const SplitOptions& opt) {
   if (labels.size() != groups.size() || labels.size() != sizes.size())
     throw Error("splits: labels, groups and sizes differ in length");
-  if (opt.folds < 1) throw UsageError("--folds must be at least 1");
+  if (opt.folds < 1 || opt.folds > kMaxFolds)
+    throw UsageError("--folds must be in [1, " + std::to_string(kMaxFolds) + "], not " + std::to_string(opt.folds));
   std::size_t K = classes.size();
   for (auto l : labels) K = std::max(K, std::size_t(l) + 1);
   const GroupTable t = group_table(labels, groups, sizes, K);

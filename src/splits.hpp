@@ -30,9 +30,12 @@ enum class SplitScheme { Paper, GroupKFold, StratifiedGroupKFold };
 SplitScheme parse_split_scheme(const std::string& name);  // UsageError on an unknown name
 const char* split_scheme_name(SplitScheme s);
 
+// More folds than this is a typo (100 is the reference's protocol), not a study.
+inline constexpr std::size_t kMaxFolds = 100000;
+
 struct SplitOptions {
   SplitScheme scheme = SplitScheme::Paper;
-  std::size_t folds = 100;
+  std::size_t folds = 100;  // at most kMaxFolds
   double train_frac = 0.8;  // paper only
   uint64_t seed = 0;
 };

@@ -123,7 +123,15 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
   const std::size_t K = ds.num_classes();
   const auto groups = episode_groups(ds, opt.group_column);
   const auto sizes = labelled_sizes(ds);
-  const auto splits = make_splits(ds.labels, groups, sizes, ds.classes, opt.split);
+  std::vector<Split> splits;
+  try {
+    splits = make_splits(ds.labels, groups, sizes, ds.classes, opt.split);
+  } catch (const UsageError&) {
+    throw;
+  } catch (const Error& e) {  // too few groups: say what was grouped by
+    throw Error(std::string(e.what()) + " (groups: " +
+                (opt.group_column.empty() ? std::string("episodes") : "--group-column " + opt.group_column) + ")");
+  }
 
   CvResult r;
   r.options = opt;

@@ -161,8 +161,15 @@ void save_checkpoint(const std::string& path, TactileNet& net, torch::optim::Ada
                          {"best_epoch", p.best_epoch}, {"since_best", p.since_best}, {"history", p.history}};
   ar.write("meta", c10::IValue(meta.dump()));
   const std::string tmp = path + ".tmp";
-  ar.save_to(tmp);
-  std::filesystem::rename(tmp, path);
+  try {
+    ar.save_to(tmp);
+    std::filesystem::rename(tmp, path);
+  } catch (const std::exception& e) {  // LibTorch's message carries a stack trace: keep its first line
+    std::error_code ec;
+    std::filesystem::remove(tmp, ec);
+    const std::string what = e.what();
+    throw Error(path + ": cannot write the checkpoint (" + what.substr(0, what.find('\n')) + ")");
+  }
 }
 
 bool load_checkpoint(const std::string& path, TactileNet& net, torch::optim::Adam& opt, TactileNet& best,
@@ -226,17 +233,53 @@ int set_torch_threads(int threads) {
   return n;
 }
 
+void check_deep_train_options(const DeepTrainOptions& o, bool config_keys) {
+  const auto name = [config_keys](std::string key) {
+    if (config_keys) return "train." + key;
+    std::replace(key.begin(), key.end(), '_', '-');
+    return "--" + key;
+  };
+  const auto fail = [&](const std::string& key, const std::string& want, const std::string& got) {
+    throw UsageError(name(key) + " must be " + want + ", not " + got);
+  };
+  const auto num = [](double v) {  // 1e-3, -1, nan, inf: as the user typed them
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%g", v);
+    return std::string(buf);
+  };
+  const auto whole = [&](const char* key, int v, int lo) {
+    if (v < lo) fail(key, "at least " + std::to_string(lo), num(v));
+  };
+  whole("epochs", o.epochs, 1);
+  whole("batch", o.batch, 1);
+  whole("window", o.window, 1);
+  whole("stride", o.stride, 1);
+  whole("patience", o.patience, 0);
+  whole("threads", o.threads, 0);
+  if (o.burn_in < 0 || o.burn_in >= o.window)
+    fail("burn_in", "in [0, " + name("window") + ") readings", std::to_string(o.burn_in));
+  if (!(std::isfinite(o.lr) && o.lr > 0)) fail("lr", "a positive finite number", num(o.lr));
+  if (!(std::isfinite(o.weight_decay) && o.weight_decay >= 0))
+    fail("weight_decay", "a finite number >= 0", num(o.weight_decay));
+  if (!(std::isfinite(o.clip) && o.clip >= 0)) fail("clip", "a finite number >= 0 (0 = off)", num(o.clip));
+  if (!(o.val_frac >= 0 && o.val_frac < 1)) fail("val_frac", "in [0, 1)", num(o.val_frac));
+  for (const auto& [key, v] : {std::pair{"aug_offset", o.aug_offset}, std::pair{"aug_gain", o.aug_gain},
+                               std::pair{"aug_noise", o.aug_noise}})
+    if (!(v >= 0 && v <= 10)) fail(key, "in [0, 10] (standardised units)", num(v));
+}
+
 DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_episodes, const DeepArch& arch,
                      const DeepTrainOptions& opt, const std::string& spec) {
-  if (opt.epochs < 1) throw UsageError("--epochs must be at least 1");
-  if (opt.batch < 1) throw UsageError("--batch must be at least 1");
-  if (opt.burn_in < 0 || opt.burn_in >= opt.window)
-    throw UsageError("--burn-in must be in [0, --window) (readings); got " + std::to_string(opt.burn_in));
-  if (!(opt.lr > 0)) throw UsageError("--lr must be positive");
-  if (!(opt.val_frac >= 0 && opt.val_frac < 1)) throw UsageError("--val-frac must be in [0, 1)");
-  for (const auto& [name, v] : {std::pair{"--aug-offset", opt.aug_offset}, std::pair{"--aug-gain", opt.aug_gain},
-                                std::pair{"--aug-noise", opt.aug_noise}})
-    if (!(v >= 0 && v <= 10)) throw UsageError(std::string(name) + " must be in [0, 10] (standardised units)");
+  check_deep_train_options(opt);
+  // Checked before the first epoch, not after it (LibTorch's own error would
+  // come with a stack trace).
+  for (const std::string* file : {&opt.checkpoint, &opt.metrics_log}) {
+    if (file->empty()) continue;
+    const auto dir = std::filesystem::path(*file).parent_path();
+    std::error_code ec;
+    if (!dir.empty() && !std::filesystem::is_directory(dir, ec))
+      throw Error(*file + ": folder " + dir.string() + " does not exist");
+  }
   const int threads = set_torch_threads(opt.threads);
   const std::size_t C = ds.num_channels(), K = ds.num_classes();
   if (arch.channels != int(C) || arch.classes != int(K))

@@ -50,6 +50,11 @@ struct DeepTrainOptions {
   std::string label;            // progress bar label
 };
 
+// Throws UsageError naming the first out-of-range option: as the CLI flag
+// (`--stride`) or, with `config_keys`, as the sweep config key (`train.stride`).
+// train_deep calls it; a sweep calls it when it reads its config.
+void check_deep_train_options(const DeepTrainOptions& o, bool config_keys = false);
+
 // Trains `arch` on the labelled segments of `train_episodes`, early-stopping
 // on the reading-level balanced accuracy of a stratified, episode-grouped
 // validation split drawn from them (none if val_frac = 0 or too few

@@ -65,13 +65,31 @@ void for_each_train_key(Options& o, F&& f) {
   f("burn_in", o.burn_in);
 }
 
+// nlohmann's message without its "[json.exception.type_error.302] " prefix.
+std::string json_error_text(const nlohmann::json::exception& e) {
+  const std::string what = e.what();
+  const auto end = what.find("] ");
+  return end == std::string::npos ? what : what.substr(end + 2);
+}
+
 void read_train_options(const nlohmann::json& t, DeepTrainOptions& o, const std::string& where) {
   for (auto it = t.begin(); it != t.end(); ++it) {
     bool known = false;
     for_each_train_key(o, [&](const char* key, auto&) { known = known || it.key() == key; });
     if (!known) throw UsageError(where + ": unknown key train." + it.key());
   }
-  for_each_train_key(o, [&](const char* key, auto& member) { member = t.value(key, member); });
+  for_each_train_key(o, [&](const char* key, auto& member) {
+    try {
+      member = t.value(key, member);
+    } catch (const nlohmann::json::exception& e) {
+      throw UsageError(where + ": train." + key + ": " + json_error_text(e));
+    }
+  });
+  try {
+    check_deep_train_options(o, true);
+  } catch (const UsageError& e) {
+    throw UsageError(where + ": " + e.what());
+  }
 }
 
 // A typo in a config key must not silently run the default.
@@ -96,17 +114,22 @@ SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& w
   require_known_keys(j, known, where);
   if (j.contains("grid") && !j.contains("base")) throw UsageError(where + ": \"grid\" needs a \"base\" model SPEC");
   SweepConfig c;
+  std::string at;  // the key being read, for a type error's message
   try {
+    at = "name";
     c.name = j.value("name", c.name);
     c.title = j.value("title", c.name);
     c.reference_note = j.value("reference_note", "");
+    at = "references";
     const auto refs = j.value("references", nlohmann::json::object());
     auto add_cell = [&](const std::string& spec, const std::string& label) {
+      at = "references." + label;
       SweepCell cell{spec, label, refs.contains(label) ? refs[label].get<double>() : -1.0};
       check_model_spec(spec);
       c.cells.push_back(cell);
     };
     if (j.contains("base")) {
+      at = "base";
       const std::string base = j["base"].get<std::string>();
       const auto grid = j.value("grid", nlohmann::json::object());
       // Cartesian product over the grid's keys.
@@ -125,30 +148,59 @@ SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& w
       }
       for (const auto& [spec, label] : combos) add_cell(spec, label.empty() ? spec : label);
     }
-    for (const auto& cell : j.value("cells", nlohmann::json::array())) {
+    at = "cells";
+    const auto cells = j.value("cells", nlohmann::json::array());
+    if (!cells.is_array()) throw UsageError(where + ": \"cells\" must be a list of SPECs or {\"spec\", \"label\"}");
+    for (const auto& cell : cells) {
+      at = "cells";
       if (cell.is_string()) {
         add_cell(cell.get<std::string>(), cell.get<std::string>());
         continue;
       }
-      if (cell.is_object()) require_known_keys(cell, {"spec", "label"}, where + ": a cell");
+      if (!cell.is_object() || !cell.contains("spec"))
+        throw UsageError(where + ": a cell must be a SPEC or {\"spec\": SPEC, \"label\": NAME}, not " + cell.dump());
+      require_known_keys(cell, {"spec", "label"}, where + ": a cell");
       add_cell(cell.at("spec").get<std::string>(), cell.value("label", cell.at("spec").get<std::string>()));
     }
+    at = "cv";
     const auto cv = j.value("cv", nlohmann::json::object());
     require_known_keys(cv, {"scheme", "folds", "train_frac", "group_column"}, where + ": cv");
+    at = "cv.scheme";
     c.split.scheme = parse_split_scheme(cv.value("scheme", "paper"));
-    c.split.folds = cv.value("folds", std::size_t(3));
+    at = "cv.folds";
+    if (cv.contains("folds")) {
+      const auto& f = cv["folds"];
+      if (!f.is_number_integer() || f.get<int64_t>() < 1 || f.get<int64_t>() > int64_t(kMaxFolds))
+        throw UsageError(where + ": cv.folds must be a whole number in [1, " + std::to_string(kMaxFolds) + "], not " +
+                         f.dump());
+      c.split.folds = f.get<std::size_t>();
+    }
+    at = "cv.train_frac";
     c.split.train_frac = cv.value("train_frac", 0.8);
+    if (!(c.split.train_frac > 0 && c.split.train_frac < 1))
+      throw UsageError(where + ": cv.train_frac must be in (0, 1), not " + std::to_string(c.split.train_frac));
+    at = "cv.group_column";
     c.group_column = cv.value("group_column", "");
-    if (j.contains("seeds")) c.seeds = j["seeds"].get<std::vector<uint64_t>>();
+    at = "seeds";
+    if (j.contains("seeds")) {
+      if (!j["seeds"].is_array()) throw UsageError(where + ": \"seeds\" must be a list of whole numbers >= 0");
+      for (const auto& s : j["seeds"]) {
+        if (!s.is_number_integer() || (!s.is_number_unsigned() && s.get<int64_t>() < 0))
+          throw UsageError(where + ": seeds must be whole numbers >= 0, not " + s.dump());
+      }
+      c.seeds = j["seeds"].get<std::vector<uint64_t>>();
+    }
+    at = "baseline";
     c.baseline = j.value("baseline", "");
+    at = "episode_groups";
     c.episode_groups = j.value("episode_groups", "");
+    at = "train";
     read_train_options(j.value("train", nlohmann::json::object()), c.train, where);
   } catch (const nlohmann::json::exception& e) {
-    throw UsageError(where + ": " + e.what());
+    throw UsageError(where + ": " + at + ": " + json_error_text(e));
   }
   if (c.cells.empty()) throw UsageError(where + ": no cells (give \"base\" + \"grid\" or \"cells\")");
   if (c.seeds.empty()) throw UsageError(where + ": \"seeds\" is empty");
-  if (c.split.folds < 1) throw UsageError(where + ": cv.folds must be at least 1");
   if (!c.baseline.empty() &&
       std::none_of(c.cells.begin(), c.cells.end(), [&](const SweepCell& x) { return x.label == c.baseline; })) {
     std::string labels;

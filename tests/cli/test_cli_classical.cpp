@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 
 #include "tests/cli/cli_test_util.hpp"
@@ -99,7 +100,7 @@ TEST(CliClassical, BadInputIsOneLineError) {
       {"cv --model knn:k=50000 " + data + " --folds 2", 2, "larger than the training set"},
       {"cv --model knn " + data + " --group-column nope", 2, "no such per-episode column"},
       {"cv --model knn " + data + " --scheme group-kfold --folds 500", 2, "more than the 137 groups"},
-      {"cv --model knn " + data + " --folds 0", 2, "--folds: must be a whole number of at least 1, not '0'"},
+      {"cv --model knn " + data + " --folds 0", 2, "--folds: must be a whole number in [1, 100000], not '0'"},
       {"cv --model knn " + (dir / "missing.h5").string(), 1, "missing.h5"},
       {"evaluate " + data + " " + data, 1, "not a plies model file"},
       {"train --model knn " + data + " --train-frac 1.5 -o " + (dir / "m.plies").string(), 2, "--train-frac"},
@@ -112,6 +113,34 @@ TEST(CliClassical, BadInputIsOneLineError) {
     EXPECT_EQ(count_lines(r.output), 1) << c.args << "\n" << r.output;
     EXPECT_FALSE(fs::exists(dir / "out.json")) << c.args;
   }
+}
+
+std::string file_bytes(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(f), {});
+}
+
+// An output path that names an input is refused before any work, and the
+// input is left as it was (these commands used to replace it).
+TEST(CliClassical, NoCommandOverwritesItsInput) {
+  const auto dir = fresh_dir("overwrite");
+  const auto data = dir / "data.h5", model = dir / "knn.plies";
+  fs::copy_file(slip_h5(), data);
+  ASSERT_EQ(run(plies_bin() + " train --model knn " + data.string() + " -o " + model.string()).exit_code, 0);
+  const std::string d = data.string(), m = model.string();
+  const auto data_before = file_bytes(data), model_before = file_bytes(model);
+  for (const std::string& args :
+       {"train --model knn " + d + " -o " + d, "cv --model knn " + d + " --folds 2 --json " + d,
+        "evaluate " + m + " " + d + " --json " + m, "predict " + m + " " + d + " -o " + d,
+        "export " + m + " --format native -o " + m, "run --model " + m + " --replay " + d + " --json " + d,
+        "trials --method feedback-tactile --layers 1 --trials 1 --model " + m + " --json " + m}) {
+    const auto r = run(plies_bin() + " " + args);
+    EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.output;
+    EXPECT_NE(r.output.find("is an input of this command"), std::string::npos) << args << "\n" << r.output;
+    EXPECT_EQ(count_lines(r.output), 1) << args << "\n" << r.output;
+  }
+  EXPECT_EQ(file_bytes(data), data_before);
+  EXPECT_EQ(file_bytes(model), model_before);
 }
 
 TEST(CliClassical, ClassWithTooFewEpisodes) {

@@ -81,7 +81,9 @@ print("h5py ok")
 
 TEST(Cli, UsageErrorsExitTwoWithOneLine) {
   for (const std::string args : {"", "frobnicate", "info", "info a.h5 --bogus", "import csv",
-                                 "import csv DIR -o x.h5", "import reskin-dir"}) {
+                                 "import csv DIR -o x.h5", "import reskin-dir", "import frobnicate", "plot frobnicate",
+                                 "simulate --episodes-per-class 1 -o ''", "simulate --seed -1 -o x.h5",
+                                 "run --model m.plies --replay d.h5 --duration nan"}) {
     const auto r = run(plies_bin() + " " + args);
     EXPECT_EQ(r.exit_code, 2) << "plies " << args << ": " << r.output;
     EXPECT_EQ(count_lines(r.output), 1) << "plies " << args << ": " << r.output;

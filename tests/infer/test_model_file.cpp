@@ -6,6 +6,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <string>
 
 #include "infer/classical.hpp"
@@ -152,6 +153,30 @@ TEST(ModelFile, ClassicalLoaderRejectsOtherFamilies) {
         << e.what();
   }
   fs::remove(p);
+}
+
+// A scale of 0 or NaN would turn every reading into inf or NaN; the loaders
+// (evaluate, export, the engine) refuse it, naming the file and the channel.
+TEST(ModelFile, ScalerMustBeFiniteAndPositive) {
+  for (const float bad : {0.0f, -1.0f, std::numeric_limits<float>::quiet_NaN()}) {
+    ModelFile m;
+    m.kind = "knn";
+    m.path = "m.plies";
+    const float mean[2] = {1, 2}, scale[2] = {1, bad};
+    m.put_f32("scaler.mean", mean, {2});
+    m.put_f32("scaler.scale", scale, {2});
+    try {
+      read_scaler(m, 2);
+      FAIL() << bad;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("m.plies: scaler channel 1 has mean 2"), std::string::npos) << e.what();
+    }
+  }
+  ModelFile ok;
+  const float mean[1] = {3}, scale[1] = {0.5f};
+  ok.put_f32("scaler.mean", mean, {1});
+  ok.put_f32("scaler.scale", scale, {1});
+  EXPECT_EQ(read_scaler(ok, 1).scale[0], 0.5f);
 }
 
 TEST(ModelFile, WriteIsAtomic) {

@@ -125,6 +125,32 @@ TEST(Store, RejectsHdf5WithoutPliesSchema) {
   }
 }
 
+// HDF5 would convert on read: 0.5 offsets truncated to 0, text read as bytes.
+TEST(Store, RejectsOffsetsStoredAsFloatingPoint) {
+  const auto path = (temp_dir() / "float_offsets.h5").string();
+  write_dataset(small_dataset(3, 2), path);
+  hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  H5Ldelete(f, "episode_offsets", H5P_DEFAULT);
+  const Dataset ds = small_dataset(3, 2);
+  std::vector<double> offsets(ds.episode_offsets.begin(), ds.episode_offsets.end());
+  offsets[1] += 0.5;
+  const hsize_t n = offsets.size();
+  hid_t space = H5Screate_simple(1, &n, nullptr);
+  hid_t set = H5Dcreate2(f, "episode_offsets", H5T_IEEE_F64LE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+  H5Dwrite(set, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, offsets.data());
+  H5Dclose(set);
+  H5Sclose(space);
+  H5Fclose(f);
+  try {
+    read_dataset(path);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("float_offsets.h5: 'episode_offsets' is stored as floating point, expected integers"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(Dataset, CountsAndStats) {
   Dataset ds = small_dataset(2, 2);
   const auto counts = count_classes(ds);

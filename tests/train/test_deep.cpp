@@ -283,6 +283,39 @@ TEST(Deep, BadInputIsRefusedClearly) {
   } catch (const UsageError& e) {
     EXPECT_NE(std::string(e.what()).find("longest: 55"), std::string::npos) << e.what();
   }
+  // Out-of-range options are usage errors naming the option (a negative
+  // stride used to crash, a negative weight decay to print a stack trace).
+  const auto refused = [](DeepTrainOptions bad) {
+    try {
+      train_tiny(data(), "gru:hidden=8", bad);
+    } catch (const UsageError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  o = tiny_options();
+  o.stride = -1;
+  EXPECT_EQ(refused(o), "--stride must be at least 1, not -1");
+  o = tiny_options();
+  o.weight_decay = -1;
+  EXPECT_EQ(refused(o), "--weight-decay must be a finite number >= 0, not -1");
+  o = tiny_options();
+  o.lr = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(refused(o), "--lr must be a positive finite number, not inf");
+  o = tiny_options();
+  o.clip = std::nan("");
+  EXPECT_EQ(refused(o), "--clip must be a finite number >= 0 (0 = off), not nan");
+  o = tiny_options();
+  o.window = 0;
+  EXPECT_EQ(refused(o), "--window must be at least 1, not 0");
+  o = tiny_options();
+  o.checkpoint = "/no/such/folder/c.ckpt";
+  try {
+    train_tiny(data(), "gru:hidden=8", o);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), "/no/such/folder/c.ckpt: folder /no/such/folder does not exist");
+  }
   const auto ckpt = tmp("corrupt.ckpt").string();
   std::ofstream(ckpt) << "this is not a checkpoint";
   o = tiny_options();

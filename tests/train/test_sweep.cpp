@@ -76,6 +76,18 @@ TEST(SweepConfig, GridExpandsAndStrictKeys) {
   EXPECT_NE(message({{"cells", {{{"spec", "knn"}, {"lable", "K"}}}}}).find("a cell: unknown key 'lable'"),
             std::string::npos);
   EXPECT_NE(message({{"cells", {"knn"}}, {"grid", {{"k", {1}}}}}).find("\"grid\" needs a \"base\""), std::string::npos);
+  // Values are checked when the config is read, naming the key, before any job runs.
+  EXPECT_EQ(message({{"cells", {"knn"}}, {"train", {{"stride", -1}}}}), "x: train.stride must be at least 1, not -1");
+  EXPECT_EQ(message({{"cells", {"knn"}}, {"train", {{"balanced", "yes"}}}}),
+            "x: train.balanced: type must be boolean, but is string");
+  EXPECT_NE(message({{"cells", {"knn"}}, {"cv", {{"folds", -2}}}}).find("x: cv.folds must be a whole number in [1, 100000]"),
+            std::string::npos);
+  EXPECT_NE(message({{"cells", {"knn"}}, {"cv", {{"train_frac", 2}}}}).find("x: cv.train_frac must be in (0, 1)"),
+            std::string::npos);
+  EXPECT_NE(message({{"cells", {"knn"}}, {"seeds", {-1}}}).find("seeds must be whole numbers >= 0, not -1"),
+            std::string::npos);
+  EXPECT_NE(message({{"cells", "knn"}}).find("\"cells\" must be a list"), std::string::npos);
+  EXPECT_NE(message({{"cells", {{{"label", "x"}}}}}).find("a cell must be a SPEC or"), std::string::npos);
   const auto p = SweepConfig::preset("table3.5", true);
   ASSERT_EQ(p.cells.size(), 4u);
   EXPECT_EQ(p.cells[3].label, "conv=8");
