@@ -38,7 +38,8 @@ void add_train(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--seed", *seed, "Seed of the split and the model")->capture_default_str()->check(whole_number(0));
   sub->add_option("--threads", *threads,
-                  "Threads for fitting->check(whole_number(0)); default 1 for classical models, all cores (intra-op) for deep models");
+                  "Threads for fitting; default 1 for classical models, all cores (intra-op) for deep models")
+      ->check(whole_number(0));
   add_deep_train_options(sub, *deep, true);
   sub->callback([=] {
     check_outputs_spare_inputs({{"-o", *out}, {"--metrics", deep->metrics_log}, {"--checkpoint", deep->checkpoint}},

@@ -42,7 +42,9 @@ void add_trials(CLI::App& app) {
   sub->add_option("--seed", spec->seed, "Seed of the worlds (the same seed gives the same trials)")->capture_default_str()->check(whole_number(0));
   sub->add_option("--max-attempts", spec->trial.max_attempts, "T: attempts per trial")->capture_default_str();
   sub->add_option("--vote", spec->trial.vote, "Predictions the mode is taken over")->capture_default_str();
-  sub->add_option("--threads", spec->threads, "Trials in parallel (0 = all cores->check(whole_number(0)); --realtime: 1)")->capture_default_str();
+  sub->add_option("--threads", spec->threads, "Trials in parallel (0 = all cores; --realtime: 1)")
+      ->capture_default_str()
+      ->check(whole_number(0));
   sub->add_flag("--realtime", spec->realtime,
                 "Pace the readings at 400 Hz on absolute deadlines and report latency and deadline misses");
   sub->add_option("--spin-us", spec->spin_us,

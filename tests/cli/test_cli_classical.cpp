@@ -104,6 +104,8 @@ TEST(CliClassical, BadInputIsOneLineError) {
       {"cv --model knn " + (dir / "missing.h5").string(), 1, "missing.h5"},
       {"evaluate " + data + " " + data, 1, "not a plies model file"},
       {"train --model knn " + data + " --train-frac 1.5 -o " + (dir / "m.plies").string(), 2, "--train-frac"},
+      {"train --model knn " + data + " --threads -1 -o " + (dir / "m.plies").string(), 2,
+       "--threads: must be a whole number >= 0, not '-1'"},
   };
   for (const auto& c : cases) {
     const bool json = c.args.rfind("train", 0) != 0;  // cv and evaluate take --json
