@@ -11,7 +11,8 @@ target_link_libraries(plies_cli_base PUBLIC plies::datasets plies::plot plies::p
 
 add_executable(plies main.cpp)
 plies_target_defaults(plies)
-target_compile_definitions(plies PRIVATE PLIES_CLI_WITH_TORCH=0)
+target_compile_definitions(plies PRIVATE PLIES_CLI_WITH_TORCH=0
+                                         PLIES_TORCH_BUILT_AT="${PROJECT_BINARY_DIR}/plies-torch")
 target_link_libraries(plies PRIVATE plies_cli_base)
 
 add_executable(plies_torch main.cpp

@@ -44,7 +44,7 @@ void add_sweep(CLI::App& app) {
   sub->add_option("--threads-per-job", opt->threads_per_job, "Intra-op threads of each job")->capture_default_str()->check(whole_number(1));
   sub->add_option("--max-jobs", opt->max_jobs, "Run at most N new jobs, then stop (rerun to continue)")->check(whole_number(0));
   sub->add_option("--folds", *folds, "Override the config's folds")->check(whole_number(1, kMaxFolds));
-  sub->add_option("--epochs", *epochs, "Override the config's epochs for deep cells");
+  sub->add_option("--epochs", *epochs, "Override the config's epochs for deep cells")->check(whole_number(1));
   sub->add_flag("--dry-run", *dry, "List the jobs (and which are done) without running any");
   sub->add_flag("-q,--quiet", [opt](std::int64_t) { opt->progress = false; }, "No progress bar");
   sub->callback([=] {
@@ -57,6 +57,10 @@ void add_sweep(CLI::App& app) {
     }
     if (data_path.empty()) throw UsageError("sweep: missing DATA (usage: plies sweep CONFIG DATA -o DIR)");
     if (*quick && preset->empty()) throw UsageError("--quick shrinks a --preset; edit the config file instead");
+    const auto in_dir = [&](const char* file) { return (std::filesystem::path(opt->out_dir) / file).string(); };
+    check_outputs_spare_inputs({{"-o", in_dir("results.jsonl")}, {"-o", in_dir("results.csv")},
+                                {"-o", in_dir("report.md")}, {"-o", in_dir("bars.png")}},
+                               {cfg_path, data_path});
     SweepConfig c = preset->empty() ? SweepConfig::from_file(cfg_path) : SweepConfig::preset(*preset, *quick);
     if (*folds) c.split.folds = *folds;
     if (*epochs) c.train.epochs = *epochs;
@@ -75,7 +79,10 @@ void add_sweep(CLI::App& app) {
     std::vector<nlohmann::json> rows =
         launched_by_mpi() ? run_sweep_mpi(ds, c, *opt, root) : run_sweep(ds, c, *opt);
     if (!root) return;
-    write_text_atomic((std::filesystem::path(opt->out_dir) / "config.json").string(), c.to_json().dump(2) + "\n");
+    // A sweep rerun from its own DIR/config.json keeps that file as the user wrote it.
+    std::error_code ec;
+    if (cfg_path.empty() || !std::filesystem::equivalent(in_dir("config.json"), cfg_path, ec))
+      write_text_atomic(in_dir("config.json"), c.to_json().dump(2) + "\n");
     write_sweep_report(c, rows, opt->out_dir, data_path, ds.is_simulated(), &ds);
     const std::size_t total = sweep_jobs(c).size();
     std::size_t failed = 0;

@@ -13,26 +13,40 @@ namespace plies::cli {
 
 // A whole-number option in [lo, hi]; checked on the text, so "-1" is not
 // wrapped to 2^64 - 1 by an unsigned option (CLI11's own range checks print
-// the whole double range in their message).
+// the whole double range in their message). With lo >= 0 and no hi, the
+// whole uint64 range is allowed (seeds).
 inline CLI::Validator whole_number(long long lo, long long hi = LLONG_MAX) {
   const std::string range = hi == LLONG_MAX ? ">= " + std::to_string(lo)
                                             : "in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+  const std::string shown = hi != LLONG_MAX ? std::to_string(lo) + ".." + std::to_string(hi)
+                            : lo == 0       ? "NONNEGATIVE"
+                            : lo == 1       ? "POSITIVE"
+                                            : ">= " + std::to_string(lo);
   return CLI::Validator(
       [lo, hi, range](std::string& v) {
         try {
           std::size_t used = 0;
-          const long long x = std::stoll(v, &used);
-          if (used == v.size() && x >= lo && x <= hi) return std::string();
+          if (lo >= 0) {  // unsigned: no sign, up to 2^64 - 1 when unbounded
+            if (!v.empty() && v[0] != '-' && v[0] != '+') {
+              const unsigned long long x = std::stoull(v, &used);
+              if (used == v.size() && x >= (unsigned long long)lo && (hi == LLONG_MAX || x <= (unsigned long long)hi))
+                return std::string();
+            }
+          } else {
+            const long long x = std::stoll(v, &used);
+            if (used == v.size() && x >= lo && x <= hi) return std::string();
+          }
         } catch (const std::exception&) {
         }
         return "must be a whole number " + range + ", not '" + v + "'";
       },
-      range);
+      shown);
 }
 
 // A finite real option >= lo (or > lo when `above`): refuses nan and inf.
 inline CLI::Validator finite_number(double lo, bool above = false) {
   const std::string range = std::string(above ? "> " : ">= ") + CLI::detail::to_string(lo);
+  const std::string shown = lo == 0 ? (above ? "POSITIVE" : "NONNEGATIVE") : range;
   return CLI::Validator(
       [lo, above, range](std::string& v) {
         try {
@@ -43,7 +57,7 @@ inline CLI::Validator finite_number(double lo, bool above = false) {
         }
         return "must be a finite number " + range + ", not '" + v + "'";
       },
-      range);
+      shown);
 }
 
 void add_import(CLI::App& app);

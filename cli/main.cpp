@@ -42,6 +42,11 @@ int hand_off_to_torch_build(char** argv) {
   std::string path(self, std::size_t(n));
   path = path.substr(0, path.rfind('/') + 1) + "plies-torch";
   execv(path.c_str(), argv);
+  // A copy of plies outside its build folder: the plies-torch that was built with it.
+  if (errno == ENOENT && path != PLIES_TORCH_BUILT_AT) {
+    path = PLIES_TORCH_BUILT_AT;
+    execv(path.c_str(), argv);
+  }
   std::fprintf(stderr, "plies: error: cannot run %s, which '%s' needs: %s\n", path.c_str(), argv[1] ? argv[1] : "--help",
                std::strerror(errno));
   return 1;

@@ -40,8 +40,19 @@ void AtomicOutput::commit() {
 }
 
 void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std::vector<std::string>& inputs) {
-  for (const auto& out : outputs) {
+  const auto same_file = [](const std::string& a, const std::string& b) {
+    // equivalent() needs both files to exist; two new outputs compare by path.
+    std::error_code ec, ea, eb;
+    if (a == b || std::filesystem::equivalent(a, b, ec)) return true;
+    const auto ca = std::filesystem::weakly_canonical(a, ea), cb = std::filesystem::weakly_canonical(b, eb);
+    return !ea && !eb && ca == cb;
+  };
+  for (std::size_t i = 0; i < outputs.size(); ++i) {
+    const auto& out = outputs[i];
     if (out.path.empty()) continue;
+    for (std::size_t k = 0; k < i; ++k)
+      if (!outputs[k].path.empty() && same_file(outputs[k].path, out.path))
+        throw UsageError(outputs[k].option + " and " + out.option + " both name " + out.path + "; give each its own file");
     for (const auto& in : inputs) {
       std::error_code ec;
       if (!in.empty() && std::filesystem::equivalent(out.path, in, ec))

@@ -130,10 +130,15 @@ class Reader {
       throw Error(path_ + ": '" + name + "' has rank " + std::to_string(r) + ", expected " + std::to_string(rank));
     // HDF5 converts on read, truncating 0.5 offsets to 0 or turning text into
     // garbage: only integers become integers, only numbers become floats.
+    // h5py stores numpy bools as an enum over int8: integers too.
     Handle type(H5Dget_type(set), H5Tclose);
-    const H5T_class_t stored = H5Tget_class(type);
+    H5T_class_t stored = H5Tget_class(type);
+    if (stored == H5T_ENUM) {
+      Handle base(H5Tget_super(type), H5Tclose);
+      if (H5Tget_class(base) == H5T_INTEGER) stored = H5T_INTEGER;
+    }
     const bool want_int = std::is_integral_v<T>;
-    if (!(stored == H5T_INTEGER || (!want_int && stored == H5T_FLOAT)))
+    if (!(stored == H5T_INTEGER || stored == H5T_BITFIELD || (!want_int && stored == H5T_FLOAT)))
       throw Error(path_ + ": '" + name + "' is stored as " +
                   (stored == H5T_FLOAT ? "floating point" : stored == H5T_STRING ? "text" : "a non-numeric type") +
                   ", expected " + (want_int ? "integers" : "numbers"));

@@ -192,6 +192,9 @@ bool load_checkpoint(const std::string& path, TactileNet& net, torch::optim::Ada
           diff += (diff.empty() ? "" : ", ") + it.key() + " " +
                   (was.contains(it.key()) ? was[it.key()].dump() : "unset") + " in the checkpoint, " +
                   it.value().dump() + " now";
+      for (auto it = was.begin(); it != was.end(); ++it)
+        if (!identity.contains(it.key()))
+          diff += (diff.empty() ? "" : ", ") + it.key() + " " + it.value().dump() + " in the checkpoint, unset now";
       throw Error(path + ": checkpoint is of another run (" + diff +
                   "); resume with the same settings, or delete it or choose another --checkpoint");
     }
@@ -248,7 +251,7 @@ void check_deep_train_options(const DeepTrainOptions& o, bool config_keys) {
     return std::string(buf);
   };
   const auto whole = [&](const char* key, int v, int lo) {
-    if (v < lo) fail(key, "at least " + std::to_string(lo), num(v));
+    if (v < lo) fail(key, "at least " + std::to_string(lo), std::to_string(v));
   };
   whole("epochs", o.epochs, 1);
   whole("batch", o.batch, 1);

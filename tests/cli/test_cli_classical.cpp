@@ -143,6 +143,11 @@ TEST(CliClassical, NoCommandOverwritesItsInput) {
   }
   EXPECT_EQ(file_bytes(data), data_before);
   EXPECT_EQ(file_bytes(model), model_before);
+  // Two outputs of one command may not name one file either.
+  const auto r = run(plies_bin() + " train --model mlp:hidden=4 " + d + " -o " + (dir / "x").string() +
+                     " --metrics " + (dir / "x").string());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("-o and --metrics both name"), std::string::npos) << r.output;
 }
 
 TEST(CliClassical, ClassWithTooFewEpisodes) {

@@ -121,6 +121,16 @@ TEST(Cli, PliesLinksNoLibTorchAndHandsTheOtherCommandsOver) {
   EXPECT_EQ(r.output, "plies 0.1.0\n");
 }
 
+// Seeds are uint64: the largest is a seed, not an error (and -1 is refused, not wrapped).
+TEST(Cli, LargestSeedIsASeed) {
+  const auto out = fresh_dir("seed") / "s.h5";
+  auto r = run(plies_bin() + " simulate --layers 0,1 --episodes-per-class 1 --seed 18446744073709551615 -q -o " +
+               out.string());
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  r = run(plies_bin() + " info " + out.string());
+  EXPECT_NE(r.output.find("--seed 18446744073709551615"), std::string::npos) << r.output;
+}
+
 TEST(Cli, RuntimeErrorsExitOneAndLeaveNoFile) {
   const auto dir = fresh_dir("bad");
   // An episode with a non-numeric cell, next to a valid one.

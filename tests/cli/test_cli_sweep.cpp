@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -87,6 +88,22 @@ TEST(CliSweep, KilledSweepRerunFinishesOnlyTheMissingJobs) {
   for (std::size_t i = 0; i < before.size(); ++i) EXPECT_EQ(after[i], before[i]) << "a finished row changed";
   EXPECT_TRUE(fs::exists(out / "report.md"));
   EXPECT_TRUE(fs::exists(out / "bars.png"));
+}
+
+// Rerunning a sweep from the config it saved in DIR leaves that file as it
+// was (it used to be rewritten with the overrides of the rerun baked in).
+TEST(CliSweep, RerunFromItsOwnConfigKeepsTheFile) {
+  const auto out = fresh_dir("own_config");
+  std::ofstream(out / "knn.json") << R"({"cells": ["knn"], "cv": {"folds": 2}, "seeds": [0]})";
+  const std::string data = fixture().data.string();
+  ASSERT_EQ(run(plies_bin() + " sweep " + (out / "knn.json").string() + " " + data + " -q -o " + out.string()).exit_code, 0);
+  std::ifstream in(out / "config.json");
+  const std::string saved((std::istreambuf_iterator<char>(in)), {});
+  const auto r = run(plies_bin() + " sweep " + (out / "config.json").string() + " " + data + " -q -o " + out.string() +
+                     " --epochs 3");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream again(out / "config.json");
+  EXPECT_EQ(std::string((std::istreambuf_iterator<char>(again)), {}), saved);
 }
 
 TEST(CliSweep, MpiTwoRanksGiveTheSingleProcessRows) {

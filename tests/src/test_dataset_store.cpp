@@ -151,6 +151,37 @@ TEST(Store, RejectsOffsetsStoredAsFloatingPoint) {
   }
 }
 
+// ...but h5py's numpy bools (an enum over int8) are integers, as before.
+TEST(Store, ReadsBoolColumnsAsNumbers) {
+  const auto path = (temp_dir() / "bool_column.h5").string();
+  const Dataset ds = small_dataset(3, 2);
+  write_dataset(ds, path);
+  hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  hid_t bool_type = H5Tenum_create(H5T_NATIVE_INT8);
+  int8_t no = 0, yes = 1;
+  H5Tenum_insert(bool_type, "FALSE", &no);
+  H5Tenum_insert(bool_type, "TRUE", &yes);
+  std::vector<int8_t> flags(ds.num_episodes(), 0);
+  flags[0] = 1;
+  const hsize_t n = flags.size();
+  hid_t space = H5Screate_simple(1, &n, nullptr);
+  hid_t group = H5Gopen2(f, "episodes", H5P_DEFAULT);
+  if (group < 0) group = H5Gcreate2(f, "episodes", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+  hid_t set = H5Dcreate2(group, "flag", bool_type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+  H5Dwrite(set, bool_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, flags.data());
+  H5Dclose(set);
+  H5Gclose(group);
+  H5Sclose(space);
+  H5Tclose(bool_type);
+  H5Fclose(f);
+  const Dataset back = read_dataset(path);
+  const MetaColumn* col = back.meta("flag");
+  ASSERT_NE(col, nullptr);
+  ASSERT_TRUE(col->is_numeric);
+  EXPECT_EQ(col->numbers[0], 1.0);
+  EXPECT_EQ(col->numbers[1], 0.0);
+}
+
 TEST(Dataset, CountsAndStats) {
   Dataset ds = small_dataset(2, 2);
   const auto counts = count_classes(ds);
