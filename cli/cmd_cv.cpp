@@ -49,11 +49,19 @@ void add_cv(CLI::App& app) {
                   "Group episodes by: episode (default), groups (stored), or a per-episode metadata column");
   sub->add_option("--threads", opt->threads, "Worker threads (folds run in parallel); 0 = all cores")
       ->capture_default_str();
-  sub->add_option("--json", *json, "Write the full result as JSON to FILE");
-  sub->add_option("--report", *report, "Write report.md, cv.json and confusion heatmaps (PNG) into DIR");
+  sub->add_option("--json", *json, "Write the full result as JSON to FILE")->check(non_empty_path());
+  sub->add_option("--report", *report, "Write report.md, cv.json and confusion heatmaps (PNG) into DIR")->check(non_empty_path());
   add_deep_train_options(sub, *deep, false);
   sub->callback([=] {
-    check_outputs_spare_inputs({{"--json", *json}}, {*data});
+    std::vector<NamedPath> outputs = {{"--json", *json}};
+    if (!report->empty()) {
+      std::error_code ec;
+      if (std::filesystem::exists(*report, ec) && !std::filesystem::is_directory(*report, ec))
+        throw UsageError("--report " + *report + " is a file; the report is a folder");
+      for (const char* f : {"report.md", "cv.json", "confusion.png", "confusion_episode.png"})
+        outputs.push_back({"--report", (std::filesystem::path(*report) / f).string()});
+    }
+    check_outputs_spare_inputs(outputs, {*data});
     opt->split.scheme = parse_split_scheme(*scheme);
     opt->split.folds = *folds ? *folds : (opt->split.scheme == SplitScheme::Paper ? 100 : 5);
     check_model_spec(opt->spec);

@@ -26,7 +26,7 @@ void add_evaluate(CLI::App& app) {
   auto json = std::make_shared<std::string>();
   sub->add_option("MODEL", *model, "Model file from 'plies train'")->required();
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
-  sub->add_option("--json", *json, "Write the result as JSON to FILE");
+  sub->add_option("--json", *json, "Write the result as JSON to FILE")->check(non_empty_path());
   sub->callback([=] {
     check_outputs_spare_inputs({{"--json", *json}}, {*model, *data});
     const ModelFile mf = read_model_file(*model);

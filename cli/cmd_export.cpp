@@ -27,7 +27,7 @@ void add_export(CLI::App& app) {
   sub->add_option("--format", *format, "torchscript or native")
       ->required()
       ->check(CLI::IsMember({"torchscript", "native"}));
-  sub->add_option("-o,--output", *out, "File to write")->required();
+  sub->add_option("-o,--output", *out, "File to write")->check(non_empty_path())->required();
   sub->callback([=] {
     check_outputs_spare_inputs({{"-o", *out}}, {*model});
     const ModelFile f = read_model_file(*model);

@@ -30,12 +30,15 @@ void add_import(CLI::App& app) {
     auto out = std::make_shared<std::string>();
     auto opt = std::make_shared<ReskinDirOptions>();
     sub->add_option("DIR", *dir, "Folder with one folder per class")->required();
-    sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->required();
+    sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(non_empty_path())->required();
     sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(finite_number(0, true));
     sub->add_option("--file", opt->file_name, "Episode file name inside each episode folder")->capture_default_str();
     sub->callback([=] {
-      check_outputs_spare_inputs({{"-o", *out}}, files_below(*dir, ".csv"));
-      const Dataset ds = import_reskin_dir(*dir, *opt);
+      std::vector<std::string> read;  // checked before anything is written
+      ReskinDirOptions o = *opt;
+      o.files_read = &read;
+      const Dataset ds = import_reskin_dir(*dir, o);
+      check_outputs_spare_inputs({{"-o", *out}}, read);
       write_dataset(ds, *out);
       report(ds, *out);
     });
@@ -60,12 +63,13 @@ void add_import(CLI::App& app) {
     sub->add_option("--classes", opt->classes, "Class names in order (comma-separated); other labels are errors")
         ->delimiter(',');
     sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(finite_number(0, true));
-    sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->required();
+    sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(non_empty_path())->required();
     sub->callback([=] {
-      auto inputs = files_below(*dir, ".csv");
-      inputs.push_back(opt->labels_file);
-      check_outputs_spare_inputs({{"-o", *out}}, inputs);
-      const Dataset ds = import_csv_dir(*dir, *opt);
+      std::vector<std::string> read;  // checked before anything is written
+      CsvDirOptions o = *opt;
+      o.files_read = &read;
+      const Dataset ds = import_csv_dir(*dir, o);
+      check_outputs_spare_inputs({{"-o", *out}}, read);
       write_dataset(ds, *out);
       report(ds, *out);
     });

@@ -147,7 +147,7 @@ void add_plot(CLI::App& app) {
                                   "per chip) and episodes_overview.png.\nExample: plies plot episodes gray.h5 -o docs/img/");
   auto o = std::make_shared<EpisodePlotOptions>();
   sub->add_option("DATA", o->data, "Dataset file (.h5)")->required();
-  sub->add_option("-o,--output", o->out_dir, "Output directory")->required();
+  sub->add_option("-o,--output", o->out_dir, "Output directory")->check(non_empty_path())->required();
   sub->add_option("--nth", o->nth, "Plot the n-th episode of each class (0 = first)")->capture_default_str()->check(whole_number(0));
   sub->add_flag("--raw", o->raw, "Absolute values (default: change from the episode's first 0.25 s)");
   sub->callback([o] { plot_episodes(*o); });
@@ -157,7 +157,7 @@ void add_plot(CLI::App& app) {
                                               "Example: plies plot confusion knn.json -o docs/img/knn_confusion_gray.png");
   auto in = std::make_shared<std::string>(), out = std::make_shared<std::string>(), title = std::make_shared<std::string>();
   cm->add_option("JSON", *in, "Confusion JSON file")->required();
-  cm->add_option("-o,--output", *out, "PNG file to write")->required();
+  cm->add_option("-o,--output", *out, "PNG file to write")->check(non_empty_path())->required();
   cm->add_option("--title", *title, "Title (default: from the file)");
   cm->callback([=] {
     check_outputs_spare_inputs({{"-o", *out}}, {*in});

@@ -72,7 +72,7 @@ void add_predict(CLI::App& app) {
   auto out = std::make_shared<std::string>();
   sub->add_option("MODEL", *model, "Model file from 'plies train'")->required();
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
-  sub->add_option("-o,--output", *out, "CSV file to write")->required();
+  sub->add_option("-o,--output", *out, "CSV file to write")->check(non_empty_path())->required();
   sub->callback([=] {
     check_outputs_spare_inputs({{"-o", *out}}, {*model, *data});
     const ModelFile mf = read_model_file(*model);  // read once; the kind picks the path

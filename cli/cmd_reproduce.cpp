@@ -849,7 +849,7 @@ void add_reproduce(CLI::App& app) {
       "  plies reproduce --quick -o /tmp/r --trials 20 --threads 2");
   auto o = std::make_shared<ReproduceOptions>();
   sub->add_flag("--quick", o->quick, "Small sweeps and 20 CV splits (the policy trials keep --trials)");
-  sub->add_option("-o,--output", o->out, "Output folder (created; this run's entries in it are replaced)")->required();
+  sub->add_option("-o,--output", o->out, "Output folder (created; this run's entries in it are replaced)")->check(non_empty_path())->required();
   sub->add_option("--seed", o->seed, "Seed of everything: data (cloth i: seed + i), splits, models, trials")
       ->capture_default_str()->check(whole_number(0));
   sub->add_option("--trials", o->trials, "Trials per policy cell (method x cloth x layers)")->capture_default_str();

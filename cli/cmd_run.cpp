@@ -54,7 +54,7 @@ void run(const RunOptions& o) {
   EngineOptions eo;
   if (!stream::parse_precision(o.precision.c_str(), eo.precision))
     throw UsageError("--precision: '" + o.precision + "' is not one of fp32, bf16, int8");
-  if (!(o.rate > 0 && o.rate <= 100000)) throw UsageError("--rate: must be in (0, 100000] Hz");
+  if (!(o.rate >= 1 && o.rate <= 100000)) throw UsageError("--rate: must be in [1, 100000] Hz");
   if (o.duration < 0) throw UsageError("--duration: must be >= 0 seconds");
   if (o.vote < 1) throw UsageError("--vote: must be >= 1");
   if (o.spin_us < 0 || o.spin_us * 1e-6 * o.rate >= 1) throw UsageError("--spin-us: must be >= 0 and below the period");
@@ -206,7 +206,7 @@ void add_run(CLI::App& app) {
       ->capture_default_str()->check(finite_number(0));
   sub->add_option("--episodes-shown", o->episodes_shown, "Episodes listed in the per-episode table")
       ->capture_default_str()->check(whole_number(0));
-  sub->add_option("--json", o->json, "Also write the results as JSON to this file");
+  sub->add_option("--json", o->json, "Also write the results as JSON to this file")->check(non_empty_path());
   sub->callback([o] { run(*o); });
 }
 

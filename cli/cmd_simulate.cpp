@@ -40,7 +40,7 @@ void add_simulate(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--threads", opt->threads, "Worker threads (0 = all cores)")->capture_default_str();
   sub->add_flag("-q,--quiet", *quiet, "No progress bar");
-  sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->required();
+  sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(non_empty_path())->required();
   sub->callback([=, &app] {
     check_outputs_spare_inputs({{"-o", *out}}, {*cloths});
     if (o_epc->count() && *epc <= 0) throw UsageError("--episodes-per-class must be positive, got " + std::to_string(*epc));

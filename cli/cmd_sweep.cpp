@@ -38,7 +38,7 @@ void add_sweep(CLI::App& app) {
   sub->add_option("DATA", *data, "Dataset file (.h5)");
   sub->add_option("--preset", *preset, "table3.4 | table3.5 | table3.6: the reference work's grids");
   sub->add_flag("--quick", *quick, "Shrink a preset (2 folds, 1 seed, 6 epochs): for the main job");
-  sub->add_option("-o,--output", opt->out_dir, "Folder for results.jsonl and the report")->required();
+  sub->add_option("-o,--output", opt->out_dir, "Folder for results.jsonl and the report")->check(non_empty_path())->required();
   sub->add_option("--workers", opt->workers, "Jobs at once in this process (0 = cores / threads-per-job)")
       ->capture_default_str()->check(whole_number(0));
   sub->add_option("--threads-per-job", opt->threads_per_job, "Intra-op threads of each job")->capture_default_str()->check(whole_number(1));
@@ -57,7 +57,11 @@ void add_sweep(CLI::App& app) {
     }
     if (data_path.empty()) throw UsageError("sweep: missing DATA (usage: plies sweep CONFIG DATA -o DIR)");
     if (*quick && preset->empty()) throw UsageError("--quick shrinks a --preset; edit the config file instead");
+    std::error_code fec;
+    if (std::filesystem::exists(opt->out_dir, fec) && !std::filesystem::is_directory(opt->out_dir, fec))
+      throw UsageError("-o " + opt->out_dir + " is a file; the sweep writes a folder");
     const auto in_dir = [&](const char* file) { return (std::filesystem::path(opt->out_dir) / file).string(); };
+    check_outputs_spare_inputs({{"-o", in_dir("config.json")}}, {data_path});  // a rerun may read its own config
     check_outputs_spare_inputs({{"-o", in_dir("results.jsonl")}, {"-o", in_dir("results.csv")},
                                 {"-o", in_dir("report.md")}, {"-o", in_dir("bars.png")}},
                                {cfg_path, data_path});

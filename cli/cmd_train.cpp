@@ -33,7 +33,7 @@ void add_train(CLI::App& app) {
   auto deep = std::make_shared<DeepTrainOptions>();
   sub->add_option("--model", *spec, "Model SPEC, e.g. knn:k=10,weights=distance")->required();
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
-  sub->add_option("-o,--output", *out, "Model file to write")->required();
+  sub->add_option("-o,--output", *out, "Model file to write")->check(non_empty_path())->required();
   sub->add_option("--train-frac", *frac, "Fraction of each class's episodes to train on (1 = all)")
       ->capture_default_str();
   sub->add_option("--seed", *seed, "Seed of the split and the model")->capture_default_str()->check(whole_number(0));

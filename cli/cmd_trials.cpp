@@ -55,7 +55,7 @@ void add_trials(CLI::App& app) {
                   "Trial-world parameters to change, key=value,... (docs/policy.md), e.g. position_sd_mm=0.8,slip=0.05");
   sub->add_option("--policy", *policy_set,
                   "Policy parameters to change, key=value,... (docs/policy.md), e.g. step_mm=1.5,accept_posterior=0.9");
-  sub->add_option("--json", *json, "Write the cell (and every trial's attempts) as JSON to FILE");
+  sub->add_option("--json", *json, "Write the cell (and every trial's attempts) as JSON to FILE")->check(non_empty_path());
   sub->add_flag("--log", *log, "Print one line per trial: outcome and heights");
   sub->callback([=] {
     check_outputs_spare_inputs({{"--json", *json}}, {*model, *cloths});

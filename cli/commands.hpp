@@ -6,7 +6,9 @@
 
 #include <CLI/CLI.hpp>
 #include <climits>
+#include <cctype>
 #include <cmath>
+#include <stdexcept>
 #include <string>
 
 namespace plies::cli {
@@ -15,6 +17,13 @@ namespace plies::cli {
 // wrapped to 2^64 - 1 by an unsigned option (CLI11's own range checks print
 // the whole double range in their message). With lo >= 0 and no hi, the
 // whole uint64 range is allowed (seeds).
+// An output path given on the command line may not be empty (`--json ''`
+// would otherwise silently mean "no output").
+inline CLI::Validator non_empty_path() {
+  return CLI::Validator(
+      [](std::string& v) { return v.empty() ? std::string("the path is empty") : std::string(); }, "PATH");
+}
+
 inline CLI::Validator whole_number(long long lo, long long hi = LLONG_MAX) {
   const std::string range = hi == LLONG_MAX ? ">= " + std::to_string(lo)
                                             : "in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
@@ -26,6 +35,7 @@ inline CLI::Validator whole_number(long long lo, long long hi = LLONG_MAX) {
       [lo, hi, range](std::string& v) {
         try {
           std::size_t used = 0;
+          if (v.empty() || std::isspace(static_cast<unsigned char>(v[0]))) throw std::invalid_argument(v);
           if (lo >= 0) {  // unsigned: no sign, up to 2^64 - 1 when unbounded
             if (!v.empty() && v[0] != '-' && v[0] != '+') {
               const unsigned long long x = std::stoull(v, &used);
@@ -51,6 +61,7 @@ inline CLI::Validator finite_number(double lo, bool above = false) {
       [lo, above, range](std::string& v) {
         try {
           std::size_t used = 0;
+          if (v.empty() || std::isspace(static_cast<unsigned char>(v[0]))) throw std::invalid_argument(v);
           const double x = std::stod(v, &used);
           if (used == v.size() && std::isfinite(x) && (above ? x > lo : x >= lo)) return std::string();
         } catch (const std::exception&) {

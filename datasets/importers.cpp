@@ -62,6 +62,7 @@ Dataset import_reskin_dir(const std::string& dir, const ReskinDirOptions& opt) {
       std::error_code ec;
       if (!fs::is_regular_file(file, ec)) throw Error(file.string() + ": missing episode file");
       CsvFile csv(file.string());
+      if (opt.files_read) opt.files_read->push_back(file.string());
       if (csv.rows() == 0) throw Error(file.string() + ": empty episode (no readings)");
       rows.clear();
       row_labels.clear();
@@ -106,6 +107,7 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
   require_dir(dir);
   if (!(opt.rate_hz > 0)) throw Error("--rate must be positive");
   CsvFile labels(opt.labels_file);
+  if (opt.files_read) opt.files_read->push_back(opt.labels_file);
   if (labels.rows() < 2) throw Error(opt.labels_file + ": expected a header row and at least one label row");
   const auto& head = labels.row(0);
   auto column_of = [&](const std::string& name) -> std::size_t {
@@ -182,6 +184,7 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
     if (!fs::is_regular_file(file, ec))
       throw Error(labels.where(e + 1) + "episode file '" + file.string() + "' does not exist");
     CsvFile csv(file.string());
+    if (opt.files_read) opt.files_read->push_back(file.string());
     if (csv.rows() == 0) throw Error(file.string() + ": empty file, expected a header row");
     std::vector<std::string> h(csv.row(0).begin(), csv.row(0).end());
     if (e == 0) {

@@ -17,6 +17,7 @@ namespace plies {
 struct ReskinDirOptions {
   double rate_hz = 400.0;
   std::string file_name = "reskin_data_cmd.csv";
+  std::vector<std::string>* files_read = nullptr;  // if set, receives every file read (the CLI's overwrite check)
 };
 Dataset import_reskin_dir(const std::string& dir, const ReskinDirOptions& opt = {});
 
@@ -31,6 +32,7 @@ struct CsvDirOptions {
   std::vector<std::string> channel_patterns;  // glob patterns over header names; empty = all
   std::vector<std::string> classes;      // explicit class names in order; a label outside is an error
   double rate_hz = 100.0;
+  std::vector<std::string>* files_read = nullptr;  // if set, receives every file read (the CLI's overwrite check)
 };
 Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt);
 

@@ -63,15 +63,6 @@ void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std
   }
 }
 
-std::vector<std::string> files_below(const std::string& dir, const std::string& extension) {
-  std::vector<std::string> files;
-  std::error_code ec;
-  for (auto it = std::filesystem::recursive_directory_iterator(dir, ec);
-       !ec && it != std::filesystem::recursive_directory_iterator(); it.increment(ec))
-    if (it->is_regular_file(ec) && it->path().extension() == extension) files.push_back(it->path().string());
-  return files;
-}
-
 void write_text_atomic(const std::string& path, const std::string& text) {
   AtomicOutput out(path);
   {

@@ -37,10 +37,6 @@ struct NamedPath {
 };
 void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std::vector<std::string>& inputs);
 
-// The regular files below `dir` whose name ends in `extension` (".csv"):
-// what an importer reads.
-std::vector<std::string> files_below(const std::string& dir, const std::string& extension);
-
 // Writes `text` to `path` atomically (a report, a JSON result). Throws plies::Error.
 void write_text_atomic(const std::string& path, const std::string& text);
 

@@ -143,6 +143,23 @@ TEST(CliClassical, NoCommandOverwritesItsInput) {
   }
   EXPECT_EQ(file_bytes(data), data_before);
   EXPECT_EQ(file_bytes(model), model_before);
+  // Files written into a folder count too: cv --report DIR onto DIR/cv.json.
+  fs::copy_file(data, dir / "cv.json");
+  const auto cv_json_before = file_bytes(dir / "cv.json");
+  auto rc = run(plies_bin() + " cv --model knn " + (dir / "cv.json").string() + " --folds 2 --report " + dir.string());
+  EXPECT_EQ(rc.exit_code, 2) << rc.output;
+  EXPECT_EQ(file_bytes(dir / "cv.json"), cv_json_before);
+  // An import's episode files are inputs whatever their extension.
+  const auto rec = dir / "rec";
+  fs::create_directories(rec);
+  std::ofstream(rec / "a.dat") << "t,x\n0,1\n1,2\n";
+  std::ofstream(rec / "b.dat") << "t,x\n0,5\n1,6\n";
+  std::ofstream(rec / "labels.csv") << "file,k\na.dat,0\nb.dat,1\n";
+  const auto a_before = file_bytes(rec / "a.dat");
+  rc = run(plies_bin() + " import csv " + rec.string() + " --labels " + (rec / "labels.csv").string() +
+           " --label-column k -o " + (rec / "a.dat").string());
+  EXPECT_EQ(rc.exit_code, 2) << rc.output;
+  EXPECT_EQ(file_bytes(rec / "a.dat"), a_before);
   // Two outputs of one command may not name one file either.
   const auto r = run(plies_bin() + " train --model mlp:hidden=4 " + d + " -o " + (dir / "x").string() +
                      " --metrics " + (dir / "x").string());

@@ -83,7 +83,8 @@ TEST(Cli, UsageErrorsExitTwoWithOneLine) {
   for (const std::string args : {"", "frobnicate", "info", "info a.h5 --bogus", "import csv",
                                  "import csv DIR -o x.h5", "import reskin-dir", "import frobnicate", "plot frobnicate",
                                  "simulate --episodes-per-class 1 -o ''", "simulate --seed -1 -o x.h5",
-                                 "run --model m.plies --replay d.h5 --duration nan"}) {
+                                 "run --model m.plies --replay d.h5 --duration nan", "cv --model knn d.h5 --json ''",
+                                 "cv --model knn d.h5 --folds ' 5'", "plot episodes d.h5 -o ''"}) {
     const auto r = run(plies_bin() + " " + args);
     EXPECT_EQ(r.exit_code, 2) << "plies " << args << ": " << r.output;
     EXPECT_EQ(count_lines(r.output), 1) << "plies " << args << ": " << r.output;
