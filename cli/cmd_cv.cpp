@@ -55,9 +55,7 @@ void add_cv(CLI::App& app) {
   sub->callback([=] {
     std::vector<NamedPath> outputs = {{"--json", *json}};
     if (!report->empty()) {
-      std::error_code ec;
-      if (std::filesystem::exists(*report, ec) && !std::filesystem::is_directory(*report, ec))
-        throw UsageError("--report " + *report + " is a file; the report is a folder");
+      check_output_folder("--report", *report);
       for (const char* f : {"report.md", "cv.json", "confusion.png", "confusion_episode.png"})
         outputs.push_back({"--report", (std::filesystem::path(*report) / f).string()});
     }

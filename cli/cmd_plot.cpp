@@ -150,7 +150,10 @@ void add_plot(CLI::App& app) {
   sub->add_option("-o,--output", o->out_dir, "Output directory")->check(non_empty_path())->required();
   sub->add_option("--nth", o->nth, "Plot the n-th episode of each class (0 = first)")->capture_default_str()->check(whole_number(0));
   sub->add_flag("--raw", o->raw, "Absolute values (default: change from the episode's first 0.25 s)");
-  sub->callback([o] { plot_episodes(*o); });
+  sub->callback([o] {
+    check_output_folder("-o", o->out_dir);
+    plot_episodes(*o);
+  });
 
   auto* cm = plt->add_subcommand("confusion", "A confusion matrix (JSON with \"classes\" and \"confusion\", as "
                                               "scripts/check_sim_knn.py --json writes) as an annotated heatmap.\n"

@@ -57,9 +57,7 @@ void add_sweep(CLI::App& app) {
     }
     if (data_path.empty()) throw UsageError("sweep: missing DATA (usage: plies sweep CONFIG DATA -o DIR)");
     if (*quick && preset->empty()) throw UsageError("--quick shrinks a --preset; edit the config file instead");
-    std::error_code fec;
-    if (std::filesystem::exists(opt->out_dir, fec) && !std::filesystem::is_directory(opt->out_dir, fec))
-      throw UsageError("-o " + opt->out_dir + " is a file; the sweep writes a folder");
+    check_output_folder("-o", opt->out_dir);
     const auto in_dir = [&](const char* file) { return (std::filesystem::path(opt->out_dir) / file).string(); };
     check_outputs_spare_inputs({{"-o", in_dir("config.json")}}, {data_path});  // a rerun may read its own config
     check_outputs_spare_inputs({{"-o", in_dir("results.jsonl")}, {"-o", in_dir("results.csv")},

@@ -63,6 +63,12 @@ void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std
   }
 }
 
+void check_output_folder(const std::string& option, const std::string& dir) {
+  std::error_code ec;
+  if (std::filesystem::exists(dir, ec) && !std::filesystem::is_directory(dir, ec))
+    throw UsageError(option + " " + dir + " is a file, expected a folder");
+}
+
 void write_text_atomic(const std::string& path, const std::string& text) {
   AtomicOutput out(path);
   {

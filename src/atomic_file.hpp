@@ -37,6 +37,10 @@ struct NamedPath {
 };
 void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std::vector<std::string>& inputs);
 
+// Throws UsageError when an output folder option names an existing file
+// (`--report data.h5`), before any work.
+void check_output_folder(const std::string& option, const std::string& dir);
+
 // Writes `text` to `path` atomically (a report, a JSON result). Throws plies::Error.
 void write_text_atomic(const std::string& path, const std::string& text);
 
