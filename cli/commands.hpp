@@ -13,10 +13,6 @@
 
 namespace plies::cli {
 
-// A whole-number option in [lo, hi]; checked on the text, so "-1" is not
-// wrapped to 2^64 - 1 by an unsigned option (CLI11's own range checks print
-// the whole double range in their message). With lo >= 0 and no hi, the
-// whole uint64 range is allowed (seeds).
 // An output path given on the command line may not be empty (`--json ''`
 // would otherwise silently mean "no output").
 inline CLI::Validator non_empty_path() {
@@ -24,6 +20,10 @@ inline CLI::Validator non_empty_path() {
       [](std::string& v) { return v.empty() ? std::string("the path is empty") : std::string(); }, "PATH");
 }
 
+// A whole-number option in [lo, hi]; checked on the text, so "-1" is not
+// wrapped to 2^64 - 1 by an unsigned option (CLI11's own range checks print
+// the whole double range in their message). With lo >= 0 and no hi, the
+// whole uint64 range is allowed (seeds).
 inline CLI::Validator whole_number(long long lo, long long hi = LLONG_MAX) {
   const std::string range = hi == LLONG_MAX ? ">= " + std::to_string(lo)
                                             : "in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
@@ -37,7 +37,7 @@ inline CLI::Validator whole_number(long long lo, long long hi = LLONG_MAX) {
           std::size_t used = 0;
           if (v.empty() || std::isspace(static_cast<unsigned char>(v[0]))) throw std::invalid_argument(v);
           if (lo >= 0) {  // unsigned: no sign, up to 2^64 - 1 when unbounded
-            if (!v.empty() && v[0] != '-' && v[0] != '+') {
+            if (v[0] != '-' && v[0] != '+') {
               const unsigned long long x = std::stoull(v, &used);
               if (used == v.size() && x >= (unsigned long long)lo && (hi == LLONG_MAX || x <= (unsigned long long)hi))
                 return std::string();

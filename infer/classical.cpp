@@ -92,11 +92,13 @@ Scaler read_scaler(const ModelFile& f, int64_t C) {
   Scaler s;
   s.mean = f.get_f32("scaler.mean", {C});
   s.scale = f.get_f32("scaler.scale", {C});
-  for (int64_t c = 0; c < C; ++c)
-    if (!std::isfinite(s.mean[std::size_t(c)]) || !(std::isfinite(s.scale[std::size_t(c)]) && s.scale[std::size_t(c)] > 0))
+  for (std::size_t c = 0; c < s.mean.size(); ++c) {
+    const float mean = s.mean[c], scale = s.scale[c];
+    if (!std::isfinite(mean) || !(std::isfinite(scale) && scale > 0))
       throw Error((f.path.empty() ? std::string("model") : f.path) + ": scaler channel " + std::to_string(c) +
-                  " has mean " + std::to_string(s.mean[std::size_t(c)]) + " and scale " +
-                  std::to_string(s.scale[std::size_t(c)]) + "; expected a finite mean and a finite scale > 0");
+                  " has mean " + std::to_string(mean) + " and scale " + std::to_string(scale) +
+                  "; expected a finite mean and a finite scale > 0");
+  }
   return s;
 }
 
