@@ -17,7 +17,7 @@ void add_import(CLI::App& app) {
   auto* imp = app.add_subcommand("import", "Import recordings into a plies dataset (HDF5).\n"
                                            "Examples:\n"
                                            "  plies import reskin-dir recordings/ -o gray.h5\n"
-                                           "  plies import csv ../shared/data/eflesh/slip --labels ../shared/data/eflesh/slip/labels.csv "
+                                           "  plies import csv build/data/eflesh/slip --labels build/data/eflesh/slip/labels.csv "
                                            "--label-column slip -o slip.h5");
   imp->require_subcommand(1);
 
@@ -46,8 +46,9 @@ void add_import(CLI::App& app) {
   {
     auto* sub = imp->add_subcommand("csv",
                                     "One CSV per episode (header row) plus a labels file mapping file name to label.\n"
-                                    "Example: plies import csv ../shared/data/eflesh/slip --labels "
-                                    "../shared/data/eflesh/slip/labels.csv --label-column slip -o slip.h5");
+                                    "Example: plies import csv build/data/eflesh/slip --labels "
+                                    "build/data/eflesh/slip/labels.csv --label-column slip -o slip.h5\n"
+                                    "(build/data/ holds the real recordings of data/*.tar.xz, unpacked by cmake)");
     auto dir = std::make_shared<std::string>();
     auto out = std::make_shared<std::string>();
     auto opt = std::make_shared<CsvDirOptions>();

@@ -25,7 +25,7 @@ void add_sweep(CLI::App& app) {
       "Examples:\n"
       "  plies sweep --preset table3.5 --quick data.h5 -o sweeps/depth\n"
       "  plies sweep docs/sweeps/table3.4-3x10.json data.h5 -o sweeps/table3.4\n"
-      "  mpirun -np 8 --hostfile hosts plies sweep docs/sweeps/table3.4-3x10.json /shared/data.h5 -o /shared/sweep");
+      "  mpirun -np 8 --hostfile hosts plies sweep docs/sweeps/table3.4-3x10.json /nfs/data.h5 -o /nfs/sweep");
   auto config = std::make_shared<std::string>();
   auto data = std::make_shared<std::string>();
   auto preset = std::make_shared<std::string>();

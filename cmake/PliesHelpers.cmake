@@ -25,7 +25,8 @@ function(plies_add_library name)
 endfunction()
 
 # plies_add_test(NAME SOURCES... [DEPS ...]): one GoogleTest binary, registered
-# with CTest. Tests run from the source root so they can find ../shared.
+# with CTest. Tests run from the source root; the real recordings are under
+# PLIES_DATA_DIR (the build folder's data/, unpacked by cmake/PliesData.cmake).
 function(plies_add_test name)
   cmake_parse_arguments(A "" "" "SOURCES;DEPS" ${ARGN})
   add_executable(${name} ${A_SOURCES})
@@ -33,7 +34,7 @@ function(plies_add_test name)
   target_link_libraries(${name} PRIVATE ${A_DEPS} GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
     PLIES_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    PLIES_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+    PLIES_DATA_DIR="${PLIES_DATA_DIR}"
     PLIES_BINARY_DIR="${PROJECT_BINARY_DIR}")
   include(GoogleTest)
   gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)

@@ -19,7 +19,7 @@ echo "== 1. plies reproduce --quick: every table of the reference work, from not
 "$PLIES" reproduce --quick -o "$OUT/reproduce"
 
 echo "== 2. the real eFlesh slip recordings"
-SLIP=../shared/data/eflesh/slip
+SLIP="$BUILD/data/eflesh/slip"   # data/eflesh.tar.xz, unpacked by cmake
 "$PLIES" import csv "$SLIP" --labels "$SLIP/labels.csv" --label-column slip -o "$OUT/slip.h5"
 "$PLIES" info "$OUT/slip.h5" | head -14
 

@@ -37,7 +37,8 @@ inline int count_lines(const std::string& s) {
 }
 
 inline std::string plies_bin() { return std::string(PLIES_BINARY_DIR) + "/plies"; }
-inline std::string shared_dir() { return PLIES_SHARED_DIR; }
+// The real recordings (data/*.tar.xz), unpacked by CMake into the build folder.
+inline std::string data_dir() { return PLIES_DATA_DIR; }
 
 // A fresh, empty temporary directory unique to this process and name.
 inline std::filesystem::path fresh_dir(const std::string& name) {

@@ -17,7 +17,7 @@ using plies::test::run;
 
 namespace {
 
-std::string slip_dir() { return plies::test::shared_dir() + "/data/eflesh/slip"; }
+std::string slip_dir() { return plies::test::data_dir() + "/eflesh/slip"; }
 
 // Imports the slip recordings once per test binary.
 const fs::path& slip_h5() {

@@ -15,7 +15,7 @@ using plies::test::run;
 
 namespace {
 
-std::string slip_dir() { return plies::test::shared_dir() + "/data/eflesh/slip"; }
+std::string slip_dir() { return plies::test::data_dir() + "/eflesh/slip"; }
 
 std::string import_slip(const fs::path& out) {
   return plies_bin() + " import csv " + slip_dir() + " --labels " + slip_dir() +

@@ -14,7 +14,7 @@ using namespace plies;
 
 namespace {
 
-const std::string kSlip = std::string(PLIES_SHARED_DIR) + "/data/eflesh/slip";
+const std::string kSlip = std::string(PLIES_DATA_DIR) + "/eflesh/slip";
 
 fs::path fresh_dir(const std::string& name) {
   auto d = fs::temp_directory_path() / ("plies_import_" + std::to_string(::getpid())) / name;

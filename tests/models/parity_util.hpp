@@ -49,10 +49,13 @@ inline Arrays blobs(std::size_t n, std::size_t C, std::size_t K, uint64_t seed, 
   return a;
 }
 
+// The eflesh slip recordings (data/eflesh.tar.xz, unpacked by CMake).
+inline fs::path slip_dir() { return fs::path(PLIES_DATA_DIR) / "eflesh/slip"; }
+
 // The eflesh slip recordings: 137 episodes x 300 readings x 30 channels,
 // label = labels.csv's slip column; every `stride`-th reading.
 inline Arrays slip(std::size_t stride) {
-  const fs::path dir = fs::path(PLIES_SHARED_DIR) / "data/eflesh/slip";
+  const fs::path dir = slip_dir();
   CsvFile labels((dir / "labels.csv").string());
   Arrays a;
   a.K = 2;
@@ -70,7 +73,13 @@ inline Arrays slip(std::size_t stride) {
   return a;
 }
 
-inline bool have_slip() { return fs::exists(fs::path(PLIES_SHARED_DIR) / "data/eflesh/slip/labels.csv"); }
+// The recordings always ship with the tree: their absence is a broken build
+// folder, a failure (ASSERT_TRUE(have_slip()) << no_slip()), never a skip.
+inline bool have_slip() { return fs::exists(slip_dir() / "labels.csv"); }
+inline std::string no_slip() {
+  return "no slip recordings in " + slip_dir().string() +
+         ": the data folder is missing (re-run cmake, which unpacks data/eflesh.tar.xz)";
+}
 
 // Standardises train and test with the train split's mean and population std
 // (zero std -> 1), as models/scaler does; in double, stored as float.

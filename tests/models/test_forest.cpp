@@ -73,7 +73,7 @@ Split blob_split(std::size_t n, std::size_t C, std::size_t K, uint64_t seed) {
 
 TEST(ForestParity, BalancedAccuracyMatchesSklearnOnSlipRecordings) {
   if (!have_sklearn()) GTEST_SKIP() << "no python3-sklearn";
-  if (!have_slip()) GTEST_SKIP() << "no slip recordings under shared/data";
+  ASSERT_TRUE(have_slip()) << no_slip();
   compare_folds(slip(10), "slip recordings");
 }
 

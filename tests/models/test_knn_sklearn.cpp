@@ -48,7 +48,7 @@ bool have_sklearn() {
 }
 
 Arrays slip_fixture() {
-  const std::string dir = std::string(PLIES_SHARED_DIR) + "/data/eflesh/slip";
+  const std::string dir = std::string(PLIES_DATA_DIR) + "/eflesh/slip";
   CsvFile labels(dir + "/labels.csv");
   Arrays a;
   a.C = 15;

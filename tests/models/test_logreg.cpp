@@ -77,7 +77,7 @@ TEST(LogregParity, ProbabilitiesMatchSklearnOnBlobs) {
 
 TEST(LogregParity, ProbabilitiesMatchSklearnOnSlipRecordings) {
   if (!have_sklearn()) GTEST_SKIP() << "no python3-sklearn";
-  if (!have_slip()) GTEST_SKIP() << "no slip recordings under shared/data";
+  ASSERT_TRUE(have_slip()) << no_slip();
   Arrays a = slip(5);
   std::vector<bool> is_test(a.n());
   for (std::size_t i = 0; i < a.n(); ++i) is_test[i] = a.episode[i] % 4 == 0;

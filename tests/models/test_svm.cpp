@@ -149,7 +149,7 @@ TEST(SvmPredict, ReproducesLibsvmFourClasses) {
 }
 
 TEST(SvmPredict, ReproducesLibsvmTwoClassesSlip) {
-  if (!have_slip()) GTEST_SKIP() << "no slip recordings under shared/data";
+  ASSERT_TRUE(have_slip()) << no_slip();
   const Split all = slip_split();
   Split s = all;  // every second training reading: both classes, a quick fit
   s.train_x.clear();
@@ -211,7 +211,7 @@ TEST(SvmParity, PredictionsMatchSklearnOnBlobs) {
 
 TEST(SvmParity, PredictionsMatchSklearnOnSlipRecordings) {
   if (!have_sklearn()) GTEST_SKIP() << "no python3-sklearn";
-  if (!have_slip()) GTEST_SKIP() << "no slip recordings under shared/data";
+  ASSERT_TRUE(have_slip()) << no_slip();
   EXPECT_GE(sklearn_agreement(slip_split(), 30, 2, "", "C=1", "slip recordings, C=1"), 0.999);
 }
 
