@@ -20,8 +20,9 @@ void add_cv(CLI::App& app) {
   auto* sub = app.add_subcommand(
       "cv",
       "Cross-validate a model (classical or deep) with episode-grouped splits (no reading of a test episode reaches\n"
-      "training or the scaler). Prints balanced accuracy (mean +- std over folds) at reading and episode\n"
-      "(mode vote) level, the average normalised confusion matrix, per-class accuracy and the episodes voted wrong.\n"
+      "training or the scaler). Prints balanced accuracy (mean +- std over folds) at reading and episode level\n"
+      "(every --rule, the chosen one first), the average normalised confusion matrix, per-class accuracy and the\n"
+      "episodes decided wrong.\n"
       "Examples:\n"
       "  plies cv --model knn:k=10,weights=distance data.h5 --folds 100 --scheme paper\n"
       "  plies cv --model knn data.h5 --scheme group-kfold --folds 5 --group-column cloth --json cv.json\n"
@@ -51,6 +52,7 @@ void add_cv(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--json", *json, "Write the full result as JSON to FILE")->check(non_empty_path());
   sub->add_option("--report", *report, "Write report.md, cv.json and confusion heatmaps (PNG) into DIR")->check(non_empty_path());
+  add_rule_option(sub, opt->rule);
   add_deep_train_options(sub, *deep, false);
   sub->callback([=] {
     std::vector<NamedPath> outputs = {{"--json", *json}};
@@ -69,8 +71,9 @@ void add_cv(CLI::App& app) {
       deep->progress = opt->progress;
       const int threads = opt->threads;
       const std::string spec = opt->spec;
-      opt->fold_fn = [&ds, spec, threads, deep](const Split& s, uint64_t seed) {
-        return run_fold(ds, spec, s, seed, threads, *deep).eval;
+      const EpisodeRule rule = opt->rule;
+      opt->fold_fn = [&ds, spec, threads, deep, rule](const Split& s, uint64_t seed) {
+        return run_fold(ds, spec, s, seed, threads, *deep, rule).eval;
       };
     }
     CvResult r = run_cv(ds, *opt);
@@ -88,7 +91,7 @@ void add_cv(CLI::App& app) {
       plot::write_heatmap(*report + "/confusion.png", matrix_rows(r.confusion, K), ds.classes, ds.classes,
                           r.options.spec + ": readings, mean of " + std::to_string(r.folds.size()) + " folds" + tag);
       plot::write_heatmap(*report + "/confusion_episode.png", matrix_rows(r.episode_confusion, K), ds.classes,
-                          ds.classes, r.options.spec + ": episodes (mode vote)" + tag);
+                          ds.classes, r.options.spec + ": episodes (" + episode_rule_name(r.options.rule) + ")" + tag);
       write_text_atomic(*report + "/cv.json", j.dump(2) + "\n");
       write_text_atomic(*report + "/report.md",
                  md + "\n![reading-level confusion](confusion.png)\n\n![episode-level confusion](confusion_episode.png)\n");

@@ -18,7 +18,8 @@ void add_evaluate(CLI::App& app) {
   auto* sub = app.add_subcommand(
       "evaluate",
       "Evaluate a trained model (classical or deep) on every labelled reading of a dataset: balanced accuracy at\n"
-      "reading and episode (mode vote) level, normalised confusion matrix, per-class accuracy.\n"
+      "reading and episode level (episodes decided by --rule; every rule is in --json), normalised confusion\n"
+      "matrix, per-class accuracy.\n"
       "Example:\n"
       "  plies evaluate knn.plies test.h5 --json eval.json");
   auto model = std::make_shared<std::string>();
@@ -27,6 +28,8 @@ void add_evaluate(CLI::App& app) {
   sub->add_option("MODEL", *model, "Model file from 'plies train'")->required();
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
   sub->add_option("--json", *json, "Write the result as JSON to FILE")->check(non_empty_path());
+  auto rule = std::make_shared<EpisodeRule>(kDefaultEpisodeRule);
+  add_rule_option(sub, *rule);
   sub->callback([=] {
     check_outputs_spare_inputs({{"--json", *json}}, {*model, *data});
     const ModelFile mf = read_model_file(*model);
@@ -41,19 +44,26 @@ void add_evaluate(CLI::App& app) {
     if (mf.kind == "deep") {  // streamed from each grasp's onset, as the engine does
       const DeepModel m = deep_model_from_file(mf);
       check_deep_model_matches(m, ds, *model, *data);
-      ev = evaluate_deep(m, ds, all);
+      ev = evaluate_deep(m, ds, all, *rule);
       spec = m.spec;
     } else {
       const ClassicalModel m = classical_model_from_file(mf);
       check_model_matches(m, ds, *model, *data);
-      ev = evaluate_classical(m, ds, all);
+      ev = evaluate_classical(m, ds, all, *rule);
       spec = m.spec;
     }
     const std::size_t K = ds.num_classes();
     std::printf("# %s on %s%s\n\n", spec.c_str(), data->c_str(), ds.is_simulated() ? "  [SIMULATED DATA]" : "");
-    std::printf("balanced accuracy %.3f (readings, %lld), %.3f (episodes, mode vote, %lld)\n\n",
+    std::printf("balanced accuracy %.3f (readings, %lld), %.3f (episodes, %s, %lld)\n",
                 ev.reading.balanced_accuracy(), static_cast<long long>(ev.reading.total()),
-                ev.episode.balanced_accuracy(), static_cast<long long>(ev.episode.total()));
+                ev.episode.balanced_accuracy(), episode_rule_name(ev.rule), static_cast<long long>(ev.episode.total()));
+    std::printf("accuracy %.3f (readings), %.3f (episodes, %s)\n", ev.reading.accuracy(), ev.episode.accuracy(),
+                episode_rule_name(ev.rule));
+    std::printf("episodes by rule (balanced accuracy / accuracy):");
+    for (EpisodeRule r : kAllEpisodeRules)
+      std::printf(" %s %.3f / %.3f", episode_rule_name(r), ev.episode_by_rule[std::size_t(r)].balanced_accuracy(),
+                  ev.episode_by_rule[std::size_t(r)].accuracy());
+    std::printf("\n\n");
     std::printf("%s\n", confusion_markdown(ev.reading.normalised(), ds.classes).c_str());
     std::printf("| class | readings correct / total | accuracy |\n|---|---|---|\n");
     const auto rec = ev.reading.recall();
@@ -82,6 +92,13 @@ void add_evaluate(CLI::App& app) {
       };
       j["reading"] = level(ev.reading);
       j["episode"] = level(ev.episode);
+      j["episode"]["rule"] = episode_rule_name(ev.rule);
+      for (EpisodeRule r : kAllEpisodeRules) {
+        const auto& c = ev.episode_by_rule[std::size_t(r)];
+        j["episode"]["by_rule"][episode_rule_name(r)] = {{"balanced_accuracy", c.balanced_accuracy()},
+                                                         {"accuracy", c.accuracy()}};
+      }
+      j["episodes"] = episode_outcomes_json(ev.episodes);
       write_text_atomic(*json, j.dump(2) + "\n");
     }
   });

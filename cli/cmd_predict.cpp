@@ -1,6 +1,7 @@
 // plies predict model data.h5 -o predictions.csv
 #include <algorithm>
 #include <cstdio>
+#include <memory>
 #include <vector>
 
 #include "cli/commands.hpp"
@@ -13,15 +14,77 @@
 
 namespace plies::cli {
 
+namespace {
+
+// --episodes: one row per episode with its decision under --rule, voted over
+// its labelled readings (as `plies evaluate` decides), or over every
+// predicted reading of an episode without labels.
+class EpisodeDecisions {
+ public:
+  EpisodeDecisions(const std::string& path, const Dataset& ds, EpisodeRule rule)
+      : path_(path), ds_(ds), rule_(rule), vote_(std::max<std::size_t>(1, longest(ds)), std::max<std::size_t>(1, ds.num_classes())) {
+    if (path_.empty()) return;
+    out_ = std::make_unique<AtomicOutput>(path_);
+    f_ = std::fopen(out_->temp_path().c_str(), "w");
+    if (!f_) throw Error(path_ + ": cannot write");
+    std::fprintf(f_, "episode,label,decided,decided_name,rule,readings_voted\n");
+  }
+  ~EpisodeDecisions() {
+    if (f_) std::fclose(f_);
+  }
+  void begin(std::size_t e) {
+    vote_.reset();
+    labelled_ = false;
+    for (int64_t i = ds_.episode_offsets[e]; i < ds_.episode_offsets[e + 1] && !labelled_; ++i)
+      labelled_ = ds_.reading_label(std::size_t(i), e) >= 0;
+  }
+  // reading row i of episode e, its predicted class and probabilities [K].
+  void add(std::size_t e, std::size_t i, int label, const float* proba) {
+    if (f_ && (!labelled_ || ds_.reading_label(i, e) >= 0)) vote_.add(label, proba);
+  }
+  void end(std::size_t e) {
+    if (!f_) return;
+    const int d = vote_.decide(rule_);
+    std::fprintf(f_, "%zu,%d,%d,%s,%s,%zu\n", e, ds_.labels.empty() ? -1 : ds_.labels[e], d,
+                 d >= 0 ? ds_.classes[std::size_t(d)].c_str() : "", episode_rule_name(rule_), vote_.size());
+  }
+  void commit() {
+    if (!f_) return;
+    const bool ok = std::fflush(f_) == 0 && !std::ferror(f_);
+    std::fclose(f_);
+    f_ = nullptr;
+    if (!ok) throw Error(path_ + ": write failed");
+    out_->commit();
+    std::printf("wrote %s: %zu episodes, decided by %s\n", path_.c_str(), ds_.num_episodes(), episode_rule_name(rule_));
+  }
+
+ private:
+  static std::size_t longest(const Dataset& ds) {
+    std::size_t n = 0;
+    for (std::size_t e = 0; e < ds.num_episodes(); ++e) n = std::max(n, ds.episode_length(e));
+    return n;
+  }
+  std::string path_;
+  const Dataset& ds_;
+  EpisodeRule rule_;
+  Vote vote_;
+  bool labelled_ = false;
+  std::unique_ptr<AtomicOutput> out_;
+  std::FILE* f_ = nullptr;
+};
+
+}  // namespace
+
 // Deep models: one sequence per episode from its grasp onset to its end.
 static void predict_deep_csv(const ModelFile& file, const std::string& model, const std::string& data,
-                             const std::string& out) {
+                             const std::string& out, const std::string& episodes_out, EpisodeRule rule) {
   const DeepModel m = deep_model_from_file(file);
   const Dataset ds = read_dataset(data);
   if (ds.num_readings() == 0) throw Error(data + ": holds no readings to predict");
   check_deep_model_matches(m, ds, model, data);
   const std::size_t K = ds.num_classes();
   DeepSequencePredictor pred(m);
+  EpisodeDecisions decisions(episodes_out, ds, rule);
   AtomicOutput ao(out);
   std::FILE* f = std::fopen(ao.temp_path().c_str(), "w");
   if (!f) throw Error(out + ": cannot write");
@@ -37,17 +100,21 @@ static void predict_deep_csv(const ModelFile& file, const std::string& model, co
     if (onset == n) onset = 0;  // no labelled reading: stream the whole episode
     p.resize((n - onset) * K);
     pred.predict(ds.reading(b + onset), n - onset, p.data());
+    decisions.begin(e);
     for (std::size_t i = 0; i < n; ++i) {
       if (i < onset) {
         std::fprintf(f, "%zu,%zu,-1", e, i);
         for (std::size_t k = 0; k < K; ++k) std::fputc(',', f);
       } else {
         const float* q = p.data() + (i - onset) * K;
-        std::fprintf(f, "%zu,%zu,%d", e, i, int(std::max_element(q, q + K) - q));
+        const int cls = int(std::max_element(q, q + K) - q);
+        decisions.add(e, b + i, cls, q);
+        std::fprintf(f, "%zu,%zu,%d", e, i, cls);
         for (std::size_t k = 0; k < K; ++k) std::fprintf(f, ",%.6g", double(q[k]));
       }
       std::fputc('\n', f);
     }
+    decisions.end(e);
     bar.advance(n);
   }
   bar.finish();
@@ -55,6 +122,7 @@ static void predict_deep_csv(const ModelFile& file, const std::string& model, co
   std::fclose(f);
   if (!ok) throw Error(out + ": write failed");
   ao.commit();
+  decisions.commit();
   std::printf("wrote %s: %zu readings\n", out.c_str(), ds.num_readings());
 }
 
@@ -64,24 +132,32 @@ void add_predict(CLI::App& app) {
       "Predict every reading of a dataset with a trained model. Writes CSV, one row per reading:\n"
       "episode, index (within the episode), predicted class, one probability column per class.\n"
       "Deep models stream each episode from its grasp onset (first labelled reading), as the engine does;\n"
-      "readings before the onset get class -1 and empty probabilities.\n"
+      "readings before the onset get class -1 and empty probabilities. --episodes FILE also writes one row per\n"
+      "episode: its decision under --rule over its labelled readings (as 'plies evaluate' decides), or over\n"
+      "every predicted reading of an episode without labels.\n"
       "Example:\n"
-      "  plies predict knn.plies data.h5 -o predictions.csv");
+      "  plies predict knn.plies data.h5 -o predictions.csv\n"
+      "  plies predict cnn_lstm.plies data.h5 -o readings.csv --episodes episodes.csv --rule log-proba");
   auto model = std::make_shared<std::string>();
   auto data = std::make_shared<std::string>();
   auto out = std::make_shared<std::string>();
   sub->add_option("MODEL", *model, "Model file from 'plies train'")->required();
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
   sub->add_option("-o,--output", *out, "CSV file to write")->check(non_empty_path())->required();
+  auto episodes = std::make_shared<std::string>();
+  sub->add_option("--episodes", *episodes, "Also write each episode's decision (CSV) to FILE")->check(non_empty_path());
+  auto rule = std::make_shared<EpisodeRule>(kDefaultEpisodeRule);
+  add_rule_option(sub, *rule);
   sub->callback([=] {
-    check_outputs_spare_inputs({{"-o", *out}}, {*model, *data});
+    check_outputs_spare_inputs({{"-o", *out}, {"--episodes", *episodes}}, {*model, *data});
     const ModelFile mf = read_model_file(*model);  // read once; the kind picks the path
-    if (mf.kind == "deep") return predict_deep_csv(mf, *model, *data, *out);
+    if (mf.kind == "deep") return predict_deep_csv(mf, *model, *data, *out, *episodes, *rule);
     const ClassicalModel m = classical_model_from_file(mf);
     const Dataset ds = read_dataset(*data);
     if (ds.num_readings() == 0) throw Error(*data + ": holds no readings to predict");
     check_model_matches(m, ds, *model, *data);
     const std::size_t C = ds.num_channels(), K = ds.num_classes();
+    EpisodeDecisions decisions(*episodes, ds, *rule);
     AtomicOutput ao(*out);
     std::FILE* f = std::fopen(ao.temp_path().c_str(), "w");
     if (!f) throw Error(*out + ": cannot write");
@@ -91,14 +167,16 @@ void add_predict(CLI::App& app) {
     std::vector<float> z(C), p(K);
     Progress bar("predict", ds.num_readings(), "readings");
     for (std::size_t e = 0; e < ds.num_episodes(); ++e) {
+      decisions.begin(e);
       for (int64_t i = ds.episode_offsets[e]; i < ds.episode_offsets[e + 1]; ++i) {
         m.scaler.apply(ds.reading(std::size_t(i)), z.data());
-        m.predictor->predict_proba(z.data(), p.data());
-        const int cls = m.predictor->predict(z.data());
+        const int cls = m.predictor->predict_with_proba(z.data(), p.data());
+        decisions.add(e, std::size_t(i), cls, p.data());
         std::fprintf(f, "%zu,%lld,%d", e, static_cast<long long>(i - ds.episode_offsets[e]), cls);
         for (std::size_t k = 0; k < K; ++k) std::fprintf(f, ",%.6g", double(p[k]));
         std::fputc('\n', f);
       }
+      decisions.end(e);
       bar.advance(ds.episode_length(e));
     }
     bar.finish();
@@ -106,6 +184,7 @@ void add_predict(CLI::App& app) {
     std::fclose(f);
     if (!ok) throw Error(*out + ": write failed");
     ao.commit();
+    decisions.commit();
     std::printf("wrote %s: %zu readings\n", out->c_str(), ds.num_readings());
   });
 }

@@ -11,6 +11,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "infer/vote.hpp"
+
 namespace plies::cli {
 
 // An output path given on the command line may not be empty (`--json ''`
@@ -69,6 +71,24 @@ inline CLI::Validator finite_number(double lo, bool above = false) {
         return "must be a finite number " + range + ", not '" + v + "'";
       },
       shown);
+}
+
+// --rule RULE: the episode decision (infer/vote.hpp) that a command reports.
+inline CLI::Option* add_rule_option(CLI::App* sub, EpisodeRule& rule) {
+  return sub
+      ->add_option_function<std::string>(
+          "--rule", [&rule](const std::string& v) { parse_episode_rule(v, rule); },
+          std::string("Episode decision from its reading predictions: ") + kEpisodeRuleNames + " (default " +
+              episode_rule_name(kDefaultEpisodeRule) +
+              ").\nmode: most frequent label; log-proba: highest mean log-probability; mean-proba: highest mean\n"
+              "probability; last: the last reading's prediction (a recurrent model's summary)")
+      ->check(CLI::Validator(
+          [](std::string& v) {
+            EpisodeRule r;
+            return parse_episode_rule(v, r) ? std::string()
+                                            : "unknown rule '" + v + "' (known: " + kEpisodeRuleNames + ")";
+          },
+          "RULE"));
 }
 
 void add_import(CLI::App& app);

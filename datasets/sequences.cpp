@@ -1,6 +1,8 @@
 #include "datasets/sequences.hpp"
 
 #include <algorithm>
+#include <cstdint>
+#include <map>
 
 #include "src/error.hpp"
 
@@ -22,21 +24,82 @@ std::vector<Segment> labelled_segments(const Dataset& ds, const std::vector<std:
   return out;
 }
 
+std::string left_out_message(const std::vector<std::size_t>& episodes, std::size_t of, const std::string& why) {
+  std::string s = "left out " + std::to_string(episodes.size()) + " of " + std::to_string(of) + " episodes (" + why +
+                  "): ";
+  for (std::size_t i = 0; i < episodes.size() && i < 10; ++i) s += (i ? ", " : "") + std::to_string(episodes[i]);
+  if (episodes.size() > 10) s += ", ...";
+  return s;
+}
+
 std::vector<Window> cut_windows(const std::vector<Segment>& segments, std::size_t length, std::size_t stride) {
   if (length == 0 || stride == 0) throw UsageError("window length and stride must be at least 1");
   std::vector<Window> out;
-  std::size_t longest = 0;
   for (std::size_t s = 0; s < segments.size(); ++s) {
     const Segment& seg = segments[s];
-    longest = std::max(longest, seg.length());
-    if (seg.length() < length) continue;
+    if (seg.length() == 0) continue;
+    if (seg.length() <= length) {
+      out.push_back({s, seg.begin, seg.length()});
+      continue;
+    }
     std::size_t b = seg.begin;
-    for (; b + length <= seg.end; b += stride) out.push_back({s, b});
-    if (b - stride + length < seg.end) out.push_back({s, seg.end - length});
+    for (; b + length <= seg.end; b += stride) out.push_back({s, b, length});
+    if (b - stride + length < seg.end) out.push_back({s, seg.end - length, length});
   }
-  if (out.empty())
-    throw UsageError("window of " + std::to_string(length) + " readings is longer than every episode's labelled " +
-                     "segment (longest: " + std::to_string(longest) + "); choose --window <= " + std::to_string(longest));
+  return out;
+}
+
+Windowing choose_windowing(const std::vector<Segment>& segments, std::size_t window, std::size_t stride) {
+  Windowing w;
+  std::size_t longest = 0, shortest = SIZE_MAX;
+  std::vector<std::size_t> lengths;
+  for (const auto& s : segments) {
+    longest = std::max(longest, s.length());
+    shortest = std::min(shortest, s.length());
+    lengths.push_back(s.length());
+  }
+  if (segments.empty()) shortest = 0;
+  std::string why;
+  if (window > 0) {
+    w.window = window;
+    why = "window " + std::to_string(window) + " (given)";
+  } else {
+    w.window = std::max<std::size_t>(1, std::min(longest, kDefaultWindowCap));
+    why = "window " + std::to_string(w.window) +
+          (longest <= kDefaultWindowCap ? " (the longest labelled segment)"
+                                        : " (the cap; the longest labelled segment is " + std::to_string(longest) + ")");
+  }
+  if (stride > 0) {
+    w.stride = stride;
+    why += ", stride " + std::to_string(stride) + " (given)";
+  } else {
+    w.stride = std::max<std::size_t>(1, w.window / 4);
+    why += ", stride " + std::to_string(w.stride) + " (a quarter of the window)";
+  }
+  for (std::size_t n : lengths) w.shorter += n < w.window;
+  std::sort(lengths.begin(), lengths.end());
+  why += "; " + std::to_string(segments.size()) + " episodes of " + std::to_string(shortest) + ".." +
+         std::to_string(longest) + " labelled readings (median " +
+         std::to_string(lengths.empty() ? 0 : lengths[lengths.size() / 2]) + ")";
+  if (w.shorter) why += ", " + std::to_string(w.shorter) + " shorter than the window, each used whole";
+  w.why = why;
+  return w;
+}
+
+std::vector<std::vector<std::size_t>> batches_by_length(const std::vector<Window>& windows,
+                                                        const std::vector<std::size_t>& order, std::size_t batch) {
+  std::vector<std::vector<std::size_t>> out;
+  std::map<std::size_t, std::vector<std::size_t>> pending;  // length -> windows waiting
+  for (const std::size_t i : order) {
+    auto& p = pending[windows[i].length];
+    p.push_back(i);
+    if (p.size() == batch) {
+      out.push_back(std::move(p));
+      p.clear();
+    }
+  }
+  for (auto& [length, p] : pending)
+    if (!p.empty()) out.push_back(std::move(p));
   return out;
 }
 

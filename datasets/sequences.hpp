@@ -3,11 +3,14 @@
 // A grasp's labelled segment runs from its first labelled reading (grasp
 // onset: where the engine resets its state) to its last. Training windows
 // start at onset and every `stride` readings after it, so the first window of
-// each episode sees exactly what the streaming engine sees after reset.
+// each episode sees exactly what the streaming engine sees after reset. An
+// episode shorter than the window is one window of its own length: nothing
+// is dropped for being short.
 #pragma once
 
 #include <cstddef>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "src/dataset.hpp"
@@ -25,15 +28,41 @@ struct Segment {
 // labelled reading is skipped.
 std::vector<Segment> labelled_segments(const Dataset& ds, const std::vector<std::size_t>& episodes);
 
+// "left out 2 of 10 episodes (no labelled reading): 3, 7" (at most 10 listed).
+std::string left_out_message(const std::vector<std::size_t>& episodes, std::size_t of, const std::string& why);
+
 struct Window {
   std::size_t segment = 0;  // index into the segments vector
   std::size_t begin = 0;    // first reading row
+  std::size_t length = 0;   // readings: the window length, or the whole segment if it is shorter
 };
 
 // Windows of `length` readings every `stride` readings from each segment's
 // onset, plus one ending at the segment's end if the stride skipped the tail.
-// Segments shorter than `length` give none. Throws UsageError if no segment
-// is long enough, naming the longest.
+// A segment shorter than `length` is one window of its whole length, so
+// every episode trains whatever its length.
 std::vector<Window> cut_windows(const std::vector<Segment>& segments, std::size_t length, std::size_t stride);
+
+// The window and stride a training run uses: the user's, or when 0, chosen
+// from the episodes' labelled segments. The default window is the longest
+// segment, capped at kDefaultWindowCap readings (a recurrent model then
+// learns from onset over whole short episodes, and long ones are cut into
+// overlapping windows); the default stride is a quarter of the window.
+// `why` says what was chosen and from what, for the run's log.
+inline constexpr std::size_t kDefaultWindowCap = 128;
+struct Windowing {
+  std::size_t window = 0, stride = 0;
+  std::size_t shorter = 0;  // segments shorter than the window: each used whole
+  std::string why;
+};
+Windowing choose_windowing(const std::vector<Segment>& segments, std::size_t window, std::size_t stride);
+
+// Batches of window indices, each batch of windows of one length (so no
+// padding is needed and every architecture, the bidirectional one included,
+// sees exactly its windows). Windows are taken in `order`; a batch is emitted
+// when it holds `batch` windows of its length; the partial batches follow,
+// shortest length first. With one length this is `order` cut every `batch`.
+std::vector<std::vector<std::size_t>> batches_by_length(const std::vector<Window>& windows,
+                                                        const std::vector<std::size_t>& order, std::size_t batch);
 
 }  // namespace plies

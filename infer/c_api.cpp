@@ -5,17 +5,25 @@
 #include <string>
 
 #include "infer/engine.hpp"
+#include "infer/vote.hpp"
 
 struct plies_engine {
   plies::Engine engine;
   plies::Prediction p;
 };
 
+struct plies_vote {
+  plies::Vote vote;
+};
+
+static_assert(PLIES_RULE_MODE == int(plies::EpisodeRule::Mode) && PLIES_RULE_LOG_PROBA == int(plies::EpisodeRule::LogProba) &&
+              PLIES_RULE_MEAN_PROBA == int(plies::EpisodeRule::MeanProba) && PLIES_RULE_LAST == int(plies::EpisodeRule::Last));
+
 namespace {
 thread_local std::string g_error;
 
 template <class F>
-plies_engine* guarded(F f) {
+auto guarded(F f) -> decltype(f()) {
   try {
     g_error.clear();
     return f();
@@ -74,6 +82,32 @@ int plies_push(plies_engine* e, const float* reading, int n, float* proba, int p
   if (proba)
     for (int k = 0; k < K; ++k) proba[k] = e->p.proba[std::size_t(k)];
   return e->p.label;
+}
+
+plies_vote* plies_vote_new(int window, int classes) {
+  return guarded([&]() -> plies_vote* {
+    if (window < 1 || classes < 1 || classes > PLIES_MAX_CLASSES)
+      throw std::invalid_argument("plies_vote_new: window must be >= 1 and classes in [1, " +
+                                  std::to_string(PLIES_MAX_CLASSES) + "], not " + std::to_string(window) + " and " +
+                                  std::to_string(classes));
+    return new plies_vote{plies::Vote(std::size_t(window), std::size_t(classes))};
+  });
+}
+void plies_vote_free(plies_vote* v) { delete v; }
+void plies_vote_reset(plies_vote* v) {
+  if (v) v->vote.reset();
+}
+int plies_vote_add(plies_vote* v, int label, const float* proba, int n) {
+  if (!v || !proba || n < 0 || std::size_t(n) != v->vote.classes()) return 0;
+  return v->vote.add(label, proba) ? 1 : 0;
+}
+int plies_vote_decide(const plies_vote* v, int rule) {
+  if (!v || rule < 0 || rule >= int(plies::kEpisodeRules)) return -1;
+  return v->vote.decide(plies::EpisodeRule(rule));
+}
+int plies_rule_from_name(const char* name) {
+  plies::EpisodeRule r;
+  return name && plies::parse_episode_rule(name, r) ? int(r) : -1;
 }
 
 const char* plies_last_error(void) { return g_error.c_str(); }

@@ -15,6 +15,15 @@
  *   }
  *   plies_close(e);
  *
+ * The episode decision over the last M predictions (the grasp policy's vote):
+ *
+ *   plies_vote* v = plies_vote_new(160, K);          // allocates here only
+ *   plies_vote_reset(v);                              // at grasp onset, with plies_reset
+ *   int k = plies_push(e, reading, C, proba, K);
+ *   if (k >= 0) plies_vote_add(v, k, proba, K);
+ *   int decided = plies_vote_decide(v, PLIES_RULE_LOG_PROBA);   // -1 while empty
+ *   plies_vote_free(v);
+ *
  * Full example: infer/examples/controller.c.
  *
  * Return codes of plies_push:
@@ -47,7 +56,14 @@ extern "C" {
 #define PLIES_BAD_WIDTH (-2)
 #define PLIES_BAD_ARG (-3)
 
+/* Episode decision rules (infer/vote.hpp): */
+#define PLIES_RULE_MODE 0       /* most frequent label (ties: smallest class) */
+#define PLIES_RULE_LOG_PROBA 1  /* highest mean log-probability (the default of evaluate, cv, predict) */
+#define PLIES_RULE_MEAN_PROBA 2 /* highest mean probability */
+#define PLIES_RULE_LAST 3       /* the newest prediction */
+
 typedef struct plies_engine plies_engine;
+typedef struct plies_vote plies_vote;
 
 /* Loads a native model file (deep or classical). NULL on failure: see
  * plies_last_error(). precision: "fp32" (NULL means fp32), "bf16" or "int8"
@@ -67,6 +83,19 @@ int plies_window(const plies_engine* e);              /* bilstm's trailing windo
 void plies_reset(plies_engine* e);
 /* reading: n raw floats; proba: NULL or room for proba_cap >= K floats. */
 int plies_push(plies_engine* e, const float* reading, int n, float* proba, int proba_cap);
+
+/* A vote over the last `window` predictions of `classes` classes. NULL on
+ * failure (window < 1, classes < 1 or > PLIES_MAX_CLASSES): see plies_last_error(). */
+plies_vote* plies_vote_new(int window, int classes);
+void plies_vote_free(plies_vote* v); /* NULL is fine */
+void plies_vote_reset(plies_vote* v);
+/* Adds one prediction (label and proba[0..n), n = classes); returns 1 if
+ * counted, 0 if skipped (label out of range, NULL, n != classes). Never allocates. */
+int plies_vote_add(plies_vote* v, int label, const float* proba, int n);
+/* The decision under rule (PLIES_RULE_*): a class, or -1 while empty or for an unknown rule. */
+int plies_vote_decide(const plies_vote* v, int rule);
+/* "mode", "log-proba", "mean-proba", "last" -> PLIES_RULE_*; -1 if unknown or NULL. */
+int plies_rule_from_name(const char* name);
 
 /* The last error of this thread ("" if none). */
 const char* plies_last_error(void);

@@ -109,6 +109,17 @@ Interval wilson_interval(int64_t successes, int64_t n, double z) {
   return {successes == 0 ? 0.0 : std::max(0.0, centre - half), successes == n ? 1.0 : std::min(1.0, centre + half)};
 }
 
+Interval mean_interval95(const std::vector<double>& v) {
+  const MeanStd m = mean_std(v);
+  if (v.size() < 2) return {m.mean, m.mean};
+  const double n = double(v.size()), df = n - 1, z = 1.959963984540054;
+  const double z3 = z * z * z, z5 = z3 * z * z, z7 = z5 * z * z;
+  const double t = z + (z3 + z) / (4 * df) + (5 * z5 + 16 * z3 + 3 * z) / (96 * df * df) +
+                   (3 * z7 + 19 * z5 + 17 * z3 - 15 * z) / (384 * df * df * df);
+  const double half = t * m.std * std::sqrt(n / df) / std::sqrt(n);  // sample sd = population sd * sqrt(n / df)
+  return {m.mean - half, m.mean + half};
+}
+
 std::string confusion_markdown(const std::vector<double>& m, const std::vector<std::string>& classes, int digits) {
   const std::size_t K = classes.size();
   std::string s = "| true \\ predicted |";

@@ -51,6 +51,13 @@ struct Interval {
 };
 Interval wilson_interval(int64_t successes, int64_t n, double z = 1.959963984540054);
 
+// Student-t 95 % interval of the mean of v (sample sd, n - 1 degrees of
+// freedom; the quantile by its Cornish-Fisher expansion, within 0.01 of the
+// table from 3 degrees of freedom up). {mean, mean} for fewer than 2 values.
+// Cross-validation folds share training episodes, so over folds this is an
+// optimistic guide, not an exact interval.
+Interval mean_interval95(const std::vector<double>& v);
+
 // Markdown table in REFERENCE.md's Table 3.1 layout: rows "true \ predicted",
 // one column per class, values with `digits` decimals.
 std::string confusion_markdown(const std::vector<double>& m, const std::vector<std::string>& classes, int digits = 3);

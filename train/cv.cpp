@@ -77,40 +77,64 @@ void check_model_matches(const ClassicalModel& m, const Dataset& ds, const std::
 
 nlohmann::json episode_outcomes_json(const std::vector<EpisodeOutcome>& outcomes) {
   nlohmann::json out = nlohmann::json::array();
-  for (const auto& o : outcomes)
+  for (const auto& o : outcomes) {
+    nlohmann::json by_rule;
+    for (EpisodeRule r : kAllEpisodeRules) by_rule[episode_rule_name(r)] = o.decisions[std::size_t(r)];
     out.push_back({{"episode", o.episode},
                    {"label", o.label},
                    {"vote", o.vote},
+                   {"decisions", by_rule},
                    {"reading_accuracy", o.reading_accuracy()}});
+  }
   return out;
 }
 
-void add_episode_votes(Evaluation& ev, std::size_t episode, int label, const std::vector<int64_t>& votes) {
-  const int vote = int(std::max_element(votes.begin(), votes.end()) - votes.begin());  // first max = smallest class
-  ev.episode.add(label, vote);
-  ev.episodes.push_back({episode, label, vote, std::size_t(votes[std::size_t(label)]),
-                         std::size_t(std::accumulate(votes.begin(), votes.end(), int64_t(0)))});
+Evaluation start_evaluation(std::size_t K, EpisodeRule rule) {
+  Evaluation ev{ConfusionMatrix(K), ConfusionMatrix(K), {}, rule, {}};
+  for (auto& c : ev.episode_by_rule) c = ConfusionMatrix(K);
+  return ev;
 }
 
-Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes) {
+void close_episode(Evaluation& ev, std::size_t episode, int label, const Vote& vote) {
+  if (vote.size() == 0) return;
+  EpisodeOutcome o{episode, label, 0, {}, vote.count(label), vote.size()};
+  for (EpisodeRule r : kAllEpisodeRules) {
+    o.decisions[std::size_t(r)] = vote.decide(r);
+    ev.episode_by_rule[std::size_t(r)].add(label, o.decisions[std::size_t(r)]);
+  }
+  o.vote = o.decisions[std::size_t(ev.rule)];
+  ev.episode.add(label, o.vote);
+  ev.episodes.push_back(o);
+}
+
+Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes,
+                              EpisodeRule rule) {
   const std::size_t C = ds.num_channels(), K = ds.num_classes();
   if (m.scaler.mean.size() != C || m.predictor->num_features() != C)
     throw Error("model has " + std::to_string(m.predictor->num_features()) + " channels, the data " +
                 std::to_string(C));
-  Evaluation ev{ConfusionMatrix(K), ConfusionMatrix(K), {}};
+  Evaluation ev = start_evaluation(K, rule);
   // Standardise every labelled reading, predict them in one batch (the kNN
-  // passes over its training set once per 8 readings), then vote per episode.
+  // passes over its training set once per 8 readings), then decide per episode.
   ReadingSet te = gather_readings(ds, episodes);
+  if (te.size() == 0) return ev;
   apply_scaler(m.scaler, te.X.data(), te.size(), te.X.data());
   std::vector<int> pred(te.size());
+  std::vector<float> proba(te.size() * K);
   m.predictor->predict_batch(te.X.data(), te.size(), pred.data());
-  std::vector<int64_t> votes(K, 0);
+  m.predictor->predict_proba_batch(te.X.data(), te.size(), proba.data());
+  std::size_t longest = 0;
+  for (std::size_t i = 0, run = 0; i < te.size(); ++i) {
+    run = i > 0 && te.episode[i] == te.episode[i - 1] ? run + 1 : 1;
+    longest = std::max(longest, run);
+  }
+  Vote vote(longest, K);
   for (std::size_t i = 0; i < te.size(); ++i) {
     ev.reading.add(te.y[i], pred[i]);
-    ++votes[std::size_t(pred[i])];
+    vote.add(pred[i], proba.data() + i * K);
     if (i + 1 == te.size() || te.episode[i + 1] != te.episode[i]) {
-      add_episode_votes(ev, te.episode[i], ds.labels[te.episode[i]], votes);
-      std::fill(votes.begin(), votes.end(), 0);
+      close_episode(ev, te.episode[i], ds.labels[te.episode[i]], vote);
+      vote.reset();
     }
   }
   return ev;
@@ -173,7 +197,7 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
           const ClassicalModel m = fit_classical_model(ds, s.train, fold_spec_text, derive_seed(opt.split.seed, f), 1);
           fold.fit_seconds = seconds_since(tf);
           const auto tp = std::chrono::steady_clock::now();
-          ev = evaluate_classical(m, ds, s.test);
+          ev = evaluate_classical(m, ds, s.test, opt.rule);
           fold.predict_seconds = seconds_since(tp);
         }
         fold.train_episodes = s.train.size();
@@ -184,6 +208,8 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
         for (std::size_t e : s.test) fold.test_readings += sizes[e];
         fold.balanced_accuracy = ev.reading.balanced_accuracy();
         fold.episode_balanced_accuracy = ev.episode.balanced_accuracy();
+        for (std::size_t k = 0; k < kEpisodeRules; ++k)
+          fold.episode_balanced_accuracy_by_rule[k] = ev.episode_by_rule[k].balanced_accuracy();
         fold.accuracy = ev.reading.accuracy();
         fold.reading = std::move(ev.reading);
         fold.episode = std::move(ev.episode);
@@ -218,6 +244,11 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
   r.balanced_accuracy = mean_std(ba);
   r.episode_balanced_accuracy = mean_std(eba);
   r.accuracy = mean_std(acc);
+  for (std::size_t k = 0; k < kEpisodeRules; ++k) {
+    std::vector<double> v;
+    for (const auto& f : r.folds) v.push_back(f.episode_balanced_accuracy_by_rule[k]);
+    r.episode_by_rule[k] = mean_std(v);
+  }
   r.confusion = mean_matrix(cms);
   r.episode_confusion = mean_matrix(ecms);
   r.elapsed_seconds = seconds_since(t0);
@@ -260,8 +291,15 @@ nlohmann::json cv_json(const CvResult& r) {
                   {"confusion_normalised_mean", matrix(r.confusion)},
                   {"confusion_counts", counts(r.pooled)},
                   {"per_class", per_class(r.pooled)}};
-  j["episode"] = {{"balanced_accuracy",
+  nlohmann::json by_rule;
+  for (EpisodeRule rule : kAllEpisodeRules) {
+    const MeanStd& m = r.episode_by_rule[std::size_t(rule)];
+    by_rule[episode_rule_name(rule)] = {{"mean", m.mean}, {"std", m.std}};
+  }
+  j["episode"] = {{"rule", episode_rule_name(r.options.rule)},
+                  {"balanced_accuracy",
                    {{"mean", r.episode_balanced_accuracy.mean}, {"std", r.episode_balanced_accuracy.std}}},
+                  {"balanced_accuracy_by_rule", by_rule},
                   {"confusion_normalised_mean", matrix(r.episode_confusion)},
                   {"confusion_counts", counts(r.episode_pooled)},
                   {"per_class", per_class(r.episode_pooled)}};
@@ -269,6 +307,13 @@ nlohmann::json cv_json(const CvResult& r) {
   for (const auto& f : r.folds)
     folds.push_back({{"balanced_accuracy", f.balanced_accuracy},
                      {"episode_balanced_accuracy", f.episode_balanced_accuracy},
+                     {"episode_balanced_accuracy_by_rule",
+                      [&] {
+                        nlohmann::json b;
+                        for (EpisodeRule rule : kAllEpisodeRules)
+                          b[episode_rule_name(rule)] = f.episode_balanced_accuracy_by_rule[std::size_t(rule)];
+                        return b;
+                      }()},
                      {"accuracy", f.accuracy},
                      {"train_episodes", f.train_episodes},
                      {"test_episodes", f.test_episodes},
@@ -349,11 +394,16 @@ std::string cv_markdown(const CvResult& r) {
   std::snprintf(buf, sizeof buf, "| reading | %.3f +- %.3f | %.3f +- %.3f |\n", r.balanced_accuracy.mean,
                 r.balanced_accuracy.std, r.accuracy.mean, r.accuracy.std);
   s += buf;
-  std::snprintf(buf, sizeof buf, "| episode (mode vote) | %.3f +- %.3f | |\n\n", r.episode_balanced_accuracy.mean,
-                r.episode_balanced_accuracy.std);
-  s += buf;
+  for (EpisodeRule rule : kAllEpisodeRules) {
+    const MeanStd& m = r.episode_by_rule[std::size_t(rule)];
+    std::snprintf(buf, sizeof buf, "| episode (%s)%s | %.3f +- %.3f | |\n", episode_rule_name(rule),
+                  rule == r.options.rule ? ", reported" : "", m.mean, m.std);
+    s += buf;
+  }
+  s += "\n";
   s += "## Average normalised confusion matrix, readings\n\n" + confusion_markdown(r.confusion, r.classes) + "\n";
-  s += "## Average normalised confusion matrix, episodes\n\n" + confusion_markdown(r.episode_confusion, r.classes) +
+  s += std::string("## Average normalised confusion matrix, episodes (") + episode_rule_name(r.options.rule) +
+       ")\n\n" + confusion_markdown(r.episode_confusion, r.classes) +
        "\n";
   s += "## Per class (pooled over folds)\n\n| class | readings correct / total | accuracy | episodes correct / "
        "total | accuracy |\n|---|---|---|---|---|\n";

@@ -8,11 +8,14 @@
 //   std::cout << cv_markdown(r);
 //
 // Reading level: every labelled reading of a test episode is one prediction.
-// Episode level: the mode of an episode's reading predictions (ties to the
-// smallest class) against the episode's label.
+// Episode level: the decision of an episode's reading predictions under an
+// EpisodeRule (infer/vote.hpp: mode, log-proba, mean-proba, last; the same
+// Vote the engine's controllers use) against the episode's label. Every rule
+// is scored in every evaluation, so one run compares them.
 // Letters: n readings, C channels, K classes.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <nlohmann/json.hpp>
@@ -20,6 +23,7 @@
 #include <vector>
 
 #include "infer/classical.hpp"
+#include "infer/vote.hpp"
 #include "src/dataset.hpp"
 #include "src/metrics.hpp"
 #include "src/splits.hpp"
@@ -43,26 +47,32 @@ ClassicalModel fit_classical_model(const Dataset& ds, const std::vector<std::siz
 struct EpisodeOutcome {
   std::size_t episode = 0;  // index in the dataset
   int label = 0;            // its class
-  int vote = 0;             // mode of its reading predictions (ties: smallest class)
+  int vote = 0;             // its decision under the evaluation's rule
+  std::array<int, kEpisodeRules> decisions{};  // under every rule, indexed by int(EpisodeRule)
   std::size_t correct = 0, readings = 0;  // labelled readings predicted right / in all
   double reading_accuracy() const { return readings ? double(correct) / double(readings) : 0.0; }
 };
 
 struct Evaluation {
-  ConfusionMatrix reading, episode;
+  ConfusionMatrix reading, episode;  // episode: under `rule`
+  std::array<ConfusionMatrix, kEpisodeRules> episode_by_rule;
+  EpisodeRule rule = kDefaultEpisodeRule;
   std::vector<EpisodeOutcome> episodes;  // in evaluation order
 };
 
-// Closes one episode of an evaluation: its vote (the mode of `votes`, the
-// per-class counts of its reading predictions; ties to the smallest class)
-// goes into ev.episode and its outcome into ev.episodes.
-void add_episode_votes(Evaluation& ev, std::size_t episode, int label, const std::vector<int64_t>& votes);
+// An empty evaluation of K classes deciding episodes by `rule`.
+Evaluation start_evaluation(std::size_t K, EpisodeRule rule);
+// Closes one episode: `vote` holds its reading predictions (every labelled
+// reading, from onset); its decision under every rule goes into the
+// matrices and its outcome into ev.episodes.
+void close_episode(Evaluation& ev, std::size_t episode, int label, const Vote& vote);
 
 // [{"episode", "label", "vote", "reading_accuracy"}] for reports and sweeps.
 nlohmann::json episode_outcomes_json(const std::vector<EpisodeOutcome>& outcomes);
 // Predicts every labelled reading of `episodes`; the model's channels must
 // match the dataset's (Error naming both otherwise).
-Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes);
+Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes,
+                              EpisodeRule rule = kDefaultEpisodeRule);
 
 // Throws Error if the model was trained on other channels or classes.
 void check_model_matches(const ClassicalModel& m, const Dataset& ds, const std::string& model_path,
@@ -72,6 +82,7 @@ struct CvOptions {
   std::string spec = "knn:k=10,weights=distance";
   SplitOptions split;
   std::string group_column;  // "" = episodes
+  EpisodeRule rule = kDefaultEpisodeRule;  // the episode decision reported first (all are scored)
   int threads = 0;           // 0 = all cores
   bool progress = true;      // plies::Progress on a terminal
   // Fits and scores one fold of a model this runner does not fit itself (the
@@ -83,6 +94,7 @@ struct CvOptions {
 struct CvFold {
   std::size_t train_episodes = 0, test_episodes = 0, train_readings = 0, test_readings = 0;
   double balanced_accuracy = 0, episode_balanced_accuracy = 0, accuracy = 0;
+  std::array<double, kEpisodeRules> episode_balanced_accuracy_by_rule{};
   double fit_seconds = 0, predict_seconds = 0;
   ConfusionMatrix reading, episode;
   std::vector<std::size_t> test_episode_ids;  // the fold's test episodes (peers replay the same splits)
@@ -96,6 +108,7 @@ struct CvResult {
   std::vector<std::string> classes;
   std::vector<CvFold> folds;
   MeanStd balanced_accuracy, episode_balanced_accuracy, accuracy;  // over folds (std: ddof = 0)
+  std::array<MeanStd, kEpisodeRules> episode_by_rule;                // episode balanced accuracy per rule
   std::vector<double> confusion, episode_confusion;  // [K, K] mean of the folds' normalised matrices
   ConfusionMatrix pooled, episode_pooled;            // counts summed over folds
   double elapsed_seconds = 0;

@@ -17,25 +17,30 @@ void check_deep_model_matches(const DeepModel& m, const Dataset& ds, const std::
                 " has " + std::to_string(ds.classes.size()));
 }
 
-Evaluation evaluate_deep(const DeepModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes) {
+Evaluation evaluate_deep(const DeepModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes,
+                         EpisodeRule rule) {
   check_deep_model_matches(m, ds, "model", "data");
   const std::size_t K = ds.num_classes();
   DeepSequencePredictor pred(m);
-  Evaluation ev{ConfusionMatrix(K), ConfusionMatrix(K), {}};
+  Evaluation ev = start_evaluation(K, rule);
+  const auto segments = labelled_segments(ds, episodes);
+  std::size_t longest = 1;
+  for (const Segment& s : segments) longest = std::max(longest, s.length());
+  Vote vote(longest, K);
   std::vector<float> proba;
-  for (const Segment& s : labelled_segments(ds, episodes)) {
+  for (const Segment& s : segments) {
     proba.resize(s.length() * K);
     pred.predict(ds.reading(s.begin), s.length(), proba.data());
-    std::vector<int64_t> votes(K, 0);
+    vote.reset();
     for (std::size_t t = 0; t < s.length(); ++t) {
       const int32_t y = ds.reading_label(s.begin + t, s.episode);
       if (y < 0) continue;
       const float* p = proba.data() + t * K;
       const int arg = int(std::max_element(p, p + K) - p);  // first max: ties to the smallest class
       ev.reading.add(y, arg);
-      ++votes[std::size_t(arg)];
+      vote.add(arg, p);
     }
-    add_episode_votes(ev, s.episode, s.label, votes);
+    close_episode(ev, s.episode, s.label, vote);
   }
   return ev;
 }

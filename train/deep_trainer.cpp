@@ -255,11 +255,11 @@ void check_deep_train_options(const DeepTrainOptions& o, bool config_keys) {
   };
   whole("epochs", o.epochs, 1);
   whole("batch", o.batch, 1);
-  whole("window", o.window, 1);
-  whole("stride", o.stride, 1);
+  for (const auto& [key, v] : {std::pair{"window", o.window}, std::pair{"stride", o.stride}})
+    if (v < 0) fail(key, "at least 1 (or 0: from the episodes' lengths)", std::to_string(v));
   whole("patience", o.patience, 0);
   whole("threads", o.threads, 0);
-  if (o.burn_in < 0 || o.burn_in >= o.window)
+  if (o.burn_in < 0 || (o.window > 0 && o.burn_in >= o.window))
     fail("burn_in", "in [0, " + name("window") + ") readings", std::to_string(o.burn_in));
   if (!(std::isfinite(o.lr) && o.lr > 0)) fail("lr", "a positive finite number", num(o.lr));
   if (!(std::isfinite(o.weight_decay) && o.weight_decay >= 0))
@@ -297,16 +297,36 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
   const Scaler scaler = fit_scaler(ds, fit_segs);
   const auto fit = prepare(ds, fit_segs, scaler);
   const auto val = prepare(ds, labelled_segments(ds, val_eps), scaler);
-  const std::size_t T = std::size_t(opt.window);
-  const auto windows = cut_windows(fit_segs, T, std::size_t(opt.stride));
+  const Windowing wn = choose_windowing(fit_segs, std::size_t(opt.window), std::size_t(opt.stride));
+  if (opt.burn_in > 0 && std::size_t(opt.burn_in) >= wn.window)
+    throw UsageError("--burn-in must be in [0, --window) readings, not " + std::to_string(opt.burn_in) +
+                     " (the window is " + std::to_string(wn.window) + ")");
+  const auto windows = cut_windows(fit_segs, wn.window, wn.stride);
+  // What this run leaves out, said rather than dropped silently: episodes
+  // with no labelled reading have nothing to learn from.
+  std::vector<std::size_t> left_out;
+  {
+    std::vector<bool> has(ds.num_episodes(), false);
+    for (const auto& sg : fit_segs) has[sg.episode] = true;
+    for (const auto& sg : labelled_segments(ds, val_eps)) has[sg.episode] = true;
+    for (auto e : train_episodes) if (!has[e]) left_out.push_back(e);
+  }
+  if (opt.progress) {
+    std::fprintf(stderr, "%s: %s\n", opt.label.empty() ? ("train " + arch.name()).c_str() : opt.label.c_str(),
+                 wn.why.c_str());
+    if (!left_out.empty()) std::fprintf(stderr, "%s\n", left_out_message(left_out, train_episodes.size(), "no labelled reading").c_str());
+  }
 
   // Class weights: inverse frequency of labelled steps in the training windows.
   std::vector<double> freq(K, 0.0);
-  for (const auto& w : windows)
-    for (std::size_t t = 0; t < T; ++t) {
+  std::size_t window_steps = 0;
+  for (const auto& w : windows) {
+    window_steps += w.length;
+    for (std::size_t t = 0; t < w.length; ++t) {
       const int64_t y = fit[w.segment].y[w.begin - fit[w.segment].seg.begin + t];
       if (y >= 0) freq[std::size_t(y)] += 1;
     }
+  }
   double total = 0;
   for (double f : freq) total += f;
   auto class_weight = torch::ones({int64_t(K)});
@@ -321,8 +341,8 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
   torch::optim::Adam adam(net->parameters(), torch::optim::AdamOptions(opt.lr).weight_decay(opt.weight_decay));
   Progressed prog;
   const nlohmann::json identity = {{"spec", spec}, {"arch", arch.to_json()}, {"seed", opt.seed},
-                                   {"episodes", train_episodes.size()}, {"window", opt.window},
-                                   {"stride", opt.stride}, {"batch", opt.batch}, {"epochs", opt.epochs},
+                                   {"episodes", train_episodes.size()}, {"window", wn.window},
+                                   {"stride", wn.stride}, {"batch", opt.batch}, {"epochs", opt.epochs},
                                    {"augment", {opt.aug_offset, opt.aug_gain, opt.aug_noise}},
                                    {"burn_in", opt.burn_in}};
   {
@@ -337,7 +357,14 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
     log.open(opt.metrics_log, prog.epoch > 0 ? std::ios::app : std::ios::trunc);
     if (!log) throw Error(opt.metrics_log + ": cannot open the metrics log for writing");
   }
-  const std::size_t batches = (windows.size() + std::size_t(opt.batch) - 1) / std::size_t(opt.batch);
+  // Batches hold windows of one length; how many there are does not depend
+  // on the order (each length's windows fill ceil(n / batch) of them).
+  std::size_t batches = 0;
+  {
+    std::vector<std::size_t> ident(windows.size());
+    for (std::size_t i = 0; i < ident.size(); ++i) ident[i] = i;
+    batches = batches_by_length(windows, ident, std::size_t(opt.batch)).size();
+  }
   Progress bar(opt.label.empty() ? "train " + arch.name() : opt.label, batches * std::size_t(opt.epochs - prog.epoch),
                " batch");
   if (!opt.progress) bar.finish();
@@ -360,12 +387,12 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
     net->train();
     double loss_sum = 0;
     std::size_t correct = 0, counted = 0;
-    for (std::size_t b0 = 0; b0 < order.size(); b0 += std::size_t(opt.batch)) {
-      const std::size_t B = std::min<std::size_t>(std::size_t(opt.batch), order.size() - b0);
+    for (const auto& batch : batches_by_length(windows, order, std::size_t(opt.batch))) {
+      const std::size_t B = batch.size(), T = windows[batch[0]].length;
       xb.resize(B * T * C);
       yb.resize(B * T);
       for (std::size_t b = 0; b < B; ++b) {
-        const Window& w = windows[order[b0 + b]];
+        const Window& w = windows[batch[b]];
         const SegmentData& s = fit[w.segment];
         const std::size_t off = w.begin - s.seg.begin;
         std::copy_n(s.z.data() + off * C, T * C, xb.data() + b * T * C);
@@ -395,7 +422,7 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
     const double train_loss = loss_sum / double(order.size());
     const double train_acc = counted ? double(correct) / double(counted) : 0.0;
     const double val_bacc = val.empty() ? -1.0 : balanced_accuracy_of(net, arch, val);
-    const double rps = double(order.size() * T) / secs;
+    const double rps = double(window_steps) / secs;
     ++prog.epoch;
     if (val.empty() || val_bacc > prog.best) {
       prog.best = val_bacc;
@@ -428,8 +455,8 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
   m.spec = spec;
   store_weights(best, m);
   m.training = {{"epochs_run", prog.epoch},   {"best_epoch", prog.best_epoch}, {"best_val_bacc", prog.best},
-                {"seed", opt.seed},           {"threads", threads},           {"window", opt.window},
-                {"stride", opt.stride},       {"batch", opt.batch},           {"lr", opt.lr},
+                {"seed", opt.seed},           {"threads", threads},           {"window", wn.window},
+                {"stride", wn.stride},        {"windowing", wn.why},          {"episodes_left_out", left_out},       {"batch", opt.batch},           {"lr", opt.lr},
                 {"burn_in", opt.burn_in},
                 {"augment", {{"offset", opt.aug_offset}, {"gain", opt.aug_gain}, {"noise", opt.aug_noise}}},
                 {"train_episodes", fit_eps.size()}, {"val_episodes", val_eps.size()},

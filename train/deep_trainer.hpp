@@ -22,8 +22,12 @@ struct DeepTrainOptions {
   double lr = 2e-3;             // Adam; cosine-annealed to lr/20 over the epochs
   double weight_decay = 0.0;
   double clip = 1.0;            // max gradient L2 norm (0 = off)
-  int window = 128;             // readings per training window (T)
-  int stride = 32;              // readings between window starts
+  // Readings per training window (T) and between window starts; 0 = chosen
+  // from the episodes (datasets/sequences.hpp choose_windowing: the longest
+  // labelled segment up to 128, a quarter of it). An episode shorter than the
+  // window trains whole.
+  int window = 0;
+  int stride = 0;
   // Readings at the start of each training window that does not begin at
   // its segment's onset which feed the network but are not scored: there the
   // causal convs see zero padding and the recurrent state is zero, which the

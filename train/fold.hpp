@@ -28,6 +28,6 @@ struct FoldResult {
 // threads: classical fitting threads / LibTorch intra-op threads. `deep`
 // configures deep training (its seed is replaced by `seed`).
 FoldResult run_fold(const Dataset& ds, const std::string& spec, const Split& split, uint64_t seed, int threads,
-                    DeepTrainOptions deep);
+                    DeepTrainOptions deep, EpisodeRule rule = kDefaultEpisodeRule);
 
 }  // namespace plies

@@ -110,7 +110,7 @@ SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& w
   if (!j.is_object()) throw UsageError(where + ": expected a JSON object");
   static const std::set<std::string> known = {"name", "title", "reference_note", "base", "grid", "cells",
                                               "cv", "seeds", "train", "references", "baseline",
-                                              "episode_groups"};
+                                              "episode_groups", "rule"};
   require_known_keys(j, known, where);
   if (j.contains("grid") && !j.contains("base")) throw UsageError(where + ": \"grid\" needs a \"base\" model SPEC");
   SweepConfig c;
@@ -194,6 +194,12 @@ SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& w
     c.baseline = j.value("baseline", "");
     at = "episode_groups";
     c.episode_groups = j.value("episode_groups", "");
+    at = "rule";
+    if (j.contains("rule")) {
+      const std::string r = j["rule"].get<std::string>();
+      if (!parse_episode_rule(r, c.rule))
+        throw UsageError(where + ": rule must be one of " + kEpisodeRuleNames + ", not '" + r + "'");
+    }
     at = "train";
     read_train_options(j.value("train", nlohmann::json::object()), c.train, where);
   } catch (const nlohmann::json::exception& e) {
@@ -253,8 +259,33 @@ SweepConfig SweepConfig::preset(const std::string& name, bool quick) {
          {"base", "cnn-lstm:conv=4,rnn=2"},
          {"grid", {{"hidden", {128, 256, 512}}}},
          {"references", {{"hidden=128", 0.92}, {"hidden=256", 0.96}, {"hidden=512", 0.95}}}};
+  } else if (name == "models") {
+    // Every family once, at sizes that train in minutes on 100 episodes and
+    // still have room for 10,000; the reference work's CNN+LSTM size beside
+    // them. Deep cells use the data-fitted window and stride.
+    j = {{"name", "models"},
+         {"title", "Every model family under 5-fold stratified episode-grouped CV, ranked"},
+         {"cells", {{{"spec", "knn:k=1"}, {"label", "kNN k=1"}},
+                    {{"spec", "knn:k=10,weights=distance"}, {"label", "kNN k=10 distance"}},
+                    {{"spec", "svm"}, {"label", "SVM (RBF)"}},
+                    {{"spec", "logreg"}, {"label", "logistic regression"}},
+                    {{"spec", "forest:trees=200"}, {"label", "random forest"}},
+                    {{"spec", "mlp:hidden=128,layers=2"}, {"label", "MLP"}},
+                    {{"spec", "cnn:conv=2,hidden=128"}, {"label", "1D CNN"}},
+                    {{"spec", "lstm:hidden=128,rnn=2"}, {"label", "LSTM"}},
+                    {{"spec", "gru:hidden=128,rnn=2"}, {"label", "GRU"}},
+                    {{"spec", "bilstm:hidden=128,rnn=2"}, {"label", "BiLSTM"}},
+                    {{"spec", "cnn-lstm:conv=2,hidden=128,rnn=2"}, {"label", "CNN+LSTM"}},
+                    {{"spec", "cnn-gru:conv=2,hidden=128,rnn=2"}, {"label", "CNN+GRU"}},
+                    {{"spec", "cnn-lstm:conv=4,hidden=256,rnn=2"}, {"label", "CNN+LSTM (reference size)"}}}}};
+    j["cv"] = {{"scheme", "stratified-group-kfold"}, {"folds", quick ? 2 : 5}};
+    j["seeds"] = std::vector<uint64_t>{0};
+    j["train"] = quick ? nlohmann::json{{"epochs", 3}, {"patience", 2}} : nlohmann::json::object();
+    SweepConfig c = from_json(j, "preset " + name);
+    if (quick) c.name += "-quick";
+    return c;
   } else {
-    throw UsageError("unknown preset '" + name + "' (known: table3.4, table3.5, table3.6)");
+    throw UsageError("unknown preset '" + name + "' (known: table3.4, table3.5, table3.6, models)");
   }
   j["cv"] = {{"scheme", "paper"}, {"folds", quick ? 2 : 5}, {"train_frac", 0.8}};
   j["seeds"] = quick ? std::vector<uint64_t>{0} : std::vector<uint64_t>{0, 1};
@@ -282,7 +313,8 @@ nlohmann::json SweepConfig::to_json() const {
           {"seeds", seeds},
           {"train", train_json},
           {"baseline", baseline},
-          {"episode_groups", episode_groups}};
+          {"episode_groups", episode_groups},
+          {"rule", episode_rule_name(rule)}};
 }
 
 // ---------------------------------------------------------------- jobs
@@ -321,11 +353,15 @@ nlohmann::json run_sweep_job(const Dataset& ds, const SweepConfig& c, const Swee
     DeepTrainOptions t = c.train;
     t.progress = false;
     const FoldResult r = run_fold(ds, cell.spec, splits[job.seed_index].at(job.fold), derive_seed(seed, job.fold),
-                                  threads, t);
+                                  threads, t, c.rule);
     const auto& cm = r.eval.reading;
     row["status"] = "ok";
     row["reading_bacc"] = cm.balanced_accuracy();
     row["episode_bacc"] = r.eval.episode.balanced_accuracy();
+    row["episode_accuracy"] = r.eval.episode.accuracy();
+    row["rule"] = episode_rule_name(c.rule);
+    for (EpisodeRule rule : kAllEpisodeRules)
+      row["episode_bacc_by_rule"][episode_rule_name(rule)] = r.eval.episode_by_rule[std::size_t(rule)].balanced_accuracy();
     row["accuracy"] = cm.accuracy();
     row["confusion"] = cm.counts;
     row["episode_confusion"] = r.eval.episode.counts;
@@ -478,9 +514,11 @@ std::string sweep_markdown(const SweepConfig& c, const std::vector<nlohmann::jso
   if (c.split.scheme == SplitScheme::Paper) s << ", " << c.split.train_frac << " of each class's episodes to train";
   bool any_deep = false;
   for (const auto& cell : c.cells) any_deep |= is_deep_spec(cell.spec);
-  if (any_deep) s << "; deep cells: at most " << c.train.epochs << " epochs, window " << c.train.window;
+  if (any_deep)
+    s << "; deep cells: at most " << c.train.epochs << " epochs, window "
+      << (c.train.window > 0 ? std::to_string(c.train.window) : std::string("from the episodes"));
   s << ". Balanced accuracy, mean +- std over folds and seeds.\n\n";
-  s << "| model | reading-level | episode-level (mode vote) | jobs | reference" << (c.reference_note.empty() ? "" : " (" + c.reference_note + ")") << " |\n|---|---|---|---|---|\n";
+  s << "| model | reading-level | episode-level (" << episode_rule_name(c.rule) << ") | jobs | reference" << (c.reference_note.empty() ? "" : " (" + c.reference_note + ")") << " |\n|---|---|---|---|---|\n";
   char buf[256];
   for (std::size_t k = 0; k < c.cells.size(); ++k) {
     const auto& x = st[k];
@@ -496,6 +534,93 @@ std::string sweep_markdown(const SweepConfig& c, const std::vector<nlohmann::jso
     s << buf;
   }
   return s.str();
+}
+
+std::string sweep_ranking_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows, std::size_t& winner) {
+  winner = SIZE_MAX;
+  const auto index = cell_index(c);
+  struct Scores {
+    std::map<std::pair<uint64_t, std::size_t>, double> episode;  // (seed, fold) -> episode bacc
+    std::vector<double> reading;
+  };
+  std::vector<Scores> sc(c.cells.size());
+  for (const auto& r : rows) {
+    const auto it = index.find(r.value("cell", ""));
+    if (it == index.end() || r.value("status", "") != "ok") continue;
+    sc[it->second].episode[{r["seed"].get<uint64_t>(), r["fold"].get<std::size_t>()}] = r["episode_bacc"].get<double>();
+    sc[it->second].reading.push_back(r["reading_bacc"].get<double>());
+  }
+  std::vector<std::size_t> order;
+  std::vector<MeanStd> ep(c.cells.size()), rd(c.cells.size());
+  for (std::size_t k = 0; k < c.cells.size(); ++k) {
+    if (sc[k].episode.empty()) continue;
+    std::vector<double> v;
+    for (const auto& [key, x] : sc[k].episode) v.push_back(x);
+    ep[k] = mean_std(v);
+    rd[k] = mean_std(sc[k].reading);
+    order.push_back(k);
+  }
+  if (order.size() < 2) return "";
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    if (ep[a].mean != ep[b].mean) return ep[a].mean > ep[b].mean;
+    return rd[a].mean > rd[b].mean;
+  });
+  winner = order[0];
+  std::ostringstream s;
+  char buf[512];
+  s << "\n## Ranking\n\nBy episode-level balanced accuracy (episodes decided by `" << episode_rule_name(c.rule)
+    << "`; ties: reading level). Interval: 95 % Student-t over the " << (c.seeds.size() > 1 ? "(seed, fold) " : "fold ")
+    << "scores; folds share training episodes, so read it as a guide. \"Minus top\": the paired difference from the top "
+       "cell on the same splits, mean +- its standard error, and on how many splits it was better / worse.\n\n"
+    << "| rank | model | episode-level | 95 % interval | reading-level | minus top | better / worse | splits |\n"
+       "|---|---|---|---|---|---|---|---|\n";
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    const std::size_t k = order[i];
+    std::vector<double> v, d;
+    std::size_t better = 0, worse = 0;
+    for (const auto& [key, x] : sc[k].episode) {
+      v.push_back(x);
+      const auto t = sc[winner].episode.find(key);
+      if (t == sc[winner].episode.end()) continue;
+      d.push_back(x - t->second);
+      better += d.back() > 1e-9;
+      worse += d.back() < -1e-9;
+    }
+    const Interval ci = mean_interval95(v);
+    std::string minus = "-", bw = "-";
+    if (i > 0 && !d.empty()) {
+      const MeanStd m = mean_std(d);
+      const double se = d.size() > 1 ? m.std / std::sqrt(double(d.size() - 1)) : 0.0;
+      std::snprintf(buf, sizeof buf, "%+.3f +- %.3f", m.mean, se);
+      minus = buf;
+      bw = std::to_string(better) + " / " + std::to_string(worse);
+    }
+    std::snprintf(buf, sizeof buf, "| %zu | %s | %.3f | %.3f-%.3f | %.3f | %s | %s | %zu |\n", i + 1,
+                  c.cells[k].label.c_str(), ep[k].mean, std::max(0.0, ci.lo), std::min(1.0, ci.hi), rd[k].mean,
+                  minus.c_str(), bw.c_str(), v.size());
+    s << buf;
+  }
+  return s.str();
+}
+
+std::string sweep_train_command(const SweepConfig& c, std::size_t k, const std::string& data_name) {
+  const SweepCell& cell = c.cells.at(k);
+  std::string cmd = "plies train --model " + cell.spec + " " + data_name + " -o model.plies";
+  if (!is_deep_spec(cell.spec)) return cmd;
+  // The config's train options that differ from plies train's defaults, as flags.
+  DeepTrainOptions defaults, given = c.train;
+  nlohmann::json def, now;
+  for_each_train_key(defaults, [&](const char* key, const auto& member) { def[key] = member; });
+  for_each_train_key(given, [&](const char* key, const auto& member) { now[key] = member; });
+  std::ostringstream extra;
+  for (auto it = now.begin(); it != now.end(); ++it) {
+    if (it.value() == def[it.key()]) continue;
+    std::string flag = it.key();
+    std::replace(flag.begin(), flag.end(), '_', '-');
+    if (it.value().is_boolean()) extra << (it.value().get<bool>() ? "" : " --no-balance");
+    else extra << " --" << flag << " " << it.value().dump();
+  }
+  return cmd + extra.str();
 }
 
 void check_sweep_against_data(const SweepConfig& c, const Dataset& ds) {
@@ -619,8 +744,19 @@ void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>&
   plot::write_bar_chart((fs::path(out_dir) / "bars.png").string(), labels, groups,
                         (c.title.empty() ? c.name : c.title) + (simulated ? " [SIMULATED]" : ""),
                         "balanced accuracy");
+  std::size_t winner = SIZE_MAX;
+  std::string ranking = sweep_ranking_markdown(c, rows, winner);
+  if (winner != SIZE_MAX) {
+    const std::string cmd = sweep_train_command(c, winner, data_name);
+    ranking += "\nThe top cell, " + c.cells[winner].label + ", trained on all of `" + data_name +
+               "` (also in `winner.txt`):\n\n    " + cmd + "\n\nand its episodes decided with `--rule " +
+               episode_rule_name(c.rule) + "` (plies evaluate / predict; the engine's Vote::decide).\n";
+    write_text_atomic((fs::path(out_dir) / "winner.txt").string(),
+                      cmd + "\n# rank 1 of the sweep " + c.name + ": " + c.cells[winner].label +
+                          "; decide episodes with --rule " + episode_rule_name(c.rule) + "\n");
+  }
   std::string md = "# Sweep " + c.name + "\n\n- data: `" + data_name + "`\n- results: `results.jsonl` (one row per job), `results.csv`\n\n" +
-                   sweep_markdown(c, rows, simulated) + (ds ? sweep_analysis_markdown(c, rows, *ds) : "") +
+                   sweep_markdown(c, rows, simulated) + ranking + (ds ? sweep_analysis_markdown(c, rows, *ds) : "") +
                    "\n![balanced accuracy per cell](bars.png)\n";
   write_text_atomic((fs::path(out_dir) / "report.md").string(), md);
 }

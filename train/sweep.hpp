@@ -18,6 +18,7 @@
 
 #include "src/dataset.hpp"
 #include "src/splits.hpp"
+#include "infer/vote.hpp"
 #include "train/deep_trainer.hpp"
 
 namespace plies {
@@ -42,11 +43,15 @@ struct SweepConfig {
   std::string baseline;
   std::string episode_groups;
   DeepTrainOptions train;      // for deep cells
+  EpisodeRule rule = kDefaultEpisodeRule;  // the episode decision the report ranks by (all are in the rows)
 
   // Throws UsageError("<where>: ...") naming the bad key.
   static SweepConfig from_json(const nlohmann::json& j, const std::string& where);
   static SweepConfig from_file(const std::string& path);
-  // table3.4 | table3.5 | table3.6; quick = fewer epochs and folds (the main job).
+  // table3.4 | table3.5 | table3.6: the reference work's grids; models: every
+  // model family at sizes that fit small and large data, under 5-fold
+  // stratified episode-grouped CV, ranked (the path from new recordings to
+  // the model to deploy). quick = fewer epochs and folds (the main job, tests).
   static SweepConfig preset(const std::string& name, bool quick);
   nlohmann::json to_json() const;
 };
@@ -94,6 +99,14 @@ std::vector<nlohmann::json> run_sweep_mpi(const Dataset& ds, const SweepConfig& 
 // when `ds` is given), results.csv, bars.png.
 void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>& rows, const std::string& out_dir,
                         const std::string& data_name, bool simulated, const Dataset* ds = nullptr);
+// Every cell ranked by its episode-level balanced accuracy under c.rule
+// (ties: reading level), with a 95 % interval over its (seed, fold) scores
+// and its paired difference from the top cell; empty for fewer than 2 cells
+// with rows. `winner` gets the top cell's index (SIZE_MAX if none).
+std::string sweep_ranking_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows, std::size_t& winner);
+// The `plies train` command line that trains cell `k` on `data_name` as the
+// sweep trained it (deep cells: the config's non-default train options).
+std::string sweep_train_command(const SweepConfig& c, std::size_t k, const std::string& data_name);
 // The Markdown table alone.
 std::string sweep_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows, bool simulated);
 // The paired comparison against c.baseline (if set) and the per-episode

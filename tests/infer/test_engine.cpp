@@ -230,6 +230,84 @@ TEST(Vote, ModeAndMeanOverTheLastM) {
   EXPECT_EQ(v.size(), 0u);
 }
 
+// Each rule by its own measure. Sequence 1: three unsure readings for class
+// 0, a confident one for class 1 (with a kNN-style exact zero for class 0),
+// a last one for class 2. Sequence 2: two fairly sure readings for class 0
+// and one that all but rules class 0 out.
+TEST(Vote, EveryRuleDecidesByItsOwnMeasure) {
+  Vote v(8, 3);
+  const float unsure0[3] = {0.4f, 0.3f, 0.3f};
+  const float sure1[3] = {0.0f, 0.97f, 0.03f};
+  const float last2[3] = {0.2f, 0.3f, 0.5f};
+  for (int i = 0; i < 3; ++i) v.add(0, unsure0);
+  v.add(1, sure1);
+  v.add(2, last2);
+  EXPECT_EQ(v.decide(EpisodeRule::Mode), 0);  // 3 of 5 labels
+  EXPECT_EQ(v.decide(EpisodeRule::Last), 2);
+  // mean: class 0 1.4 / 5, class 1 2.17 / 5, class 2 1.43 / 5.
+  EXPECT_EQ(v.decide(EpisodeRule::MeanProba), 1);
+  EXPECT_EQ(v.decide(EpisodeRule::LogProba), 1);
+  float lp[3];
+  v.mean_log_proba(lp);
+  // class 0: 3 log 0.4 + log(1e-4) (the floor, not -inf) + log 0.2.
+  EXPECT_NEAR(lp[0], (3 * std::log(0.4f) + std::log(kLogProbaFloor) + std::log(0.2f)) / 5, 1e-5);
+  const float fair0[3] = {0.9f, 0.05f, 0.05f}, not0[3] = {0.001f, 0.5f, 0.499f};
+  Vote u(8, 3);
+  u.add(0, fair0);
+  u.add(0, fair0);
+  u.add(1, not0);
+  // mean: class 0 0.6; log: class 0 2 log 0.9 + log 0.001 = -7.12 < class 1 2 log 0.05 + log 0.5 = -6.68.
+  EXPECT_EQ(u.decide(EpisodeRule::MeanProba), 0);
+  EXPECT_EQ(u.decide(EpisodeRule::LogProba), 1);
+  // The window: M = 8 keeps all; a Vote of 2 sees only the last two readings.
+  Vote w(2, 3);
+  for (int i = 0; i < 3; ++i) w.add(0, unsure0);
+  w.add(1, sure1);
+  w.add(2, last2);
+  EXPECT_EQ(w.size(), 2u);
+  EXPECT_EQ(w.decide(EpisodeRule::Mode), 1);  // 1 and 2 tie: the smallest class
+  EXPECT_EQ(w.decide(EpisodeRule::Last), 2);
+  w.reset();
+  for (EpisodeRule r : kAllEpisodeRules) EXPECT_EQ(w.decide(r), -1) << episode_rule_name(r);
+  // Names round-trip; unknown ones are refused.
+  for (EpisodeRule r : kAllEpisodeRules) {
+    EpisodeRule back = EpisodeRule::Mode;
+    EXPECT_TRUE(parse_episode_rule(episode_rule_name(r), back));
+    EXPECT_EQ(back, r);
+  }
+  EpisodeRule x;
+  EXPECT_FALSE(parse_episode_rule("majority", x));
+}
+
+TEST(Vote, CApiGivesTheSameDecisions) {
+  EXPECT_EQ(plies_vote_new(0, 3), nullptr);
+  EXPECT_NE(std::string(plies_last_error()).find("window must be >= 1"), std::string::npos) << plies_last_error();
+  EXPECT_EQ(plies_vote_new(4, PLIES_MAX_CLASSES + 1), nullptr);
+  plies_vote* v = plies_vote_new(8, 3);
+  ASSERT_NE(v, nullptr);
+  Vote ref(8, 3);
+  const float a[3] = {0.4f, 0.3f, 0.3f}, b[3] = {0.0f, 0.97f, 0.03f}, c[3] = {0.2f, 0.3f, 0.5f};
+  for (const auto& [k, p] : {std::pair{0, a}, std::pair{0, a}, std::pair{0, a}, std::pair{1, b}, std::pair{2, c}}) {
+    EXPECT_EQ(plies_vote_add(v, k, p, 3), 1);
+    ref.add(k, p);
+  }
+  EXPECT_EQ(plies_vote_add(v, 3, a, 3), 0);  // label out of range
+  EXPECT_EQ(plies_vote_add(v, 0, a, 2), 0);  // wrong width
+  EXPECT_EQ(plies_vote_add(v, 0, nullptr, 3), 0);
+  for (EpisodeRule r : kAllEpisodeRules) {
+    EXPECT_EQ(plies_vote_decide(v, int(r)), ref.decide(r)) << episode_rule_name(r);
+    EXPECT_EQ(plies_rule_from_name(episode_rule_name(r)), int(r));
+  }
+  EXPECT_EQ(plies_vote_decide(v, PLIES_RULE_LOG_PROBA), 1);
+  EXPECT_EQ(plies_vote_decide(v, 9), -1);
+  EXPECT_EQ(plies_rule_from_name("majority"), -1);
+  EXPECT_EQ(plies_rule_from_name(nullptr), -1);
+  plies_vote_reset(v);
+  EXPECT_EQ(plies_vote_decide(v, PLIES_RULE_MODE), -1);
+  plies_vote_free(v);
+  plies_vote_free(nullptr);
+}
+
 // ---- C API ------------------------------------------------------------------
 
 TEST(EngineCApi, OpenPushResetClose) {

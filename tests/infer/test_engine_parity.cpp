@@ -164,3 +164,43 @@ TEST(EngineParity, ReferenceSizeCnnLstm) {
   auto arch = test::make_arch(DeepKind::CnnLstm, int(data().num_channels()), 3, 256, 2, 4, 5);
   check_parity(test::random_deep_model(arch, 5), "ref_cnn_lstm");
 }
+
+// Episodes shorter than the training window train whole (datasets/
+// sequences.hpp); the engine, streaming such an episode from onset, gives
+// the trained model's forward on it, step for step.
+TEST(EngineParity, EpisodeShorterThanTheWindow) {
+  static const Dataset short_eps = test::engine_synthetic(4, 14, 9);  // 5 unlabelled + 9 labelled readings
+  std::vector<std::size_t> eps(short_eps.num_episodes());
+  for (std::size_t i = 0; i < eps.size(); ++i) eps[i] = i;
+  for (const char* text : {"cnn-lstm:conv=2,hidden=8,rnn=2,kernel=4", "gru:hidden=8,rnn=1", "bilstm:hidden=6,rnn=1,window=16"}) {
+    const auto spec = ModelSpec::parse(text);
+    const auto arch = deep_arch_from_spec(spec, int(short_eps.num_channels()), int(short_eps.num_classes()));
+    auto o = tiny_options();
+    o.window = 64;  // longer than every episode
+    const auto m = train_deep(short_eps, eps, arch, o, spec.str());
+    ASSERT_NE(m.training["windowing"].get<std::string>().find("each used whole"), std::string::npos);
+    const auto native = tmp(std::string("short_") + test_name(text) + ".plies").string();
+    save_deep_model(m, native);
+    Engine eng = Engine::open(native);
+    DeepSequencePredictor ref(m);
+    const std::size_t C = short_eps.num_channels(), K = short_eps.num_classes(), T = 9;
+    for (std::size_t e : {std::size_t(0), std::size_t(7)}) {
+      const float* raw = short_eps.reading(std::size_t(short_eps.episode_offsets[e]) + 5);
+      const auto got = engine_logits(eng, raw, T);
+      std::vector<float> want(T * K);
+      ref.logits(raw, T, want.data());
+      EXPECT_LT(max_abs_diff(got.data(), want.data(), T * K), kTol) << text << " episode " << e;
+      // The model's forward over the whole short episode at once: every step
+      // for causal models; for bilstm the last step (its trailing window
+      // there is the whole episode).
+      const auto pt = tmp(std::string("short_") + test_name(text) + ".pt").string();
+      export_torchscript(m, pt);
+      std::vector<float> stepped, fwd;
+      torchscript_logits(pt, raw, T, C, K, stepped, fwd);
+      if (m.arch.causal())
+        EXPECT_LT(max_abs_diff(got.data(), fwd.data(), T * K), kTol) << text << " episode " << e << ": forward";
+      else
+        EXPECT_LT(max_abs_diff(got.data() + (T - 1) * K, fwd.data() + (T - 1) * K, K), kTol) << text << ": last step";
+    }
+  }
+}

@@ -270,19 +270,77 @@ INSTANTIATE_TEST_SUITE_P(Architectures, DeepExport,
                            return n;
                          });
 
+namespace {
+// Episodes of 3 to 300 readings (every reading labelled), 3 classes told by
+// a channel's level and an oscillation's frequency; plus, with `unlabelled`,
+// one episode with no labelled reading at all.
+Dataset varying_lengths(bool unlabelled) {
+  Dataset ds;
+  ds.classes = {"a", "b", "c"};
+  ds.channels = {"x", "y"};
+  ds.rate_hz = 100;
+  ds.source = "test varying lengths";
+  const std::size_t lengths[] = {3, 4, 6, 9, 14, 22, 35, 60, 100, 160, 230, 300};
+  std::size_t e = 0;
+  for (const std::size_t n : lengths)
+    for (int k = 0; k < 3; ++k, ++e) {
+      Rng rng(derive_seed(5, e));
+      std::vector<float> rows(n * 2);
+      std::vector<int32_t> rl(n, k);
+      for (std::size_t t = 0; t < n; ++t) {
+        rows[t * 2] = float(k + rng.normal(0, 0.3));
+        rows[t * 2 + 1] = float(std::sin(0.3 * double(k + 1) * double(t)) + rng.normal(0, 0.1));
+      }
+      ds.add_episode(rows.data(), n, k, nullptr, rl.data());
+    }
+  if (unlabelled) {
+    std::vector<float> rows(40 * 2, 0.5f);
+    std::vector<int32_t> rl(40, kUnlabelled);
+    ds.add_episode(rows.data(), 40, 1, nullptr, rl.data());
+  }
+  return ds;
+}
+}  // namespace
+
+TEST(Deep, EveryEpisodeTrainsWhateverItsLength) {
+  const Dataset ds = varying_lengths(false);
+  auto o = tiny_options();
+  o.window = 0;  // from the data: the longest is 300, so the cap of 128
+  o.stride = 0;
+  o.val_frac = 0;
+  o.epochs = 4;
+  for (const char* spec : {"cnn-lstm:conv=2,hidden=8,rnn=1", "bilstm:hidden=6,rnn=1,window=16"}) {
+    const DeepModel m = train_tiny(ds, spec, o);
+    EXPECT_EQ(m.training["window"], 128) << spec;
+    EXPECT_EQ(m.training["stride"], 32) << spec;
+    EXPECT_EQ(m.training["train_episodes"], ds.num_episodes()) << spec;
+    EXPECT_TRUE(m.training["episodes_left_out"].empty()) << spec;
+    const std::string why = m.training["windowing"];
+    EXPECT_NE(why.find("36 episodes of 3..300 labelled readings"), std::string::npos) << why;
+    EXPECT_NE(why.find("27 shorter than the window, each used whole"), std::string::npos) << why;
+    // It learnt from them: the episodes, long and short, are told apart.
+    const Evaluation ev = evaluate_deep(m, ds, all_episodes(ds));
+    EXPECT_EQ(ev.episodes.size(), ds.num_episodes()) << spec;
+    EXPECT_GT(ev.reading.balanced_accuracy(), 0.6) << spec;
+  }
+}
+
+TEST(Deep, EpisodesLeftOutAreReported) {
+  const Dataset ds = varying_lengths(true);
+  auto o = tiny_options();
+  o.window = 0;
+  o.val_frac = 0;
+  o.epochs = 1;
+  const DeepModel m = train_tiny(ds, "gru:hidden=8", o);
+  EXPECT_EQ(m.training["episodes_left_out"], nlohmann::json::array({ds.num_episodes() - 1}));
+}
+
 TEST(Deep, BadInputIsRefusedClearly) {
   EXPECT_THROW(deep_arch_from_spec(ModelSpec::parse("cnn-lstm:conv=4,colour=red"), 6, 3), UsageError);
   EXPECT_THROW(deep_arch_from_spec(ModelSpec::parse("lstm:conv=2"), 6, 3), UsageError);  // lstm has no conv
   EXPECT_THROW(deep_arch_from_spec(ModelSpec::parse("cnn-lstm:hidden=0"), 6, 3), UsageError);
   EXPECT_THROW(deep_arch_from_spec(ModelSpec::parse("transformer"), 6, 3), UsageError);
   auto o = tiny_options();
-  o.window = 500;  // every labelled segment here is 55 readings
-  try {
-    train_tiny(data(), "gru:hidden=8", o);
-    FAIL();
-  } catch (const UsageError& e) {
-    EXPECT_NE(std::string(e.what()).find("longest: 55"), std::string::npos) << e.what();
-  }
   // Out-of-range options are usage errors naming the option (a negative
   // stride used to crash, a negative weight decay to print a stack trace).
   const auto refused = [](DeepTrainOptions bad) {
@@ -295,7 +353,7 @@ TEST(Deep, BadInputIsRefusedClearly) {
   };
   o = tiny_options();
   o.stride = -1;
-  EXPECT_EQ(refused(o), "--stride must be at least 1, not -1");
+  EXPECT_EQ(refused(o), "--stride must be at least 1 (or 0: from the episodes' lengths), not -1");
   o = tiny_options();
   o.weight_decay = -1;
   EXPECT_EQ(refused(o), "--weight-decay must be a finite number >= 0, not -1");
@@ -306,8 +364,12 @@ TEST(Deep, BadInputIsRefusedClearly) {
   o.clip = std::nan("");
   EXPECT_EQ(refused(o), "--clip must be a finite number >= 0 (0 = off), not nan");
   o = tiny_options();
-  o.window = 0;
-  EXPECT_EQ(refused(o), "--window must be at least 1, not 0");
+  o.window = -1;
+  EXPECT_EQ(refused(o), "--window must be at least 1 (or 0: from the episodes' lengths), not -1");
+  o = tiny_options();
+  o.window = 0;  // 0: from the data (55 readings here), so a burn-in of 60 is refused once the window is known
+  o.burn_in = 60;
+  EXPECT_NE(refused(o).find("the window is 55"), std::string::npos) << refused(o);
   o = tiny_options();
   o.checkpoint = "/no/such/folder/c.ckpt";
   try {

@@ -77,7 +77,7 @@ TEST(SweepConfig, GridExpandsAndStrictKeys) {
             std::string::npos);
   EXPECT_NE(message({{"cells", {"knn"}}, {"grid", {{"k", {1}}}}}).find("\"grid\" needs a \"base\""), std::string::npos);
   // Values are checked when the config is read, naming the key, before any job runs.
-  EXPECT_EQ(message({{"cells", {"knn"}}, {"train", {{"stride", -1}}}}), "x: train.stride must be at least 1, not -1");
+  EXPECT_EQ(message({{"cells", {"knn"}}, {"train", {{"stride", -1}}}}), "x: train.stride must be at least 1 (or 0: from the episodes' lengths), not -1");
   EXPECT_EQ(message({{"cells", {"knn"}}, {"train", {{"balanced", "yes"}}}}),
             "x: train.balanced: type must be boolean, but is string");
   EXPECT_NE(message({{"cells", {"knn"}}, {"cv", {{"folds", -2}}}}).find("x: cv.folds must be a whole number in [1, 100000]"),
