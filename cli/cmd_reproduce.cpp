@@ -594,7 +594,8 @@ void reproduce(const ReproduceOptions& o) {
     throw Error(model_path + ": the engine read other classes than were trained");
   // Cross-cloth: the deployed kNN on the held-out gray episodes and on every episode of the unseen cloths.
   std::ostringstream xc;
-  xc << "| data | episodes | balanced accuracy (readings) | balanced accuracy (episodes, mode vote) |\n"
+  xc << "| data | episodes | balanced accuracy (readings) | balanced accuracy (episodes, " << episode_rule_name(kDefaultEpisodeRule)
+     << "; mode) |\n"
         "|---|---|---|---|\n";
   nlohmann::json xcj = nlohmann::json::array();
   std::vector<std::vector<double>> unseen_confusions;
@@ -611,7 +612,8 @@ void reproduce(const ReproduceOptions& o) {
     const Evaluation ev = evaluate_classical(knn, data[i], eps);
     const std::string name = i == 0 ? "gray_towel, held-out 5 % (training cloth)" : kCloths[i] + " (unseen, all)";
     xc << "| " << name << " | " << eps.size() << " | " << fmt("%.3f", ev.reading.balanced_accuracy()) << " | "
-       << fmt("%.3f", ev.episode.balanced_accuracy()) << " |\n";
+       << fmt("%.3f", ev.episode.balanced_accuracy()) << "; "
+       << fmt("%.3f", ev.episode_by_rule[std::size_t(EpisodeRule::Mode)].balanced_accuracy()) << " |\n";
     xcj.push_back({{"data", kCloths[i]},
                    {"episodes", eps.size()},
                    {"reading_balanced_accuracy", ev.reading.balanced_accuracy()},

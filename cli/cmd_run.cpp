@@ -33,6 +33,7 @@ struct RunOptions {
   double duration = 0;  // seconds; 0 = one pass over the dataset
   bool loop = false;
   int vote = 160;
+  EpisodeRule rule = EpisodeRule::Mode;  // the reference policy's rule
   int cpu = -1;
   bool realtime = false;
   int episodes_shown = 40;
@@ -114,7 +115,7 @@ void run(const RunOptions& o) {
         }
         if (++r == std::size_t(ds.episode_offsets[e + 1])) {  // episode end
           cur.label = ds.labels[e];
-          cur.vote = vote.mode();
+          cur.vote = vote.decide(o.rule);
           if (pass == 0) first_pass[e] = cur;
           labelled += cur.labelled;
           correct += cur.correct;
@@ -142,7 +143,7 @@ void run(const RunOptions& o) {
               st.ticks ? 100.0 * double(st.misses) / double(st.ticks) : 0.0, (unsigned long long)st.miss_events,
               (unsigned long long)st.worst_tick, double(st.worst_tick) / o.rate);
   if (invalid) std::printf("invalid readings (NaN/Inf): %zu\n", invalid);
-  std::printf("\nper episode (first pass; vote = mode of the last %d labelled predictions):\n", o.vote);
+  std::printf("\nper episode (first pass; vote = %s of the last %d labelled predictions):\n", episode_rule_name(o.rule), o.vote);
   std::printf("  %7s %-14s %-14s %9s\n", "episode", "true", "vote", "readings");
   int shown = 0;
   for (std::size_t k = 0; k < E && (pass > 0 || k < e); ++k) {
@@ -199,6 +200,8 @@ void add_run(CLI::App& app) {
   sub->add_flag("--loop", o->loop, "Wrap around the dataset until --duration ends or Ctrl-C");
   sub->add_option("--precision", o->precision, "Deep weights: fp32, bf16 or int8")->capture_default_str();
   sub->add_option("--vote", o->vote, "Predictions per vote (the policy's mode window)")->capture_default_str();
+  add_rule_option(sub, o->rule)->description(std::string("Episode decision over the last --vote predictions: ") +
+                                             kEpisodeRuleNames + " (default mode, the grasp policy's rule)");
   sub->add_option("--cpu", o->cpu, "Pin the loop to this CPU (-1 = no pinning)")->capture_default_str()->check(whole_number(-1));
   sub->add_flag("--realtime", o->realtime, "SCHED_FIFO priority 80 and mlockall (needs privileges)");
   sub->add_option("--spin-us", o->spin_us,

@@ -2,6 +2,7 @@
 #include <cstdio>
 
 #include "cli/commands.hpp"
+#include "datasets/sequences.hpp"
 #include "src/atomic_file.hpp"
 #include "cli/deep_options.hpp"
 #include "models/deep_spec.hpp"
@@ -50,6 +51,14 @@ void add_train(CLI::App& app) {
     const Dataset ds = read_dataset(*data);
     Split split;
     const auto sizes = labelled_sizes(ds);
+    {
+      std::vector<std::size_t> unlabelled;
+      for (std::size_t e = 0; e < ds.num_episodes(); ++e)
+        if (!sizes[e]) unlabelled.push_back(e);
+      if (!unlabelled.empty())
+        std::fprintf(stderr, "train: %s\n",
+                     left_out_message(unlabelled, ds.num_episodes(), "no labelled reading").c_str());
+    }
     if (*frac >= 1.0) {
       for (std::size_t e = 0; e < ds.num_episodes(); ++e)
         if (sizes[e]) split.train.push_back(e);
@@ -73,8 +82,9 @@ void add_train(CLI::App& app) {
                   ds.is_simulated() ? "  [SIMULATED DATA]" : "");
       if (!split.test.empty()) {
         const Evaluation ev = evaluate_deep(m, ds, split.test);
-        std::printf("held out %zu episodes: balanced accuracy %.3f (readings), %.3f (episodes, mode vote)\n",
-                    split.test.size(), ev.reading.balanced_accuracy(), ev.episode.balanced_accuracy());
+        std::printf("held out %zu episodes: balanced accuracy %.3f (readings), %.3f (episodes, %s)\n",
+                    split.test.size(), ev.reading.balanced_accuracy(), ev.episode.balanced_accuracy(),
+                    episode_rule_name(ev.rule));
       }
       save_deep_model(m, *out);
       std::printf("wrote %s\n", out->c_str());
@@ -87,8 +97,9 @@ void add_train(CLI::App& app) {
                 ds.is_simulated() ? "  [SIMULATED DATA]" : "");
     if (!split.test.empty()) {
       const Evaluation ev = evaluate_classical(m, ds, split.test);
-      std::printf("held out %zu episodes: balanced accuracy %.3f (readings), %.3f (episodes, mode vote)\n",
-                  split.test.size(), ev.reading.balanced_accuracy(), ev.episode.balanced_accuracy());
+      std::printf("held out %zu episodes: balanced accuracy %.3f (readings), %.3f (episodes, %s)\n",
+                  split.test.size(), ev.reading.balanced_accuracy(), ev.episode.balanced_accuracy(),
+                  episode_rule_name(ev.rule));
     }
     save_classical_model(m, *out);
     std::printf("wrote %s\n", out->c_str());

@@ -32,14 +32,17 @@ std::string left_out_message(const std::vector<std::size_t>& episodes, std::size
   return s;
 }
 
-std::vector<Window> cut_windows(const std::vector<Segment>& segments, std::size_t length, std::size_t stride) {
+std::vector<Window> cut_windows(const std::vector<Segment>& segments, std::size_t length, std::size_t stride,
+                                std::size_t min_length) {
   if (length == 0 || stride == 0) throw UsageError("window length and stride must be at least 1");
+  if (min_length == 0 || min_length > length) min_length = length;
   std::vector<Window> out;
   for (std::size_t s = 0; s < segments.size(); ++s) {
     const Segment& seg = segments[s];
     if (seg.length() == 0) continue;
-    if (seg.length() <= length) {
-      out.push_back({s, seg.begin, seg.length()});
+    if (seg.length() <= length) {  // its suffixes: from onset, then every stride while min_length remain
+      for (std::size_t b = seg.begin; b == seg.begin || b + min_length <= seg.end; b += stride)
+        out.push_back({s, b, seg.end - b});
       continue;
     }
     std::size_t b = seg.begin;
@@ -69,19 +72,26 @@ Windowing choose_windowing(const std::vector<Segment>& segments, std::size_t win
           (longest <= kDefaultWindowCap ? " (the longest labelled segment)"
                                         : " (the cap; the longest labelled segment is " + std::to_string(longest) + ")");
   }
+  // The shortest suffix of a short segment that trains: the shortest
+  // segment, at least a quarter of the window (so a few very short
+  // episodes do not fill the batches with crumbs), at most the window.
+  w.min_length = std::min(w.window, std::max(shortest, (w.window + 3) / 4));
   if (stride > 0) {
     w.stride = stride;
     why += ", stride " + std::to_string(stride) + " (given)";
   } else {
-    w.stride = std::max<std::size_t>(1, w.window / 4);
-    why += ", stride " + std::to_string(w.stride) + " (a quarter of the window)";
+    w.stride = std::max<std::size_t>(1, w.min_length / 4);
+    why += ", stride " + std::to_string(w.stride) +
+           (w.min_length == w.window ? " (a quarter of the window)" : " (a quarter of the shortest segment)");
   }
   for (std::size_t n : lengths) w.shorter += n < w.window;
   std::sort(lengths.begin(), lengths.end());
   why += "; " + std::to_string(segments.size()) + " episodes of " + std::to_string(shortest) + ".." +
          std::to_string(longest) + " labelled readings (median " +
          std::to_string(lengths.empty() ? 0 : lengths[lengths.size() / 2]) + ")";
-  if (w.shorter) why += ", " + std::to_string(w.shorter) + " shorter than the window, each used whole";
+  if (w.shorter)
+    why += ", " + std::to_string(w.shorter) + " shorter than the window: each trains whole and from every " +
+           std::to_string(w.stride) + " readings on to its end, down to " + std::to_string(w.min_length) + " readings";
   w.why = why;
   return w;
 }

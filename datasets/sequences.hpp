@@ -4,8 +4,8 @@
 // onset: where the engine resets its state) to its last. Training windows
 // start at onset and every `stride` readings after it, so the first window of
 // each episode sees exactly what the streaming engine sees after reset. An
-// episode shorter than the window is one window of its own length: nothing
-// is dropped for being short.
+// episode shorter than the window trains whole (and from later starts, see
+// cut_windows): nothing is dropped for being short.
 #pragma once
 
 #include <cstddef>
@@ -37,22 +37,30 @@ struct Window {
   std::size_t length = 0;   // readings: the window length, or the whole segment if it is shorter
 };
 
-// Windows of `length` readings every `stride` readings from each segment's
-// onset, plus one ending at the segment's end if the stride skipped the tail.
-// A segment shorter than `length` is one window of its whole length, so
-// every episode trains whatever its length.
-std::vector<Window> cut_windows(const std::vector<Segment>& segments, std::size_t length, std::size_t stride);
+// Windows for training. A segment longer than `length`: windows of
+// `length` readings every `stride` readings from its onset, plus one ending
+// at its end if the stride skipped the tail. A segment no longer than
+// `length`: its suffixes, from onset and then every `stride` readings while
+// at least `min_length` readings remain (0 = `length`): every episode
+// trains whole, and short ones also from later starts (crops, the
+// augmentation that matters on small sets of short episodes;
+// docs/deep-models.md, "Windows"). A window is never longer than its segment.
+std::vector<Window> cut_windows(const std::vector<Segment>& segments, std::size_t length, std::size_t stride,
+                                std::size_t min_length = 0);
 
-// The window and stride a training run uses: the user's, or when 0, chosen
-// from the episodes' labelled segments. The default window is the longest
-// segment, capped at kDefaultWindowCap readings (a recurrent model then
-// learns from onset over whole short episodes, and long ones are cut into
-// overlapping windows); the default stride is a quarter of the window.
-// `why` says what was chosen and from what, for the run's log.
+// The window, shortest suffix and stride a training run uses: the user's
+// window and stride, or when 0, chosen from the episodes' labelled
+// segments. Default window: the longest segment, at most kDefaultWindowCap
+// readings. Shortest suffix: the shortest segment, at least a quarter of
+// the window. Default stride: a quarter of the shortest suffix. On the
+// simulated grasps and eFlesh slip data (300+ readings) this is window 128,
+// stride 32, as before; on the Japanese vowels (7-26) window 26, suffixes
+// down to 7 readings from every reading. `why` says what was chosen and
+// from what, for the run's log.
 inline constexpr std::size_t kDefaultWindowCap = 128;
 struct Windowing {
-  std::size_t window = 0, stride = 0;
-  std::size_t shorter = 0;  // segments shorter than the window: each used whole
+  std::size_t window = 0, min_length = 0, stride = 0;
+  std::size_t shorter = 0;  // segments shorter than the window
   std::string why;
 };
 Windowing choose_windowing(const std::vector<Segment>& segments, std::size_t window, std::size_t stride);

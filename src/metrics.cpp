@@ -112,10 +112,20 @@ Interval wilson_interval(int64_t successes, int64_t n, double z) {
 Interval mean_interval95(const std::vector<double>& v) {
   const MeanStd m = mean_std(v);
   if (v.size() < 2) return {m.mean, m.mean};
+  // Student-t 0.975 quantiles for 1..30 degrees of freedom; beyond, the
+  // Cornish-Fisher expansion around the normal quantile (within 0.001 there).
+  static constexpr double kT975[30] = {12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
+                                       2.201,  2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086,
+                                       2.080,  2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042};
   const double n = double(v.size()), df = n - 1, z = 1.959963984540054;
-  const double z3 = z * z * z, z5 = z3 * z * z, z7 = z5 * z * z;
-  const double t = z + (z3 + z) / (4 * df) + (5 * z5 + 16 * z3 + 3 * z) / (96 * df * df) +
-                   (3 * z7 + 19 * z5 + 17 * z3 - 15 * z) / (384 * df * df * df);
+  double t = 0;
+  if (v.size() - 1 <= 30) {
+    t = kT975[v.size() - 2];
+  } else {
+    const double z3 = z * z * z, z5 = z3 * z * z, z7 = z5 * z * z;
+    t = z + (z3 + z) / (4 * df) + (5 * z5 + 16 * z3 + 3 * z) / (96 * df * df) +
+        (3 * z7 + 19 * z5 + 17 * z3 - 15 * z) / (384 * df * df * df);
+  }
   const double half = t * m.std * std::sqrt(n / df) / std::sqrt(n);  // sample sd = population sd * sqrt(n / df)
   return {m.mean - half, m.mean + half};
 }

@@ -52,8 +52,7 @@ struct Interval {
 Interval wilson_interval(int64_t successes, int64_t n, double z = 1.959963984540054);
 
 // Student-t 95 % interval of the mean of v (sample sd, n - 1 degrees of
-// freedom; the quantile by its Cornish-Fisher expansion, within 0.01 of the
-// table from 3 degrees of freedom up). {mean, mean} for fewer than 2 values.
+// freedom). {mean, mean} for fewer than 2 values.
 // Cross-validation folds share training episodes, so over folds this is an
 // optimistic guide, not an exact interval.
 Interval mean_interval95(const std::vector<double>& v);

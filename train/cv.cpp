@@ -251,6 +251,8 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
   }
   r.confusion = mean_matrix(cms);
   r.episode_confusion = mean_matrix(ecms);
+  for (std::size_t e = 0; e < sizes.size(); ++e)
+    if (sizes[e] == 0) r.unscored.push_back(e);
   r.elapsed_seconds = seconds_since(t0);
   return r;
 }
@@ -286,6 +288,7 @@ nlohmann::json cv_json(const CvResult& r) {
   j["classes"] = r.classes;
   j["threads"] = r.threads;
   j["elapsed_seconds"] = r.elapsed_seconds;
+  j["episodes_not_scored"] = r.unscored;
   j["reading"] = {{"balanced_accuracy", {{"mean", r.balanced_accuracy.mean}, {"std", r.balanced_accuracy.std}}},
                   {"accuracy", {{"mean", r.accuracy.mean}, {"std", r.accuracy.std}}},
                   {"confusion_normalised_mean", matrix(r.confusion)},
@@ -390,6 +393,11 @@ std::string cv_markdown(const CvResult& r) {
                 r.options.group_column.empty() ? "episode" : r.options.group_column.c_str(),
                 static_cast<unsigned long long>(r.options.split.seed), r.threads, r.elapsed_seconds);
   s += buf;
+  if (!r.unscored.empty()) {
+    s += "Not scored: " + std::to_string(r.unscored.size()) + " episodes have no labelled reading (";
+    for (std::size_t i = 0; i < r.unscored.size() && i < 10; ++i) s += (i ? ", " : "") + std::to_string(r.unscored[i]);
+    s += r.unscored.size() > 10 ? ", ...).\n\n" : ").\n\n";
+  }
   s += "| level | balanced accuracy (mean +- std over folds) | accuracy |\n|---|---|---|\n";
   std::snprintf(buf, sizeof buf, "| reading | %.3f +- %.3f | %.3f +- %.3f |\n", r.balanced_accuracy.mean,
                 r.balanced_accuracy.std, r.accuracy.mean, r.accuracy.std);

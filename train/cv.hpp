@@ -113,6 +113,7 @@ struct CvResult {
   ConfusionMatrix pooled, episode_pooled;            // counts summed over folds
   double elapsed_seconds = 0;
   int threads = 1;
+  std::vector<std::size_t> unscored;  // episodes with no labelled reading: in no fold's scores
 };
 
 CvResult run_cv(const Dataset& ds, const CvOptions& opt);

@@ -301,7 +301,7 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
   if (opt.burn_in > 0 && std::size_t(opt.burn_in) >= wn.window)
     throw UsageError("--burn-in must be in [0, --window) readings, not " + std::to_string(opt.burn_in) +
                      " (the window is " + std::to_string(wn.window) + ")");
-  const auto windows = cut_windows(fit_segs, wn.window, wn.stride);
+  const auto windows = cut_windows(fit_segs, wn.window, wn.stride, wn.min_length);
   // What this run leaves out, said rather than dropped silently: episodes
   // with no labelled reading have nothing to learn from.
   std::vector<std::size_t> left_out;
@@ -311,11 +311,11 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
     for (const auto& sg : labelled_segments(ds, val_eps)) has[sg.episode] = true;
     for (auto e : train_episodes) if (!has[e]) left_out.push_back(e);
   }
-  if (opt.progress) {
-    std::fprintf(stderr, "%s: %s\n", opt.label.empty() ? ("train " + arch.name()).c_str() : opt.label.c_str(),
-                 wn.why.c_str());
-    if (!left_out.empty()) std::fprintf(stderr, "%s\n", left_out_message(left_out, train_episodes.size(), "no labelled reading").c_str());
-  }
+  const std::string who = opt.label.empty() ? "train " + arch.name() : opt.label;
+  if (opt.progress) std::fprintf(stderr, "%s: %s\n", who.c_str(), wn.why.c_str());
+  if (!left_out.empty())  // said even without a progress bar (sweeps): nothing is dropped silently
+    std::fprintf(stderr, "%s: %s\n", who.c_str(),
+                 left_out_message(left_out, train_episodes.size(), "no labelled reading").c_str());
 
   // Class weights: inverse frequency of labelled steps in the training windows.
   std::vector<double> freq(K, 0.0);
@@ -456,7 +456,7 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
   store_weights(best, m);
   m.training = {{"epochs_run", prog.epoch},   {"best_epoch", prog.best_epoch}, {"best_val_bacc", prog.best},
                 {"seed", opt.seed},           {"threads", threads},           {"window", wn.window},
-                {"stride", wn.stride},        {"windowing", wn.why},          {"episodes_left_out", left_out},       {"batch", opt.batch},           {"lr", opt.lr},
+                {"stride", wn.stride},        {"min_window", wn.min_length}, {"windowing", wn.why},          {"episodes_left_out", left_out},       {"batch", opt.batch},           {"lr", opt.lr},
                 {"burn_in", opt.burn_in},
                 {"augment", {{"offset", opt.aug_offset}, {"gain", opt.aug_gain}, {"noise", opt.aug_noise}}},
                 {"train_episodes", fit_eps.size()}, {"val_episodes", val_eps.size()},

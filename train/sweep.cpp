@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -260,24 +261,23 @@ SweepConfig SweepConfig::preset(const std::string& name, bool quick) {
          {"grid", {{"hidden", {128, 256, 512}}}},
          {"references", {{"hidden=128", 0.92}, {"hidden=256", 0.96}, {"hidden=512", 0.95}}}};
   } else if (name == "models") {
-    // Every family once, at sizes that train in minutes on 100 episodes and
-    // still have room for 10,000; the reference work's CNN+LSTM size beside
-    // them. Deep cells use the data-fitted window and stride.
+    // Every family once, at sizes that train in about a minute per fold on
+    // one core for a few hundred episodes (hidden 64, as Table 3.4 at the
+    // 2-core size), and the data-fitted window and stride.
     j = {{"name", "models"},
-         {"title", "Every model family under 5-fold stratified episode-grouped CV, ranked"},
+         {"title", "Every model family under stratified episode-grouped CV, ranked"},
          {"cells", {{{"spec", "knn:k=1"}, {"label", "kNN k=1"}},
                     {{"spec", "knn:k=10,weights=distance"}, {"label", "kNN k=10 distance"}},
                     {{"spec", "svm"}, {"label", "SVM (RBF)"}},
                     {{"spec", "logreg"}, {"label", "logistic regression"}},
                     {{"spec", "forest:trees=200"}, {"label", "random forest"}},
-                    {{"spec", "mlp:hidden=128,layers=2"}, {"label", "MLP"}},
-                    {{"spec", "cnn:conv=2,hidden=128"}, {"label", "1D CNN"}},
-                    {{"spec", "lstm:hidden=128,rnn=2"}, {"label", "LSTM"}},
-                    {{"spec", "gru:hidden=128,rnn=2"}, {"label", "GRU"}},
-                    {{"spec", "bilstm:hidden=128,rnn=2"}, {"label", "BiLSTM"}},
-                    {{"spec", "cnn-lstm:conv=2,hidden=128,rnn=2"}, {"label", "CNN+LSTM"}},
-                    {{"spec", "cnn-gru:conv=2,hidden=128,rnn=2"}, {"label", "CNN+GRU"}},
-                    {{"spec", "cnn-lstm:conv=4,hidden=256,rnn=2"}, {"label", "CNN+LSTM (reference size)"}}}}};
+                    {{"spec", "mlp:hidden=64,layers=2"}, {"label", "MLP"}},
+                    {{"spec", "cnn:conv=2,hidden=64"}, {"label", "1D CNN"}},
+                    {{"spec", "lstm:hidden=64,rnn=2"}, {"label", "LSTM"}},
+                    {{"spec", "gru:hidden=64,rnn=2"}, {"label", "GRU"}},
+                    {{"spec", "bilstm:hidden=64,rnn=2"}, {"label", "BiLSTM"}},
+                    {{"spec", "cnn-lstm:conv=2,hidden=64,rnn=2"}, {"label", "CNN+LSTM"}},
+                    {{"spec", "cnn-gru:conv=2,hidden=64,rnn=2"}, {"label", "CNN+GRU"}}}}};
     j["cv"] = {{"scheme", "stratified-group-kfold"}, {"folds", quick ? 2 : 5}};
     j["seeds"] = std::vector<uint64_t>{0};
     j["train"] = quick ? nlohmann::json{{"epochs", 3}, {"patience", 2}} : nlohmann::json::object();
@@ -603,6 +603,52 @@ std::string sweep_ranking_markdown(const SweepConfig& c, const std::vector<nlohm
   return s.str();
 }
 
+std::string sweep_rules_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows) {
+  const auto index = cell_index(c);
+  std::vector<std::array<std::vector<double>, kEpisodeRules>> v(c.cells.size());
+  for (const auto& r : rows) {
+    const auto it = index.find(r.value("cell", ""));
+    if (it == index.end() || r.value("status", "") != "ok" || !r.contains("episode_bacc_by_rule")) continue;
+    for (EpisodeRule rule : kAllEpisodeRules)
+      v[it->second][std::size_t(rule)].push_back(r["episode_bacc_by_rule"][episode_rule_name(rule)].get<double>());
+  }
+  std::ostringstream s;
+  s << "\n### Episode decision rules\n\nEpisode-level balanced accuracy of each cell under each rule (infer/vote.hpp), "
+       "mean over its jobs; the last row is the mean over cells, and how many cells each rule is best for (ties "
+       "count for each).\n\n| model |";
+  for (EpisodeRule rule : kAllEpisodeRules) s << " " << episode_rule_name(rule) << " |";
+  s << "\n|---|";
+  for (std::size_t k = 0; k < kEpisodeRules; ++k) s << "---|";
+  s << "\n";
+  std::array<double, kEpisodeRules> sum{};
+  std::array<std::size_t, kEpisodeRules> best{};
+  std::size_t cells = 0;
+  char buf[64];
+  for (std::size_t k = 0; k < c.cells.size(); ++k) {
+    if (v[k][0].empty()) continue;
+    ++cells;
+    std::array<double, kEpisodeRules> m{};
+    for (std::size_t r = 0; r < kEpisodeRules; ++r) m[r] = mean_std(v[k][r]).mean;
+    const double top = *std::max_element(m.begin(), m.end());
+    s << "| " << c.cells[k].label << " |";
+    for (std::size_t r = 0; r < kEpisodeRules; ++r) {
+      std::snprintf(buf, sizeof buf, " %.3f |", m[r]);
+      s << buf;
+      sum[r] += m[r];
+      best[r] += m[r] >= top - 1e-12;
+    }
+    s << "\n";
+  }
+  if (cells == 0) return "";
+  s << "| mean over " << cells << " cells (best for) |";
+  for (std::size_t r = 0; r < kEpisodeRules; ++r) {
+    std::snprintf(buf, sizeof buf, " %.3f (%zu) |", sum[r] / double(cells), best[r]);
+    s << buf;
+  }
+  s << "\n";
+  return s.str();
+}
+
 std::string sweep_train_command(const SweepConfig& c, std::size_t k, const std::string& data_name) {
   const SweepCell& cell = c.cells.at(k);
   std::string cmd = "plies train --model " + cell.spec + " " + data_name + " -o model.plies";
@@ -756,7 +802,8 @@ void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>&
                           "; decide episodes with --rule " + episode_rule_name(c.rule) + "\n");
   }
   std::string md = "# Sweep " + c.name + "\n\n- data: `" + data_name + "`\n- results: `results.jsonl` (one row per job), `results.csv`\n\n" +
-                   sweep_markdown(c, rows, simulated) + ranking + (ds ? sweep_analysis_markdown(c, rows, *ds) : "") +
+                   sweep_markdown(c, rows, simulated) + ranking + sweep_rules_markdown(c, rows) +
+                   (ds ? sweep_analysis_markdown(c, rows, *ds) : "") +
                    "\n![balanced accuracy per cell](bars.png)\n";
   write_text_atomic((fs::path(out_dir) / "report.md").string(), md);
 }

@@ -104,6 +104,9 @@ void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>&
 // and its paired difference from the top cell; empty for fewer than 2 cells
 // with rows. `winner` gets the top cell's index (SIZE_MAX if none).
 std::string sweep_ranking_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows, std::size_t& winner);
+// Each cell's episode-level balanced accuracy under every rule (rows'
+// episode_bacc_by_rule), and the mean over cells: how the rule was chosen.
+std::string sweep_rules_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows);
 // The `plies train` command line that trains cell `k` on `data_name` as the
 // sweep trained it (deep cells: the config's non-default train options).
 std::string sweep_train_command(const SweepConfig& c, std::size_t k, const std::string& data_name);

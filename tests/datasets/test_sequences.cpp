@@ -50,19 +50,46 @@ TEST(Sequences, EveryEpisodeOfThreeTo300ReadingsGetsWindows) {
   EXPECT_THROW(cut_windows(segs, 0, 1), UsageError);
 }
 
+TEST(Sequences, ShortSegmentsTrainWholeAndFromLaterStarts) {
+  // 15 readings, window 26, suffixes down to 7 from every reading: starts 0..8.
+  const auto segs = segments_of({15, 5});
+  const auto windows = cut_windows(segs, 26, 1, 7);
+  std::vector<std::pair<std::size_t, std::size_t>> got;  // (start within the segment, length)
+  for (const auto& w : windows) got.emplace_back(w.begin - segs[w.segment].begin, w.length);
+  std::vector<std::pair<std::size_t, std::size_t>> want;
+  for (std::size_t b = 0; b <= 8; ++b) want.emplace_back(b, 15 - b);
+  want.emplace_back(0, 5);  // shorter than the shortest suffix: whole, once
+  EXPECT_EQ(got, want);
+}
+
 TEST(Sequences, DefaultWindowFollowsTheEpisodes) {
-  // Short episodes: the window is the longest, a quarter of it the stride.
+  // Short episodes (the Japanese vowels: 7 to 26 readings): the longest as
+  // the window, suffixes down to the shortest from every reading.
   auto w = choose_windowing(segments_of({7, 12, 26, 15}), 0, 0);
   EXPECT_EQ(w.window, 26u);
-  EXPECT_EQ(w.stride, 6u);
+  EXPECT_EQ(w.min_length, 7u);
+  EXPECT_EQ(w.stride, 1u);
   EXPECT_EQ(w.shorter, 3u);
-  EXPECT_NE(w.why.find("window 26 (the longest labelled segment)"), std::string::npos) << w.why;
-  EXPECT_NE(w.why.find("3 shorter than the window, each used whole"), std::string::npos) << w.why;
-  // Long episodes: capped at 128 (the reference work's grasps: ~350 readings).
-  w = choose_windowing(segments_of({350, 340, 20}), 0, 0);
+  EXPECT_EQ(w.why,
+            "window 26 (the longest labelled segment), stride 1 (a quarter of the shortest segment); 4 episodes of "
+            "7..26 labelled readings (median 15), 3 shorter than the window: each trains whole and from every 1 "
+            "readings on to its end, down to 7 readings");
+  // Long episodes (the reference work's grasps: ~350 readings): the cap and
+  // a quarter of it, as before.
+  w = choose_windowing(segments_of({350, 340}), 0, 0);
   EXPECT_EQ(w.window, kDefaultWindowCap);
+  EXPECT_EQ(w.min_length, kDefaultWindowCap);
   EXPECT_EQ(w.stride, 32u);
-  EXPECT_NE(w.why.find("the cap; the longest labelled segment is 350"), std::string::npos) << w.why;
+  EXPECT_NE(w.why.find("window 128 (the cap; the longest labelled segment is 350), stride 32 (a quarter of the window)"),
+            std::string::npos)
+      << w.why;
+  // One very short episode among long ones: suffixes no shorter than a
+  // quarter of the window.
+  w = choose_windowing(segments_of({350, 340, 20}), 0, 0);
+  EXPECT_EQ(w.window, 128u);
+  EXPECT_EQ(w.min_length, 32u);
+  EXPECT_EQ(w.stride, 8u);
+  EXPECT_EQ(w.shorter, 1u);
   // Given values are kept and said to be given.
   w = choose_windowing(segments_of({350}), 64, 8);
   EXPECT_EQ(w.window, 64u);

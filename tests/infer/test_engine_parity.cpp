@@ -178,7 +178,7 @@ TEST(EngineParity, EpisodeShorterThanTheWindow) {
     auto o = tiny_options();
     o.window = 64;  // longer than every episode
     const auto m = train_deep(short_eps, eps, arch, o, spec.str());
-    ASSERT_NE(m.training["windowing"].get<std::string>().find("each used whole"), std::string::npos);
+    ASSERT_NE(m.training["windowing"].get<std::string>().find("each trains whole"), std::string::npos);
     const auto native = tmp(std::string("short_") + test_name(text) + ".plies").string();
     save_deep_model(m, native);
     Engine eng = Engine::open(native);

@@ -54,3 +54,19 @@ TEST(Metrics, MeanMatrixAndMarkdown) {
   EXPECT_NE(md.find("| true \\ predicted | 0 layers | 1 layer |"), std::string::npos) << md;
   EXPECT_NE(md.find("| 0 layers | 0.750 | 0.250 |"), std::string::npos) << md;
 }
+
+TEST(Metrics, MeanInterval95IsStudentT) {
+  // scipy.stats.t.interval(0.95, df=4, loc=mean, scale=sem) for 0.90, 0.95, 1.00, 0.85, 0.80.
+  const Interval a = mean_interval95({0.90, 0.95, 1.00, 0.85, 0.80});
+  EXPECT_NEAR(a.lo, 0.80184, 1e-4);
+  EXPECT_NEAR(a.hi, 0.99816, 1e-4);
+  // 40 values: the expansion beyond the table, against t(39) = 2.02269.
+  std::vector<double> v;
+  for (int i = 0; i < 40; ++i) v.push_back(i % 2 ? 1.0 : 0.0);
+  const Interval b = mean_interval95(v);
+  const double sem = std::sqrt(0.25 * 40.0 / 39.0) / std::sqrt(40.0);
+  EXPECT_NEAR(b.hi - 0.5, 2.02269 * sem, 1e-4);
+  const Interval one = mean_interval95({0.7});
+  EXPECT_EQ(one.lo, 0.7);
+  EXPECT_EQ(one.hi, 0.7);
+}

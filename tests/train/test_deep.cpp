@@ -305,19 +305,20 @@ Dataset varying_lengths(bool unlabelled) {
 TEST(Deep, EveryEpisodeTrainsWhateverItsLength) {
   const Dataset ds = varying_lengths(false);
   auto o = tiny_options();
-  o.window = 0;  // from the data: the longest is 300, so the cap of 128
+  o.window = 0;  // from the data: the cap of 128; suffixes down to 32 (a quarter), every 8
   o.stride = 0;
   o.val_frac = 0;
   o.epochs = 4;
   for (const char* spec : {"cnn-lstm:conv=2,hidden=8,rnn=1", "bilstm:hidden=6,rnn=1,window=16"}) {
     const DeepModel m = train_tiny(ds, spec, o);
     EXPECT_EQ(m.training["window"], 128) << spec;
-    EXPECT_EQ(m.training["stride"], 32) << spec;
+    EXPECT_EQ(m.training["min_window"], 32) << spec;
+    EXPECT_EQ(m.training["stride"], 8) << spec;
     EXPECT_EQ(m.training["train_episodes"], ds.num_episodes()) << spec;
     EXPECT_TRUE(m.training["episodes_left_out"].empty()) << spec;
     const std::string why = m.training["windowing"];
     EXPECT_NE(why.find("36 episodes of 3..300 labelled readings"), std::string::npos) << why;
-    EXPECT_NE(why.find("27 shorter than the window, each used whole"), std::string::npos) << why;
+    EXPECT_NE(why.find("27 shorter than the window: each trains whole"), std::string::npos) << why;
     // It learnt from them: the episodes, long and short, are told apart.
     const Evaluation ev = evaluate_deep(m, ds, all_episodes(ds));
     EXPECT_EQ(ev.episodes.size(), ds.num_episodes()) << spec;
@@ -331,8 +332,11 @@ TEST(Deep, EpisodesLeftOutAreReported) {
   o.window = 0;
   o.val_frac = 0;
   o.epochs = 1;
+  testing::internal::CaptureStderr();
   const DeepModel m = train_tiny(ds, "gru:hidden=8", o);
+  const std::string said = testing::internal::GetCapturedStderr();
   EXPECT_EQ(m.training["episodes_left_out"], nlohmann::json::array({ds.num_episodes() - 1}));
+  EXPECT_NE(said.find("left out 1 of 37 episodes (no labelled reading): 36"), std::string::npos) << said;
 }
 
 TEST(Deep, BadInputIsRefusedClearly) {

@@ -217,3 +217,66 @@ TEST(SweepReport, PairsAgainstTheBaselineAndTalliesEpisodesByGroup) {
     EXPECT_NE(std::string(e.what()).find("'nope' (it has: felt)"), std::string::npos) << e.what();
   }
 }
+
+// The ranking: cells ordered by episode-level balanced accuracy (ties: the
+// reading level), a Student-t interval over the folds, the paired difference
+// from the top cell; the rules table; the winner's training command.
+TEST(SweepReport, RanksCellsAndWritesTheWinnersCommand) {
+  auto c = SweepConfig::from_json({{"cells",
+                                    {{{"spec", "knn:k=1"}, {"label", "A"}},
+                                     {{"spec", "svm"}, {"label", "B"}},
+                                     {{"spec", "gru:hidden=8"}, {"label", "C"}}}},
+                                   {"rule", "mean-proba"},
+                                   {"train", {{"epochs", 12}, {"balanced", false}}}},
+                                  "test");
+  EXPECT_EQ(c.rule, EpisodeRule::MeanProba);
+  auto row = [](const std::string& cell, std::size_t fold, double ep, double rd) {
+    nlohmann::json r{{"cell", cell}, {"seed", 0}, {"fold", fold}, {"status", "ok"}, {"reading_bacc", rd},
+                     {"episode_bacc", ep}};
+    r["episode_bacc_by_rule"] = {{"mode", ep - 0.1}, {"log-proba", ep}, {"mean-proba", ep}, {"last", 0.5}};
+    return r;
+  };
+  // A: 0.8, 0.9, 1.0 (mean 0.9); B: 0.9, 0.9, 0.9 (mean 0.9, better reading level); C: 0.6, 0.7, 0.8.
+  std::vector<nlohmann::json> rows = {row("knn:k=1", 0, 0.8, 0.7),      row("knn:k=1", 1, 0.9, 0.7),
+                                      row("knn:k=1", 2, 1.0, 0.7),      row("svm", 0, 0.9, 0.8),
+                                      row("svm", 1, 0.9, 0.8),          row("svm", 2, 0.9, 0.8),
+                                      row("gru:hidden=8", 0, 0.6, 0.6), row("gru:hidden=8", 1, 0.7, 0.6),
+                                      row("gru:hidden=8", 2, 0.8, 0.6)};
+  std::size_t winner = 99;
+  const std::string md = sweep_ranking_markdown(c, rows, winner);
+  EXPECT_EQ(winner, 1u) << md;  // B: tied with A at the episode level, ahead at the reading level
+  EXPECT_NE(md.find("episodes decided by `mean-proba`"), std::string::npos) << md;
+  EXPECT_NE(md.find("| 1 | B | 0.900 | 0.900-0.900 | 0.800 | - | - | 3 |"), std::string::npos) << md;
+  // A: sample sd 0.1, t(2) = 4.30: 0.9 +- 0.248; minus B: -0.1, 0, +0.1.
+  EXPECT_NE(md.find("| 2 | A | 0.900 | 0.652-1.000 | 0.700 | +0.000 +- 0.058 | 1 / 1 | 3 |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| 3 | C | 0.700 |"), std::string::npos) << md;
+  EXPECT_NE(md.find("-0.200 +- 0.058 | 0 / 3 | 3 |"), std::string::npos) << md;
+  // Commands: a classical winner needs no deep options; a deep cell gets the non-default ones.
+  EXPECT_EQ(sweep_train_command(c, 1, "data.h5"), "plies train --model svm data.h5 -o model.plies");
+  EXPECT_EQ(sweep_train_command(c, 2, "data.h5"),
+            "plies train --model gru:hidden=8 data.h5 -o model.plies --no-balance --epochs 12");
+  const std::string rules = sweep_rules_markdown(c, rows);
+  EXPECT_NE(rules.find("| B | 0.800 | 0.900 | 0.900 | 0.500 |"), std::string::npos) << rules;
+  EXPECT_NE(rules.find("| mean over 3 cells (best for) | 0.733 (0) | 0.833 (3) | 0.833 (3) | 0.500 (0) |"),
+            std::string::npos)
+      << rules;
+  // The report writes winner.txt with the command and the rule.
+  const auto dir = fresh("ranked");
+  write_sweep_report(c, rows, dir.string(), "data.h5", false);
+  std::ifstream in(dir / "winner.txt");
+  std::string first;
+  std::getline(in, first);
+  EXPECT_EQ(first, "plies train --model svm data.h5 -o model.plies");
+  // A bad rule in a config is refused, naming the rules.
+  try {
+    SweepConfig::from_json({{"cells", {"knn"}}, {"rule", "majority"}}, "cfg.json");
+    FAIL() << "no error";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("rule must be one of mode, log-proba"), std::string::npos) << e.what();
+  }
+  // The models preset: every family, stratified episode-grouped CV.
+  const auto models = SweepConfig::preset("models", false);
+  EXPECT_EQ(models.cells.size(), 12u);
+  EXPECT_EQ(models.split.scheme, SplitScheme::StratifiedGroupKFold);
+  EXPECT_EQ(models.train.window, 0);  // from the data
+}
