@@ -84,6 +84,46 @@ TEST(CliClassical, TrainEvaluatePredict) {
   EXPECT_EQ(n, 41100);
 }
 
+// The episode decision is one piece of code: predict --episodes decides every
+// episode as evaluate does, under each --rule; an unknown rule is a usage error.
+TEST(CliClassical, PredictEpisodesDecideAsEvaluateDoes) {
+  const auto dir = fresh_dir("rules");
+  const auto model = (dir / "knn.plies").string();
+  auto r = run(plies_bin() + " train --model knn:k=10,weights=distance " + slip_h5().string() + " -o " + model +
+               " --train-frac 0.5");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const std::string rule : {"mode", "log-proba", "mean-proba", "last"}) {
+    const auto ej = (dir / ("eval_" + rule + ".json")).string(), ec = (dir / ("ep_" + rule + ".csv")).string();
+    r = run(plies_bin() + " evaluate " + model + " " + slip_h5().string() + " --rule " + rule + " --json " + ej);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_NE(r.output.find("(episodes, " + rule + ", 137)"), std::string::npos) << r.output;
+    r = run(plies_bin() + " predict " + model + " " + slip_h5().string() + " -o " + (dir / "p.csv").string() +
+            " --episodes " + ec + " --rule " + rule);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    const auto j = nlohmann::json::parse(std::ifstream(ej));
+    EXPECT_EQ(j["episode"]["rule"], rule);
+    std::ifstream f(ec);
+    std::string line;
+    std::getline(f, line);
+    EXPECT_EQ(line, "episode,label,decided,decided_name,rule,readings_voted");
+    std::size_t i = 0;
+    while (std::getline(f, line)) {
+      ASSERT_LT(i, j["episodes"].size());
+      const auto& o = j["episodes"][i++];
+      const std::string want = std::to_string(o["episode"].get<int>()) + "," + std::to_string(o["label"].get<int>()) +
+                               "," + std::to_string(o["vote"].get<int>()) + ",";
+      EXPECT_EQ(line.rfind(want, 0), 0u) << rule << ": " << line << " against " << o.dump();
+      EXPECT_EQ(o["decisions"][rule], o["vote"]);
+    }
+    EXPECT_EQ(i, 137u) << rule;
+  }
+  r = run(plies_bin() + " evaluate " + model + " " + slip_h5().string() + " --rule majority");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("unknown rule 'majority' (known: mode, log-proba, mean-proba, last)"), std::string::npos)
+      << r.output;
+  EXPECT_EQ(count_lines(r.output), 1) << r.output;
+}
+
 TEST(CliClassical, BadInputIsOneLineError) {
   const auto dir = fresh_dir("bad");
   struct Case {
