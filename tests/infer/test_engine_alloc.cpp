@@ -86,7 +86,8 @@ const Dataset& data() {
   return ds;
 }
 
-// Allocations made by 300 pushes (with bad readings and resets) through the
+// Allocations made by 300 pushes (with bad readings and resets) and episode
+// decisions under every rule through the
 // C++ API, then 300 through the C API.
 long allocations_while_streaming(const std::string& path, const char* precision = "fp32") {
   EngineOptions opt;
@@ -95,8 +96,10 @@ long allocations_while_streaming(const std::string& path, const char* precision 
   plies_engine* ce = plies_open_precision(path.c_str(), precision);
   EXPECT_NE(ce, nullptr) << plies_last_error();
   Vote vote(160, eng.classes());
+  plies_vote* cv = plies_vote_new(160, int(eng.classes()));
   Prediction p;
   float proba[PLIES_MAX_CLASSES];
+  int decided = 0;
   const std::size_t C = eng.channels();
   std::vector<float> bad(C, std::numeric_limits<float>::quiet_NaN());
   eng.push(data().reading(0), p);  // first touch outside the count
@@ -109,15 +112,20 @@ long allocations_while_streaming(const std::string& path, const char* precision 
     }
     eng.push(data().reading(t), C, p);
     vote.add(p);
+    for (EpisodeRule r : kAllEpisodeRules) decided += vote.decide(r);
     eng.push(bad.data(), C, p);
     eng.push(data().reading(t), C - 1, p);
-    plies_push(ce, data().reading(t), int(C), proba, PLIES_MAX_CLASSES);
+    const int k = plies_push(ce, data().reading(t), int(C), proba, PLIES_MAX_CLASSES);
+    if (k >= 0) plies_vote_add(cv, k, proba, int(eng.classes()));
+    decided += plies_vote_decide(cv, PLIES_RULE_LOG_PROBA);
     plies_push(ce, bad.data(), int(C), proba, PLIES_MAX_CLASSES);
   }
   float mean[kMaxClasses];
   vote.mean_proba(mean);
   const long n = g_allocs.load() - before;
   EXPECT_GE(vote.mode(), 0);
+  EXPECT_GT(decided, -300 * 5);  // used, so the decisions are not optimised away
+  plies_vote_free(cv);
   plies_close(ce);
   return n;
 }
