@@ -456,7 +456,8 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
   store_weights(best, m);
   m.training = {{"epochs_run", prog.epoch},   {"best_epoch", prog.best_epoch}, {"best_val_bacc", prog.best},
                 {"seed", opt.seed},           {"threads", threads},           {"window", wn.window},
-                {"stride", wn.stride},        {"min_window", wn.min_length}, {"windowing", wn.why},          {"episodes_left_out", left_out},       {"batch", opt.batch},           {"lr", opt.lr},
+                {"stride", wn.stride},        {"min_window", wn.min_length}, {"windowing", wn.why},
+                {"episodes_left_out", left_out}, {"batch", opt.batch},      {"lr", opt.lr},
                 {"burn_in", opt.burn_in},
                 {"augment", {{"offset", opt.aug_offset}, {"gain", opt.aug_gain}, {"noise", opt.aug_noise}}},
                 {"train_episodes", fit_eps.size()}, {"val_episodes", val_eps.size()},
