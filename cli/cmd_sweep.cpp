@@ -21,8 +21,10 @@ void add_sweep(CLI::App& app) {
       "Each finished job is appended to DIR/results.jsonl at once: a killed sweep rerun with the same DIR\n"
       "runs only the missing jobs; a failed job is recorded with its error and the sweep goes on.\n"
       "Writes DIR/report.md (mean +- std over folds and seeds, reading and episode level, beside the\n"
-      "reference work's figure), DIR/results.csv and DIR/bars.png. Config format: docs/sweeps.md.\n"
+      "reference work's figure; the cells ranked with intervals; every episode rule), DIR/winner.txt,\n"
+      "DIR/results.csv and DIR/bars.png. Config format: docs/sweeps.md.\n"
       "Examples:\n"
+      "  plies sweep --preset models recordings.h5 -o sweeps/models      # which model for these recordings?\n"
       "  plies sweep --preset table3.5 --quick data.h5 -o sweeps/depth\n"
       "  plies sweep docs/sweeps/table3.4-3x10.json data.h5 -o sweeps/table3.4\n"
       "  mpirun -np 8 --hostfile hosts plies sweep docs/sweeps/table3.4-3x10.json /nfs/data.h5 -o /nfs/sweep");
@@ -36,8 +38,11 @@ void add_sweep(CLI::App& app) {
   auto dry = std::make_shared<bool>(false);
   sub->add_option("ARGS", *config, "CONFIG.json then DATA.h5 (or only DATA.h5 with --preset)")->expected(1);
   sub->add_option("DATA", *data, "Dataset file (.h5)");
-  sub->add_option("--preset", *preset, "table3.4 | table3.5 | table3.6: the reference work's grids");
-  sub->add_flag("--quick", *quick, "Shrink a preset (2 folds, 1 seed, 6 epochs): for the main job");
+  sub->add_option("--preset", *preset,
+                  "models: every model family under 5-fold stratified episode-grouped CV, ranked, the winner's\n"
+                  "training command in DIR/winner.txt (new recordings: docs/new-data.md); table3.4 | table3.5 |\n"
+                  "table3.6: the reference work's grids");
+  sub->add_flag("--quick", *quick, "Shrink a preset (2 folds, 1 seed, 6 epochs; models: 3): for the main job, tests");
   sub->add_option("-o,--output", opt->out_dir, "Folder for results.jsonl and the report")->check(non_empty_path())->required();
   sub->add_option("--workers", opt->workers, "Jobs at once in this process (0 = cores / threads-per-job)")
       ->capture_default_str()->check(whole_number(0));
@@ -61,7 +66,7 @@ void add_sweep(CLI::App& app) {
     const auto in_dir = [&](const char* file) { return (std::filesystem::path(opt->out_dir) / file).string(); };
     check_outputs_spare_inputs({{"-o", in_dir("config.json")}}, {data_path});  // a rerun may read its own config
     check_outputs_spare_inputs({{"-o", in_dir("results.jsonl")}, {"-o", in_dir("results.csv")},
-                                {"-o", in_dir("report.md")}, {"-o", in_dir("bars.png")}},
+                                {"-o", in_dir("report.md")}, {"-o", in_dir("bars.png")}, {"-o", in_dir("winner.txt")}},
                                {cfg_path, data_path});
     SweepConfig c = preset->empty() ? SweepConfig::from_file(cfg_path) : SweepConfig::preset(*preset, *quick);
     if (*folds) c.split.folds = *folds;

@@ -131,3 +131,34 @@ TEST(CliSweep, BadConfigIsAUsageError) {
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("unknown key 'sedes'"), std::string::npos) << r.output;
 }
+
+// A new user's path on real recordings of varying length (the Japanese
+// vowels' training split, 7 to 26 readings per episode): import, rank every
+// model family in one command, train the winner with the command it wrote.
+TEST(CliSweep, ModelsPresetRanksEveryFamilyAndItsWinnerTrains) {
+  const auto dir = fresh_dir("models_preset");
+  const std::string jv = plies::test::data_dir() + "/japanese-vowels/train";
+  const auto data = (dir / "jv.h5").string();
+  auto r = run(plies_bin() + " import csv " + jv + " --labels " + jv + "/labels.csv --label-column label -o " + data);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run(plies_bin() + " sweep --preset models --quick " + data + " -q -o " + (dir / "rank").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("24 of 24 jobs have rows (0 failed)"), std::string::npos) << r.output;
+  std::ifstream md(dir / "rank" / "report.md");
+  const std::string report((std::istreambuf_iterator<char>(md)), std::istreambuf_iterator<char>());
+  EXPECT_NE(report.find("## Ranking"), std::string::npos) << report;
+  for (int rank = 1; rank <= 12; ++rank)
+    EXPECT_NE(report.find("\n| " + std::to_string(rank) + " | "), std::string::npos) << "rank " << rank;
+  EXPECT_NE(report.find("### Episode decision rules"), std::string::npos);
+  std::ifstream w(dir / "rank" / "winner.txt");
+  std::string cmd;
+  std::getline(w, cmd);
+  ASSERT_EQ(cmd.rfind("plies train --model ", 0), 0u) << cmd;
+  ASSERT_NE(cmd.find(" " + data + " -o model.plies"), std::string::npos) << cmd;
+  // Run it as written (the binary's path for `plies`, the model into the test's folder).
+  cmd.replace(0, 5, plies_bin());
+  cmd.replace(cmd.find("-o model.plies"), 14, "-o " + (dir / "winner.plies").string());
+  r = run(cmd);
+  ASSERT_EQ(r.exit_code, 0) << cmd << "\n" << r.output;
+  EXPECT_TRUE(fs::exists(dir / "winner.plies"));
+}
