@@ -4,7 +4,8 @@
  *
  * Reads (here: synthesises) one ReSkin reading every 2.5 ms on an absolute
  * deadline (clock_nanosleep TIMER_ABSTIME, so lateness never accumulates),
- * pushes it into the engine, votes the mode over the last 160 predictions and
+ * pushes it into the engine, decides over the last 160 predictions (plies_vote_*:
+ * the mode, as the reference policy, and the mean log-probability) and
  * counts deadline misses. It asks for SCHED_FIFO and locked memory first
  * (without them a busy machine delays wake-ups by milliseconds; it runs on
  * regardless). A real controller replaces read_sensor() with its
@@ -43,15 +44,19 @@ int main(int argc, char** argv) {
   }
   const int C = plies_channels(e), K = plies_classes(e);
   float reading[256], proba[PLIES_MAX_CLASSES];
-  int votes[VOTE_M], counts[PLIES_MAX_CLASSES];
-  int nvotes = 0, head = 0, misses = 0;
+  int misses = 0;
   long long worst_ns = 0;
   if (C > 256) {
     fprintf(stderr, "controller: %d channels, this example holds 256\n", C);
     plies_close(e);
     return 1;
   }
-  memset(counts, 0, sizeof counts);
+  plies_vote* vote = plies_vote_new(VOTE_M, K); /* allocates here, never in the loop */
+  if (!vote) {
+    fprintf(stderr, "controller: %s\n", plies_last_error());
+    plies_close(e);
+    return 1;
+  }
   struct sched_param sp;
   memset(&sp, 0, sizeof sp);
   sp.sched_priority = 80;
@@ -63,6 +68,7 @@ int main(int argc, char** argv) {
   struct timespec next, now;
   clock_gettime(CLOCK_MONOTONIC, &next);
   plies_reset(e); /* grasp onset */
+  plies_vote_reset(vote);
   for (long t = 0; t < ticks; ++t) {
     next.tv_nsec += period_ns;
     if (next.tv_nsec >= 1000000000L) {
@@ -72,11 +78,7 @@ int main(int argc, char** argv) {
     read_sensor(reading, C, t);
     const int k = plies_push(e, reading, C, proba, PLIES_MAX_CLASSES);
     if (k >= 0) {
-      if (nvotes == VOTE_M) --counts[votes[head]];
-      else ++nvotes;
-      votes[head] = k;
-      ++counts[k];
-      head = (head + 1) % VOTE_M;
+      plies_vote_add(vote, k, proba, K);
     } else if (k == PLIES_BAD_WIDTH) {
       fprintf(stderr, "controller: reading of the wrong width\n");
     }
@@ -86,11 +88,10 @@ int main(int argc, char** argv) {
     if (late + period_ns > worst_ns) worst_ns = late + period_ns;
     clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, NULL);
   }
-  int mode = 0;
-  for (int c = 1; c < K; ++c)
-    if (counts[c] > counts[mode]) mode = c;
-  printf("%ld readings, %d deadline misses; vote over the last %d: %s\n", ticks, misses, nvotes,
-         nvotes ? plies_class_name(e, mode) : "(none)");
+  const int mode = plies_vote_decide(vote, PLIES_RULE_MODE), lp = plies_vote_decide(vote, PLIES_RULE_LOG_PROBA);
+  printf("%ld readings, %d deadline misses; over the last %d predictions: mode %s, log-proba %s\n", ticks, misses,
+         VOTE_M, mode >= 0 ? plies_class_name(e, mode) : "(none)", lp >= 0 ? plies_class_name(e, lp) : "(none)");
+  plies_vote_free(vote);
   plies_close(e);
   return 0;
 }
