@@ -53,9 +53,7 @@ void add_evaluate(CLI::App& app) {
       spec = m.spec;
     }
     const std::size_t K = ds.num_classes();
-    std::vector<std::size_t> unscored;
-    for (std::size_t e = 0; e < sizes.size(); ++e)
-      if (sizes[e] == 0) unscored.push_back(e);
+    const std::vector<std::size_t> unscored = unlabelled_episodes(sizes);
     std::printf("# %s on %s%s\n\n", spec.c_str(), data->c_str(), ds.is_simulated() ? "  [SIMULATED DATA]" : "");
     std::printf("balanced accuracy %.3f (readings, %lld), %.3f (episodes, %s, %lld)\n",
                 ev.reading.balanced_accuracy(), static_cast<long long>(ev.reading.total()),
@@ -68,9 +66,8 @@ void add_evaluate(CLI::App& app) {
                   ev.episode_by_rule[std::size_t(r)].accuracy());
     std::printf("\n");
     if (!unscored.empty()) {
-      std::printf("not scored: %zu of %zu episodes have no labelled reading:", unscored.size(), ds.num_episodes());
-      for (std::size_t i = 0; i < unscored.size() && i < 10; ++i) std::printf(" %zu", unscored[i]);
-      std::printf("%s\n", unscored.size() > 10 ? " ..." : "");
+      std::printf("not scored: %zu of %zu episodes have no labelled reading: %s\n", unscored.size(),
+                  ds.num_episodes(), episode_list(unscored).c_str());
     }
     std::printf("\n");
     std::printf("%s\n", confusion_markdown(ev.reading.normalised(), ds.classes).c_str());

@@ -9,6 +9,7 @@
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
 #include "src/progress.hpp"
+#include "src/splits.hpp"
 #include "train/cv.hpp"
 #include "train/deep_eval.hpp"
 
@@ -22,7 +23,8 @@ namespace {
 class EpisodeDecisions {
  public:
   EpisodeDecisions(const std::string& path, const Dataset& ds, EpisodeRule rule)
-      : path_(path), ds_(ds), rule_(rule), vote_(std::max<std::size_t>(1, longest(ds)), std::max<std::size_t>(1, ds.num_classes())) {
+      : path_(path), ds_(ds), rule_(rule), sizes_(path.empty() ? std::vector<std::size_t>() : labelled_sizes(ds)),
+        vote_(std::max<std::size_t>(1, longest(ds)), std::max<std::size_t>(1, ds.num_classes())) {
     if (path_.empty()) return;
     out_ = std::make_unique<AtomicOutput>(path_);
     f_ = std::fopen(out_->temp_path().c_str(), "w");
@@ -33,10 +35,9 @@ class EpisodeDecisions {
     if (f_) std::fclose(f_);
   }
   void begin(std::size_t e) {
+    if (!f_) return;
     vote_.reset();
-    labelled_ = false;
-    for (int64_t i = ds_.episode_offsets[e]; i < ds_.episode_offsets[e + 1] && !labelled_; ++i)
-      labelled_ = ds_.reading_label(std::size_t(i), e) >= 0;
+    labelled_ = sizes_[e] > 0;
   }
   // reading row i of episode e, its predicted class and probabilities [K].
   void add(std::size_t e, std::size_t i, int label, const float* proba) {
@@ -67,6 +68,7 @@ class EpisodeDecisions {
   std::string path_;
   const Dataset& ds_;
   EpisodeRule rule_;
+  std::vector<std::size_t> sizes_;  // labelled readings per episode
   Vote vote_;
   bool labelled_ = false;
   std::unique_ptr<AtomicOutput> out_;

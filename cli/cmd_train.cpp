@@ -51,14 +51,8 @@ void add_train(CLI::App& app) {
     const Dataset ds = read_dataset(*data);
     Split split;
     const auto sizes = labelled_sizes(ds);
-    {
-      std::vector<std::size_t> unlabelled;
-      for (std::size_t e = 0; e < ds.num_episodes(); ++e)
-        if (!sizes[e]) unlabelled.push_back(e);
-      if (!unlabelled.empty())
-        std::fprintf(stderr, "train: %s\n",
-                     left_out_message(unlabelled, ds.num_episodes(), "no labelled reading").c_str());
-    }
+    if (const auto unlabelled = unlabelled_episodes(sizes); !unlabelled.empty())
+      std::fprintf(stderr, "train: %s\n", left_out_message(unlabelled, ds.num_episodes(), "no labelled reading").c_str());
     if (*frac >= 1.0) {
       for (std::size_t e = 0; e < ds.num_episodes(); ++e)
         if (sizes[e]) split.train.push_back(e);

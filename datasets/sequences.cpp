@@ -5,6 +5,7 @@
 #include <map>
 
 #include "src/error.hpp"
+#include "src/splits.hpp"
 
 namespace plies {
 
@@ -25,11 +26,8 @@ std::vector<Segment> labelled_segments(const Dataset& ds, const std::vector<std:
 }
 
 std::string left_out_message(const std::vector<std::size_t>& episodes, std::size_t of, const std::string& why) {
-  std::string s = "left out " + std::to_string(episodes.size()) + " of " + std::to_string(of) + " episodes (" + why +
-                  "): ";
-  for (std::size_t i = 0; i < episodes.size() && i < 10; ++i) s += (i ? ", " : "") + std::to_string(episodes[i]);
-  if (episodes.size() > 10) s += ", ...";
-  return s;
+  return "left out " + std::to_string(episodes.size()) + " of " + std::to_string(of) + " episodes (" + why +
+         "): " + episode_list(episodes);
 }
 
 std::vector<Window> cut_windows(const std::vector<Segment>& segments, std::size_t length, std::size_t stride,

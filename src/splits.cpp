@@ -37,6 +37,19 @@ std::vector<std::size_t> labelled_sizes(const Dataset& ds) {
   return s;
 }
 
+std::vector<std::size_t> unlabelled_episodes(const std::vector<std::size_t>& sizes) {
+  std::vector<std::size_t> out;
+  for (std::size_t e = 0; e < sizes.size(); ++e)
+    if (sizes[e] == 0) out.push_back(e);
+  return out;
+}
+
+std::string episode_list(const std::vector<std::size_t>& episodes) {
+  std::string s;
+  for (std::size_t i = 0; i < episodes.size() && i < 10; ++i) s += (i ? ", " : "") + std::to_string(episodes[i]);
+  return episodes.size() > 10 ? s + ", ..." : s;
+}
+
 std::vector<int64_t> episode_groups(const Dataset& ds, const std::string& column) {
   const std::size_t E = ds.num_episodes();
   std::vector<int64_t> g(E);

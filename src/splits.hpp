@@ -62,5 +62,10 @@ std::vector<int64_t> episode_groups(const Dataset& ds, const std::string& column
 
 // Labelled readings (reading_label >= 0) per episode.
 std::vector<std::size_t> labelled_sizes(const Dataset& ds);
+// The episodes without a labelled reading (`sizes` from labelled_sizes):
+// what train, cv and evaluate say they leave out.
+std::vector<std::size_t> unlabelled_episodes(const std::vector<std::size_t>& sizes);
+// "3, 7, 12": the first 10 of `episodes`, then ", ..." if there are more.
+std::string episode_list(const std::vector<std::size_t>& episodes);
 
 }  // namespace plies

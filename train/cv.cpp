@@ -251,8 +251,7 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
   }
   r.confusion = mean_matrix(cms);
   r.episode_confusion = mean_matrix(ecms);
-  for (std::size_t e = 0; e < sizes.size(); ++e)
-    if (sizes[e] == 0) r.unscored.push_back(e);
+  r.unscored = unlabelled_episodes(sizes);
   r.elapsed_seconds = seconds_since(t0);
   return r;
 }
@@ -394,9 +393,8 @@ std::string cv_markdown(const CvResult& r) {
                 static_cast<unsigned long long>(r.options.split.seed), r.threads, r.elapsed_seconds);
   s += buf;
   if (!r.unscored.empty()) {
-    s += "Not scored: " + std::to_string(r.unscored.size()) + " episodes have no labelled reading (";
-    for (std::size_t i = 0; i < r.unscored.size() && i < 10; ++i) s += (i ? ", " : "") + std::to_string(r.unscored[i]);
-    s += r.unscored.size() > 10 ? ", ...).\n\n" : ").\n\n";
+    s += "Not scored: " + std::to_string(r.unscored.size()) + " episodes have no labelled reading (" +
+         episode_list(r.unscored) + ").\n\n";
   }
   s += "| level | balanced accuracy (mean +- std over folds) | accuracy |\n|---|---|---|\n";
   std::snprintf(buf, sizeof buf, "| reading | %.3f +- %.3f | %.3f +- %.3f |\n", r.balanced_accuracy.mean,

@@ -308,7 +308,7 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
   {
     std::vector<bool> has(ds.num_episodes(), false);
     for (const auto& sg : fit_segs) has[sg.episode] = true;
-    for (const auto& sg : labelled_segments(ds, val_eps)) has[sg.episode] = true;
+    for (const auto& v : val) has[v.seg.episode] = true;
     for (auto e : train_episodes) if (!has[e]) left_out.push_back(e);
   }
   const std::string who = opt.label.empty() ? "train " + arch.name() : opt.label;

@@ -479,6 +479,46 @@ std::map<std::string, std::size_t> cell_index(const SweepConfig& c) {
   return index;
 }
 
+// (seed, fold) -> one score of a cell's job.
+using SplitScores = std::map<std::pair<uint64_t, std::size_t>, double>;
+
+// Each cell's `key` score ("reading_bacc", "episode_bacc") on every split with an ok row.
+std::vector<SplitScores> split_scores(const SweepConfig& c, const std::vector<nlohmann::json>& rows, const char* key) {
+  const auto index = cell_index(c);
+  std::vector<SplitScores> out(c.cells.size());
+  for (const auto& r : rows) {
+    const auto it = index.find(r.value("cell", ""));
+    if (it == index.end() || r.value("status", "") != "ok") continue;
+    out[it->second][{r["seed"].get<uint64_t>(), r["fold"].get<std::size_t>()}] = r[key].get<double>();
+  }
+  return out;
+}
+
+// `cell` minus `base` on the splits both have: the mean difference, its
+// standard error, and on how many splits the cell was better / worse.
+struct Paired {
+  double mean = 0, se = 0;
+  std::size_t better = 0, worse = 0, n = 0;
+};
+Paired paired(const SplitScores& cell, const SplitScores& base) {
+  std::vector<double> d;
+  Paired p;
+  for (const auto& [key, v] : cell) {
+    const auto b = base.find(key);
+    if (b == base.end()) continue;
+    d.push_back(v - b->second);
+    p.better += d.back() > 1e-9;
+    p.worse += d.back() < -1e-9;
+  }
+  p.n = d.size();
+  if (d.empty()) return p;
+  // Standard error: the sample sd over sqrt(n), i.e. mean_std's population sd over sqrt(n - 1).
+  const MeanStd m = mean_std(d);
+  p.mean = m.mean;
+  p.se = d.size() > 1 ? m.std / std::sqrt(double(d.size() - 1)) : 0.0;
+  return p;
+}
+
 std::vector<CellStats> cell_stats(const SweepConfig& c, const std::vector<nlohmann::json>& rows) {
   const auto index = cell_index(c);
   std::vector<std::vector<double>> rb(c.cells.size()), eb(c.cells.size());
@@ -538,26 +578,18 @@ std::string sweep_markdown(const SweepConfig& c, const std::vector<nlohmann::jso
 
 std::string sweep_ranking_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows, std::size_t& winner) {
   winner = SIZE_MAX;
-  const auto index = cell_index(c);
-  struct Scores {
-    std::map<std::pair<uint64_t, std::size_t>, double> episode;  // (seed, fold) -> episode bacc
-    std::vector<double> reading;
+  const auto episode = split_scores(c, rows, "episode_bacc"), reading = split_scores(c, rows, "reading_bacc");
+  const auto values = [](const SplitScores& m) {
+    std::vector<double> v;
+    for (const auto& [key, x] : m) v.push_back(x);
+    return v;
   };
-  std::vector<Scores> sc(c.cells.size());
-  for (const auto& r : rows) {
-    const auto it = index.find(r.value("cell", ""));
-    if (it == index.end() || r.value("status", "") != "ok") continue;
-    sc[it->second].episode[{r["seed"].get<uint64_t>(), r["fold"].get<std::size_t>()}] = r["episode_bacc"].get<double>();
-    sc[it->second].reading.push_back(r["reading_bacc"].get<double>());
-  }
   std::vector<std::size_t> order;
   std::vector<MeanStd> ep(c.cells.size()), rd(c.cells.size());
   for (std::size_t k = 0; k < c.cells.size(); ++k) {
-    if (sc[k].episode.empty()) continue;
-    std::vector<double> v;
-    for (const auto& [key, x] : sc[k].episode) v.push_back(x);
-    ep[k] = mean_std(v);
-    rd[k] = mean_std(sc[k].reading);
+    if (episode[k].empty()) continue;
+    ep[k] = mean_std(values(episode[k]));
+    rd[k] = mean_std(values(reading[k]));
     order.push_back(k);
   }
   if (order.size() < 2) return "";
@@ -576,24 +608,13 @@ std::string sweep_ranking_markdown(const SweepConfig& c, const std::vector<nlohm
        "|---|---|---|---|---|---|---|---|\n";
   for (std::size_t i = 0; i < order.size(); ++i) {
     const std::size_t k = order[i];
-    std::vector<double> v, d;
-    std::size_t better = 0, worse = 0;
-    for (const auto& [key, x] : sc[k].episode) {
-      v.push_back(x);
-      const auto t = sc[winner].episode.find(key);
-      if (t == sc[winner].episode.end()) continue;
-      d.push_back(x - t->second);
-      better += d.back() > 1e-9;
-      worse += d.back() < -1e-9;
-    }
+    const std::vector<double> v = values(episode[k]);
     const Interval ci = mean_interval95(v);
     std::string minus = "-", bw = "-";
-    if (i > 0 && !d.empty()) {
-      const MeanStd m = mean_std(d);
-      const double se = d.size() > 1 ? m.std / std::sqrt(double(d.size() - 1)) : 0.0;
-      std::snprintf(buf, sizeof buf, "%+.3f +- %.3f", m.mean, se);
+    if (const Paired d = paired(episode[k], episode[winner]); i > 0 && d.n > 0) {
+      std::snprintf(buf, sizeof buf, "%+.3f +- %.3f", d.mean, d.se);
       minus = buf;
-      bw = std::to_string(better) + " / " + std::to_string(worse);
+      bw = std::to_string(d.better) + " / " + std::to_string(d.worse);
     }
     std::snprintf(buf, sizeof buf, "| %zu | %s | %.3f | %.3f-%.3f | %.3f | %s | %s | %zu |\n", i + 1,
                   c.cells[k].label.c_str(), ep[k].mean, std::max(0.0, ci.lo), std::min(1.0, ci.hi), rd[k].mean,
@@ -684,36 +705,19 @@ std::string sweep_analysis_markdown(const SweepConfig& c, const std::vector<nloh
   if (!c.baseline.empty()) {
     std::size_t base = 0;
     while (c.cells[base].label != c.baseline) ++base;
-    std::vector<std::map<std::pair<uint64_t, std::size_t>, double>> score(c.cells.size());
-    for (const auto& r : rows) {
-      const auto it = index.find(r.value("cell", ""));
-      if (it == index.end() || r.value("status", "") != "ok") continue;
-      score[it->second][{r["seed"].get<uint64_t>(), r["fold"].get<std::size_t>()}] = r["reading_bacc"].get<double>();
-    }
+    const auto score = split_scores(c, rows, "reading_bacc");
     s << "\n### Paired against " << c.baseline
       << "\n\nReading-level balanced accuracy minus the baseline's on the same (seed, fold): mean +- its standard "
          "error, and on how many splits the cell was better / worse.\n\n"
       << "| model | minus " << c.baseline << " | better / worse | splits |\n|---|---|---|---|\n";
     for (std::size_t k = 0; k < c.cells.size(); ++k) {
       if (k == base) continue;
-      std::vector<double> d;
-      std::size_t better = 0, worse = 0;
-      for (const auto& [key, v] : score[k]) {
-        const auto b = score[base].find(key);
-        if (b == score[base].end()) continue;
-        d.push_back(v - b->second);
-        better += d.back() > 1e-9;
-        worse += d.back() < -1e-9;
-      }
-      if (d.empty()) {
+      const Paired d = paired(score[k], score[base]);
+      if (d.n == 0)
         std::snprintf(buf, sizeof buf, "| %s | - | - | 0 |\n", c.cells[k].label.c_str());
-      } else {
-        // Standard error: the sample sd over sqrt(n), i.e. mean_std's population sd over sqrt(n - 1).
-        const MeanStd m = mean_std(d);
-        const double se = d.size() > 1 ? m.std / std::sqrt(double(d.size() - 1)) : 0.0;
-        std::snprintf(buf, sizeof buf, "| %s | %+.3f +- %.3f | %zu / %zu | %zu |\n", c.cells[k].label.c_str(), m.mean,
-                      se, better, worse, d.size());
-      }
+      else
+        std::snprintf(buf, sizeof buf, "| %s | %+.3f +- %.3f | %zu / %zu | %zu |\n", c.cells[k].label.c_str(), d.mean,
+                      d.se, d.better, d.worse, d.n);
       s << buf;
     }
   }
