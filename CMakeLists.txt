@@ -43,6 +43,7 @@ add_subdirectory(models)
 add_subdirectory(train)
 add_subdirectory(infer)
 add_subdirectory(policy)
+add_subdirectory(sensor)   # the ReSkin serial reader, board emulator, recorder
 add_subdirectory(cli)
 if(PLIES_BUILD_BENCH)
   find_package(benchmark REQUIRED)

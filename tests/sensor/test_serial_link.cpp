@@ -1,0 +1,238 @@
+// The reader against the board emulator over a real pseudo-terminal: a
+// minute at 400 Hz with every fault kind, and the bad ports and streams.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cstring>
+#include <filesystem>
+#include <thread>
+#include <vector>
+
+#include "sensor/board_emulator.hpp"
+#include "sensor/serial_reader.hpp"
+#include "src/error.hpp"
+#include "src/rng.hpp"
+
+using namespace plies;
+using namespace plies::sensor;
+namespace fs = std::filesystem;
+
+namespace {
+
+// Readings a board could send: a slow random walk per channel, in uT.
+std::vector<float> walk(std::size_t n, int chips, uint64_t seed) {
+  Rng rng(seed);
+  std::vector<float> x(n * std::size_t(3 * chips));
+  std::vector<double> v(std::size_t(3 * chips), 0.0);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t c = 0; c < v.size(); ++c) {
+      v[c] += rng.normal();
+      x[i * v.size() + c] = float(v[c] - 40.0 * double(c % 3));
+    }
+  return x;
+}
+
+std::string temp_link(const char* name) {
+  const fs::path d = fs::temp_directory_path() / ("plies-sensor-" + std::to_string(::getpid()));
+  fs::create_directories(d);
+  return (d / name).string();
+}
+
+bool has_crlf_inside(const Packet& p) {
+  uint8_t b[4 * 4 * kMaxChips];
+  std::memcpy(b, p.values.data(), std::size_t(16 * p.chips));
+  for (int i = 0; i + 1 < 16 * p.chips; ++i)
+    if (b[i] == '\r' && b[i + 1] == '\n') return true;
+  return false;
+}
+
+}  // namespace
+
+// Must show (#18): over a pty at 400 Hz for 60 s with every fault kind, every
+// packet sent whole is read exactly once and bit for bit, no reading is
+// invented, the counters equal what the emulator injected, and reconnect works.
+TEST(SerialLink, AMinuteOfEveryFaultLosesAndInventsNothing) {
+  const std::vector<float> readings = walk(24000, 5, 11);
+  EmulatorOptions eo;
+  eo.link = temp_link("board-faults");
+  eo.rate_hz = 400;
+  eo.duration_s = 60;
+  eo.loop = true;
+  eo.log_sent = true;
+  eo.faults = EmulatorFaults::parse("garbage=2,split=5,merge=5,crlf=5,stall=0.5,disconnect=20;40");
+  BoardEmulator em(readings.data(), readings.size() / 15, eo);
+
+  ReaderOptions ro;
+  ro.reconnect_ms = 50;
+  SerialReader reader(eo.link, {Variant::Binary, 5}, ro);
+  std::vector<std::string> events;
+  reader.set_on_status([&](const std::string& s) { events.push_back(s); });
+
+  std::atomic<bool> done{false};
+  std::thread board([&] {
+    em.run();
+    done = true;
+  });
+  std::vector<Sample> got;
+  got.reserve(30000);
+  double longest_call = 0, last_time = 0;
+  bool times_monotone = true;
+  Sample s;
+  // Read until the board is done and a quarter second has passed without a packet.
+  double quiet_since = monotonic_s();
+  while (!(done && monotonic_s() - quiet_since > 0.25)) {
+    const double t0 = monotonic_s();
+    const bool any = reader.next(s, 10);
+    longest_call = std::max(longest_call, monotonic_s() - t0);
+    if (any) {
+      times_monotone &= s.time_s >= last_time;
+      last_time = s.time_s;
+      got.push_back(s);
+      quiet_since = monotonic_s();
+    }
+  }
+  board.join();
+
+  const EmulatorCounters& e = em.counters();
+  const ReaderCounters r = reader.counters();
+  std::printf("sent %llu packets (%llu garbage bursts of %llu bytes, %llu splits, %llu merges, %llu CR LF, %llu stalls, "
+              "%llu disconnects); read %zu; longest next(10 ms) %.1f ms\n",
+              (unsigned long long)e.packets, (unsigned long long)e.garbage_bursts, (unsigned long long)e.garbage_bytes,
+              (unsigned long long)e.splits, (unsigned long long)e.merges, (unsigned long long)e.crlf,
+              (unsigned long long)e.stalls, (unsigned long long)e.disconnects, got.size(), 1e3 * longest_call);
+  // The run exercised every fault kind.
+  EXPECT_GT(e.packets, 23000u);
+  EXPECT_GT(e.garbage_bursts, 50u);
+  EXPECT_GT(e.splits, 100u);
+  EXPECT_GT(e.merges, 100u);
+  EXPECT_GT(e.crlf, 100u);
+  EXPECT_GT(e.stalls, 10u);
+  EXPECT_EQ(e.disconnects, 2u);
+
+  // Every packet sent whole, once, in order, bit for bit; nothing else.
+  ASSERT_EQ(got.size(), em.sent().size());
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    ASSERT_EQ(0, std::memcmp(got[i].packet.values.data(), em.sent()[i].values.data(), 20 * sizeof(float)))
+        << "packet " << i;
+    ASSERT_EQ(got[i].seq, i);
+  }
+  EXPECT_TRUE(times_monotone);
+
+  // The counters equal what was injected.
+  EXPECT_EQ(r.parser.packets, e.packets);
+  EXPECT_EQ(r.parser.bytes, e.bytes);
+  EXPECT_EQ(r.parser.bytes_dropped, e.garbage_bytes);
+  EXPECT_EQ(r.parser.resyncs, e.garbage_bursts);
+  EXPECT_EQ(r.parser.truncated_bytes, e.cut_bytes);
+  std::size_t crlf = 0;
+  for (const Packet& p : em.sent()) crlf += has_crlf_inside(p);
+  EXPECT_EQ(r.parser.crlf_inside, crlf);  // the injected ones and those the data made
+  EXPECT_GE(crlf, e.crlf);
+  EXPECT_EQ(r.disconnects, 2u);
+  EXPECT_EQ(r.reconnects, 2u);
+  ASSERT_EQ(events.size(), 4u);
+  EXPECT_NE(events[0].find("the board is gone"), std::string::npos) << events[0];
+  EXPECT_NE(events[1].find("reconnected after"), std::string::npos) << events[1];
+
+  // The bound: next(s, 10) returns within its timeout plus scheduling slack.
+  EXPECT_LT(longest_call, 0.010 + 0.100);
+}
+
+TEST(SerialLink, PortsThatAreNotPortsAreRefusedByName) {
+  try {
+    SerialReader r("/nonexistent/ttyACM9", {Variant::Binary, 5});
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/ttyACM9: no such serial port"), std::string::npos) << e.what();
+  }
+  const std::string file = temp_link("regular-file");
+  { std::FILE* f = std::fopen(file.c_str(), "w"); std::fclose(f); }
+  try {
+    SerialReader r(file, {Variant::Binary, 5});
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("not a serial port"), std::string::npos) << e.what();
+  }
+  try {
+    SerialReader r("/dev/null", {Variant::Binary, 5});
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("/dev/null: not a terminal"), std::string::npos) << e.what();
+  }
+}
+
+namespace {
+
+// Streams `sent` from an emulator while a reader of format `want` reads; returns its error.
+std::string read_error(StreamFormat board, StreamFormat want, const char* name) {
+  const std::vector<float> readings = walk(4000, board.chips, 2);
+  EmulatorOptions eo;
+  eo.link = temp_link(name);
+  eo.format = board;
+  eo.duration_s = 5;
+  eo.loop = true;
+  BoardEmulator em(readings.data(), readings.size() / board.channels(), eo);
+  SerialReader reader(eo.link, want);
+  volatile bool stop = false;
+  std::thread t([&] { em.run(&stop); });
+  std::string error;
+  Sample s;
+  const double give_up = monotonic_s() + 5;
+  try {
+    while (monotonic_s() < give_up) reader.next(s, 10);
+  } catch (const Error& e) {
+    error = e.what();
+  }
+  stop = true;
+  t.join();
+  return error;
+}
+
+}  // namespace
+
+TEST(SerialLink, AWrongStreamIsDiagnosedInOneLine) {
+  const std::string ascii = read_error({Variant::Ascii, 5}, {Variant::Binary, 5}, "board-ascii");
+  EXPECT_NE(ascii.find("the board sends text lines (the ASCII variant)"), std::string::npos) << ascii;
+  EXPECT_NE(ascii.find("--variant ascii"), std::string::npos) << ascii;
+  const std::string four = read_error({Variant::Binary, 4}, {Variant::Binary, 5}, "board-four");
+  EXPECT_NE(four.find("packets are 66 bytes, a board of 4 chips"), std::string::npos) << four;
+  EXPECT_NE(four.find("--chips 4"), std::string::npos) << four;
+  const std::string binary = read_error({Variant::Binary, 5}, {Variant::Ascii, 5}, "board-binary");
+  EXPECT_NE(binary.find("the board sends binary bytes"), std::string::npos) << binary;
+  EXPECT_EQ(binary.find('\n'), std::string::npos);
+}
+
+TEST(SerialLink, TheAsciiVariantReadsWhatWasSent) {
+  const std::vector<float> readings = walk(800, 5, 4);
+  EmulatorOptions eo;
+  eo.link = temp_link("board-text");
+  eo.format = {Variant::Ascii, 5};
+  eo.log_sent = true;
+  eo.faults = EmulatorFaults::parse("garbage=5,split=20,merge=20");
+  BoardEmulator em(readings.data(), 800, eo);
+  SerialReader reader(eo.link, {Variant::Ascii, 5});
+  std::atomic<bool> done{false};
+  std::thread t([&] {
+    em.run();
+    done = true;
+  });
+  std::vector<Sample> got;
+  Sample s;
+  double quiet_since = monotonic_s();
+  while (!(done && monotonic_s() - quiet_since > 0.25))
+    if (reader.next(s, 10)) {
+      got.push_back(s);
+      quiet_since = monotonic_s();
+    }
+  t.join();
+  // Garbage bytes can end a line early and spoil the packet after them; every
+  // packet read is one that was sent (as its two decimals parse), in order.
+  ASSERT_GE(got.size(), em.sent().size() - em.counters().garbage_bursts);
+  std::size_t j = 0;
+  for (const Sample& g : got) {
+    while (j < em.sent().size() && std::memcmp(g.packet.values.data(), em.sent()[j].values.data(), 80) != 0) ++j;
+    ASSERT_LT(j, em.sent().size()) << "a packet that was never sent";
+    ++j;
+  }
+}
