@@ -4,9 +4,10 @@
 # plies-torch, which has every command (cli/main.cpp).
 
 # The commands both binaries run: no LibTorch behind them.
-add_library(plies_cli_base OBJECT cmd_import.cpp cmd_info.cpp cmd_simulate.cpp cmd_plot.cpp cmd_run.cpp cmd_trials.cpp)
+add_library(plies_cli_base OBJECT cmd_import.cpp cmd_info.cpp cmd_simulate.cpp cmd_plot.cpp cmd_run.cpp cmd_trials.cpp
+                                   cmd_emulate.cpp)  # the ReSkin board on a pseudo-terminal
 plies_target_defaults(plies_cli_base)
-target_link_libraries(plies_cli_base PUBLIC plies::datasets plies::plot plies::policy plies::core CLI11::CLI11
+target_link_libraries(plies_cli_base PUBLIC plies::datasets plies::plot plies::policy plies::sensor plies::core CLI11::CLI11
                                             nlohmann_json::nlohmann_json)
 
 add_executable(plies main.cpp)

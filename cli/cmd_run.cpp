@@ -1,10 +1,17 @@
-// plies run --model FILE --replay data.h5 [--rate 400] [--duration S] [--loop]:
-// the 400 Hz loop on recorded (or simulated) readings. Feeds the dataset's
-// readings one per period on absolute deadlines (infer/realtime_loop.hpp),
-// pushes each into the engine, resets the engine at each episode's start and
-// again at grasp onset (its first labelled reading), and prints the latency
-// histogram, deadline misses and each episode's predictions (the vote over
-// the last --vote labelled predictions, as the grasp policy decides).
+// plies run --model FILE (--replay data.h5 | --port DEV): the 400 Hz loop.
+// --replay feeds a dataset's readings one per period on absolute deadlines
+// (infer/realtime_loop.hpp), resets at each episode's start and again at
+// grasp onset (its first labelled reading), and prints the latency
+// histogram, deadline misses and each episode's predictions.
+// --port reads the ReSkin board (sensor/serial_reader.hpp): each reading is
+// classified as it arrives; grasps start and end on "start" / "end" lines on
+// stdin (a controller, or a person at the terminal).
+// Both call the same Grasp (engine push + vote over the last --vote
+// predictions, as the grasp policy decides): one code path from reading to
+// decision.
+#include <poll.h>
+#include <unistd.h>
+
 #include <csignal>
 #include <cstdio>
 #include <fstream>
@@ -19,6 +26,7 @@
 #include "infer/vote.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
+#include "sensor/serial_reader.hpp"
 
 namespace plies::cli {
 
@@ -28,7 +36,9 @@ volatile bool g_stop = false;
 void on_sigint(int) { g_stop = true; }
 
 struct RunOptions {
-  std::string model, replay, json, precision = "fp32";
+  std::string model, replay, port, json, precision = "fp32", variant = "binary";
+  int chips = 0;
+  bool each_reading = false;
   double rate = 400.0;
   double duration = 0;  // seconds; 0 = one pass over the dataset
   bool loop = false;
@@ -38,6 +48,35 @@ struct RunOptions {
   bool realtime = false;
   int episodes_shown = 40;
   double spin_us = 0;
+};
+
+// One grasp: the engine's state and the vote over its predictions.
+class Grasp {
+ public:
+  Grasp(Engine& eng, std::size_t vote, EpisodeRule rule) : eng_(eng), vote_(vote, eng.classes()), rule_(rule) {}
+  void start() noexcept {
+    eng_.reset();
+    vote_.reset();
+    readings_ = 0;
+  }
+  // Pushes one reading; `votes` says whether its prediction joins the vote.
+  const Prediction& push(const float* x, std::size_t C, bool votes) noexcept {
+    if (!eng_.push(x, C, p_)) ++invalid_;
+    if (votes && p_.valid) vote_.add(p_);
+    ++readings_;
+    return p_;
+  }
+  int decide() const noexcept { return vote_.decide(rule_); }
+  std::size_t voted() const noexcept { return vote_.size(); }
+  std::size_t readings() const noexcept { return readings_; }
+  std::size_t invalid() const noexcept { return invalid_; }
+
+ private:
+  Engine& eng_;
+  Vote vote_;
+  EpisodeRule rule_;
+  Prediction p_;
+  std::size_t readings_ = 0, invalid_ = 0;
 };
 
 struct EpisodeResult {
@@ -51,17 +90,10 @@ void print_histogram(const char* name, const LatencyHistogram& h) {
               double(h.max()) / 1e3, h.mean() / 1e3);
 }
 
-void run(const RunOptions& o) {
-  EngineOptions eo;
-  if (!stream::parse_precision(o.precision.c_str(), eo.precision))
-    throw UsageError("--precision: '" + o.precision + "' is not one of fp32, bf16, int8");
+void run_replay(const RunOptions& o, Engine& eng) {
   if (!(o.rate >= 1 && o.rate <= 100000)) throw UsageError("--rate: must be in [1, 100000] Hz");
-  if (o.duration < 0) throw UsageError("--duration: must be >= 0 seconds");
-  if (o.vote < 1) throw UsageError("--vote: must be >= 1");
   if (o.spin_us < 0 || o.spin_us * 1e-6 * o.rate >= 1) throw UsageError("--spin-us: must be >= 0 and below the period");
-  check_outputs_spare_inputs({{"--json", o.json}}, {o.model, o.replay});
   const Dataset ds = read_dataset(o.replay);
-  Engine eng = Engine::open(o.model, eo);
   if (ds.num_channels() != eng.channels())
     throw Error(o.replay + ": " + std::to_string(ds.num_channels()) + " channels per reading, the model " + o.model +
                 " expects " + std::to_string(eng.channels()));
@@ -94,28 +126,23 @@ void run(const RunOptions& o) {
   // Per-episode results of the first pass (sized now: the loop does not allocate).
   std::vector<EpisodeResult> first_pass(E);
   std::vector<uint64_t> confusion(ds.num_classes() * ds.num_classes(), 0);  // [true, vote] over every pass
-  Vote vote(std::size_t(o.vote), eng.classes());
-  Prediction p;
+  Grasp grasp(eng, std::size_t(o.vote), o.rule);
   std::size_t r = 0, e = 0, pass = 0, labelled = 0, correct = 0, invalid = 0, episodes_done = 0, episodes_right = 0;
   EpisodeResult cur;
 
   const LoopStats st = run_periodic(
       o.rate, ticks,
       [&](uint64_t) {
-        if (r == std::size_t(ds.episode_offsets[e]) || r == onset[e]) {
-          eng.reset();
-          vote.reset();
-        }
-        if (!eng.push(ds.reading(r), C, p)) ++invalid;
+        if (r == std::size_t(ds.episode_offsets[e]) || r == onset[e]) grasp.start();
         const int32_t y = ds.reading_label(r, e);
+        const Prediction& p = grasp.push(ds.reading(r), C, y >= 0);
         if (y >= 0 && p.valid) {
-          vote.add(p);
           ++cur.labelled;
           cur.correct += p.label == y;
         }
         if (++r == std::size_t(ds.episode_offsets[e + 1])) {  // episode end
           cur.label = ds.labels[e];
-          cur.vote = vote.decide(o.rule);
+          cur.vote = grasp.decide();
           if (pass == 0) first_pass[e] = cur;
           labelled += cur.labelled;
           correct += cur.correct;
@@ -142,6 +169,7 @@ void run(const RunOptions& o) {
               (unsigned long long)st.misses, (unsigned long long)st.ticks,
               st.ticks ? 100.0 * double(st.misses) / double(st.ticks) : 0.0, (unsigned long long)st.miss_events,
               (unsigned long long)st.worst_tick, double(st.worst_tick) / o.rate);
+  invalid = grasp.invalid();
   if (invalid) std::printf("invalid readings (NaN/Inf): %zu\n", invalid);
   std::printf("\nper episode (first pass; vote = %s of the last %d labelled predictions):\n", episode_rule_name(o.rule), o.vote);
   std::printf("  %7s %-14s %-14s %9s\n", "episode", "true", "vote", "readings");
@@ -177,23 +205,205 @@ void run(const RunOptions& o) {
     j["reading_accuracy"] = labelled ? double(correct) / double(labelled) : 0.0;
     j["confusion_true_by_vote"] = confusion;
     j["realtime_setup_failed"] = rt;
-    std::ofstream f(o.json);
-    if (!(f << j.dump(2) << "\n")) throw Error(o.json + ": cannot write");
+    write_text_atomic(o.json, j.dump(2) + "\n");
   }
+}
+
+// Commands from stdin, read without blocking: "start", "end", "quit".
+class Commands {
+ public:
+  Commands() { interactive_ = ::isatty(0); }
+  // The next complete line, if one is there.
+  bool next(std::string& line) {
+    for (;;) {
+      const auto nl = buf_.find('\n');
+      if (nl != std::string::npos) {
+        line = buf_.substr(0, nl);
+        buf_.erase(0, nl + 1);
+        while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
+        return true;
+      }
+      if (eof_) return false;
+      pollfd p{0, POLLIN, 0};
+      if (::poll(&p, 1, 0) <= 0) return false;
+      char b[256];
+      const ssize_t n = ::read(0, b, sizeof b);
+      if (n <= 0) {
+        eof_ = true;  // no controller: the loop runs until --duration or Ctrl-C
+        return false;
+      }
+      buf_.append(b, std::size_t(n));
+    }
+  }
+  bool interactive() const { return interactive_; }
+
+ private:
+  std::string buf_;
+  bool eof_ = false, interactive_ = false;
+};
+
+void run_port(const RunOptions& o, Engine& eng) {
+  sensor::StreamFormat fmt;
+  if (!sensor::parse_variant(o.variant, fmt.variant))
+    throw UsageError("--variant: '" + o.variant + "' is not one of binary, ascii");
+  fmt.chips = o.chips ? o.chips : int(eng.channels() / 3);
+  if (fmt.channels() != eng.channels())
+    throw Error(o.model + ": the model expects " + std::to_string(eng.channels()) + " channels per reading; a board of " +
+                std::to_string(fmt.chips) + " chips sends " + std::to_string(fmt.channels()) + " (3 per chip)");
+  sensor::SerialReader reader(o.port, fmt);
+  const bool jsonl = o.json == "-";
+  if (jsonl) std::setvbuf(stdout, nullptr, _IOLBF, 0);  // one event, one write: a controller reads it at once
+  reader.set_on_status([&](const std::string& msg) {
+    if (jsonl) std::printf("{\"event\":\"link\",\"message\":%s}\n", nlohmann::json(msg).dump().c_str());
+    std::fprintf(stderr, "plies run: %s: %s\n", o.port.c_str(), msg.c_str());
+  });
+  std::signal(SIGINT, on_sigint);
+  std::signal(SIGTERM, on_sigint);
+  const std::size_t C = fmt.channels(), K = std::size_t(eng.classes());
+  const auto& classes = eng.model().classes;
+  if (jsonl)
+    std::printf("{\"event\":\"ready\",\"port\":%s,\"model\":%s,\"kind\":\"%s\",\"channels\":%zu,\"classes\":%s}\n",
+                nlohmann::json(o.port).dump().c_str(), nlohmann::json(o.model).dump().c_str(), eng.kind().c_str(), C,
+                nlohmann::json(classes).dump().c_str());
+  else
+    std::printf("plies run: %s (%s) on %s (%s variant, %d chips). Type 'start' when the gripper closes, 'end' when it "
+                "has, 'quit' to stop.\n",
+                o.model.c_str(), eng.kind().c_str(), o.port.c_str(), o.variant.c_str(), fmt.chips);
+  std::fflush(stdout);
+
+  Grasp grasp(eng, std::size_t(o.vote), o.rule);
+  Commands commands;
+  LatencyHistogram compute, response;
+  sensor::Sample s;
+  std::array<float, 3 * sensor::kMaxChips> x{};
+  bool collecting = false;
+  std::size_t grasps = 0;
+  uint64_t readings = 0;
+  double grasp_t0 = 0;
+  const double t_end = o.duration > 0 ? sensor::monotonic_s() + o.duration : 1e300;
+  std::string line;
+  char out[64 + 16 * kMaxClasses];
+  while (!g_stop && sensor::monotonic_s() < t_end) {
+    while (commands.next(line)) {
+      if (line == "start") {
+        grasp.start();
+        collecting = true;
+        grasp_t0 = sensor::monotonic_s();
+        if (jsonl) std::printf("{\"event\":\"start\",\"grasp\":%zu}\n", grasps);
+      } else if (line == "end") {
+        if (!collecting) {
+          std::fprintf(stderr, "plies run: 'end' without 'start': ignored\n");
+          continue;
+        }
+        collecting = false;
+        const int d = grasp.decide();
+        const double secs = sensor::monotonic_s() - grasp_t0;
+        if (jsonl)
+          std::printf("{\"event\":\"decision\",\"grasp\":%zu,\"label\":%d,\"class\":%s,\"rule\":\"%s\","
+                      "\"voted\":%zu,\"readings\":%zu,\"seconds\":%.3f}\n",
+                      grasps, d, nlohmann::json(d >= 0 ? classes[std::size_t(d)] : "").dump().c_str(),
+                      episode_rule_name(o.rule), grasp.voted(), grasp.readings(), secs);
+        else
+          std::printf("grasp %zu: %s (%s of the last %zu of %zu readings, %.2f s)\n", grasps,
+                      d >= 0 ? classes[std::size_t(d)].c_str() : "(no valid reading)", episode_rule_name(o.rule),
+                      grasp.voted(), grasp.readings(), secs);
+        ++grasps;
+      } else if (line == "quit") {
+        g_stop = true;
+      } else if (!line.empty()) {
+        std::fprintf(stderr, "plies run: unknown command '%s' (start, end, quit)\n", line.c_str());
+      }
+    }
+    if (g_stop) break;
+    if (!reader.next(s, 5)) continue;
+    ++readings;
+    if (!collecting) continue;
+    s.packet.field(x.data());
+    const double t_in = sensor::monotonic_s();
+    const Prediction& p = grasp.push(x.data(), C, true);
+    const double t_done = sensor::monotonic_s();
+    compute.add(int64_t((t_done - t_in) * 1e9));
+    response.add(int64_t((t_done - s.time_s) * 1e9));
+    if (o.each_reading) {
+      if (jsonl) {
+        int n = std::snprintf(out, sizeof out, "{\"event\":\"reading\",\"seq\":%llu,\"label\":%d,\"done_s\":%.6f,\"proba\":[",
+                              (unsigned long long)s.seq, p.label, t_done);
+        for (std::size_t k = 0; k < K; ++k) n += std::snprintf(out + n, sizeof out - std::size_t(n), k ? ",%.6g" : "%.6g", double(p.proba[k]));
+        std::snprintf(out + n, sizeof out - std::size_t(n), "]}\n");
+        std::fputs(out, stdout);
+      } else {
+        std::printf("  %llu %s\n", (unsigned long long)s.seq, p.valid ? classes[std::size_t(p.label)].c_str() : "(invalid)");
+      }
+    }
+  }
+  const sensor::ReaderCounters c = reader.counters();
+  nlohmann::json j;
+  j["model"] = o.model;
+  j["kind"] = eng.kind();
+  j["port"] = o.port;
+  j["readings"] = readings;
+  j["grasps"] = grasps;
+  j["compute"] = latency_json(compute);
+  j["response"] = latency_json(response);
+  j["invalid"] = grasp.invalid();
+  j["link"] = {{"packets", c.parser.packets}, {"bytes", c.parser.bytes}, {"bytes_dropped", c.parser.bytes_dropped},
+               {"resyncs", c.parser.resyncs}, {"implausible", c.parser.implausible},
+               {"truncated_bytes", c.parser.truncated_bytes}, {"disconnects", c.disconnects},
+               {"reconnects", c.reconnects}};
+  if (jsonl) {
+    j["event"] = "summary";
+    std::printf("%s\n", j.dump().c_str());
+  } else {
+    std::printf("\n%llu readings, %zu grasps; latency per classified reading (compute = engine push; response = arrival "
+                "to prediction):\n", (unsigned long long)readings, grasps);
+    print_histogram("compute", compute);
+    print_histogram("response", response);
+    std::printf("link: %llu packets, %llu bytes, %llu dropped in %llu resyncs, %llu implausible, %llu disconnects, %llu "
+                "reconnects\n",
+                (unsigned long long)c.parser.packets, (unsigned long long)c.parser.bytes,
+                (unsigned long long)c.parser.bytes_dropped, (unsigned long long)c.parser.resyncs,
+                (unsigned long long)c.parser.implausible, (unsigned long long)c.disconnects,
+                (unsigned long long)c.reconnects);
+  }
+  if (!jsonl && !o.json.empty()) write_text_atomic(o.json, j.dump(2) + "\n");
+}
+
+void run(const RunOptions& o) {
+  EngineOptions eo;
+  if (!stream::parse_precision(o.precision.c_str(), eo.precision))
+    throw UsageError("--precision: '" + o.precision + "' is not one of fp32, bf16, int8");
+  if (o.duration < 0) throw UsageError("--duration: must be >= 0 seconds");
+  if (o.vote < 1) throw UsageError("--vote: must be >= 1");
+  if (o.replay.empty() == o.port.empty()) throw UsageError("give one of --replay FILE and --port DEV");
+  if (o.json == "-" && !o.replay.empty()) throw UsageError("--json -: JSON lines are for --port; give a file with --replay");
+  check_outputs_spare_inputs({{"--json", o.json == "-" ? "" : o.json}}, {o.model, o.replay});
+  Engine eng = Engine::open(o.model, eo);
+  if (!o.port.empty()) return run_port(o, eng);
+  run_replay(o, eng);
 }
 
 }  // namespace
 
 void add_run(CLI::App& app) {
   auto* sub = app.add_subcommand(
-      "run", "The real-time loop: replay a dataset's readings at the real rate through the engine and print the "
-             "latency histogram (p50, p99, p99.9, max), deadline misses and predictions per episode.\n"
+      "run", "The real-time loop. --replay: a dataset's readings at the real rate through the engine, with the latency "
+             "histogram (p50, p99, p99.9, max), deadline misses and predictions per episode. --port: the live ReSkin "
+             "board (docs/sensor.md); each reading is classified as it arrives, and a grasp is decided between a "
+             "'start' and an 'end' line on stdin (typed, or sent by a controller; 'quit' stops).\n"
              "Examples:\n"
              "  plies run --model knn.plies --replay gray.h5 --duration 10\n"
-             "  plies run --model cnn_lstm.plies --replay gray.h5 --rate 400 --json latency.json");
+             "  plies run --model cnn_lstm.plies --replay gray.h5 --rate 400 --json latency.json\n"
+             "  plies run --model cnn_lstm.plies --port /dev/ttyACM0\n"
+             "  controller | plies run --model cnn_lstm.plies --port /dev/ttyACM0 --json - --each-reading");
   auto o = std::make_shared<RunOptions>();
   sub->add_option("--model", o->model, "Native model file (deep or classical)")->required();
-  sub->add_option("--replay", o->replay, "Dataset to replay (.h5)")->required();
+  auto* replay = sub->add_option("--replay", o->replay, "Dataset to replay (.h5)");
+  auto* port = sub->add_option("--port", o->port, "The board's serial port (e.g. /dev/ttyACM0, or plies emulate's --link)");
+  replay->excludes(port);
+  sub->add_option("--variant", o->variant, "--port: stream variant, binary (82-byte packets) or ascii")->capture_default_str();
+  sub->add_option("--chips", o->chips, "--port: chips on the board (0 = the model's channels / 3)")
+      ->capture_default_str()->check(whole_number(0, sensor::kMaxChips));
+  sub->add_flag("--each-reading", o->each_reading, "--port: print every reading's prediction while a grasp is on");
   sub->add_option("--rate", o->rate, "Readings per second")->capture_default_str()->check(finite_number(0, true));
   sub->add_option("--duration", o->duration, "Replay for this many seconds, wrapping around the dataset (0 = one pass)")
       ->capture_default_str()->check(finite_number(0));
@@ -209,7 +419,9 @@ void add_run(CLI::App& app) {
       ->capture_default_str()->check(finite_number(0));
   sub->add_option("--episodes-shown", o->episodes_shown, "Episodes listed in the per-episode table")
       ->capture_default_str()->check(whole_number(0));
-  sub->add_option("--json", o->json, "Also write the results as JSON to this file")->check(non_empty_path());
+  sub->add_option("--json", o->json, "Also write the results as JSON to this file; with --port, '-' prints JSON lines "
+                                     "on stdout instead (events ready, start, reading, decision, link, summary)")
+      ->check(non_empty_path());
   sub->callback([o] { run(*o); });
 }
 

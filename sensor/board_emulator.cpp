@@ -95,6 +95,7 @@ BoardEmulator::BoardEmulator(const float* readings, std::size_t n, EmulatorOptio
   Rng rng(derive_seed(options_.seed, 0x7e3));
   for (int c = 0; c < options_.format.chips; ++c) chip_offset_.push_back(float(rng.uniform(-1.5, 1.5)));
   packet_.chips = options_.format.chips;
+  rng_ = Rng(derive_seed(options_.seed, 0xfa17));
   open_pty();
 }
 
@@ -147,6 +148,7 @@ bool BoardEmulator::wait_reader(const volatile bool* stop) {
     if (!(p.revents & POLLHUP)) {
       // Opened: give the reader time to set raw mode and flush before the first byte.
       sleep_until(monotonic_s() + 0.02);
+      on_status_("a reader opened " + device_ + ": streaming");
       return true;
     }
     if (monotonic_s() > give_up) return false;
@@ -185,6 +187,10 @@ bool BoardEmulator::write_all(const uint8_t* p, std::size_t n, const volatile bo
     if (stop && *stop) return false;
     pollfd q{master_, POLLOUT, 0};
     ::poll(&q, 1, 50);  // the reader is behind: wait for room
+    if (q.revents & POLLHUP) {  // the reader closed the port: pause until one opens it again
+      on_status_("the reader closed " + device_ + ": paused");
+      if (!wait_reader(stop)) return false;
+    }
   }
   return true;
 }
@@ -233,32 +239,39 @@ std::size_t BoardEmulator::encode(std::size_t i, uint8_t* out) {
 }
 
 bool BoardEmulator::run(const volatile bool* stop) {
+  const uint64_t ticks = options_.duration_s > 0 ? uint64_t(std::llround(options_.duration_s * options_.rate_hz))
+                         : options_.loop         ? UINT64_MAX
+                                                 : uint64_t(n_);
+  return send(0, ticks, stop);
+}
+
+bool BoardEmulator::send(std::size_t first, uint64_t count, const volatile bool* stop) {
   const EmulatorFaults& f = options_.faults;
   const Variant variant = options_.format.variant;
   const double per_packet = 1.0 / options_.rate_hz;
-  Rng rng(derive_seed(options_.seed, 0xfa17));
+  Rng& rng = rng_;
   const auto draw = [&](double per_s) { return per_s > 0 && rng.uniform() < per_s * per_packet; };
-  if (!wait_reader(stop)) return false;
+  if (!reader_seen_ && !wait_reader(stop)) return false;
+  reader_seen_ = true;
 
   std::vector<uint8_t> out;
   std::vector<Packet> batch;  // packets in `out` (a merge holds several)
   out.reserve(size_t(64) * 4096);
   uint8_t pk[64 * kMaxChips];
   int merge_left = 0;
-  std::size_t next_disconnect = 0;
-  double t0 = monotonic_s(), streamed = 0;  // seconds of streaming (pauses excluded)
-  for (uint64_t tick = 0;; ++tick) {
+  std::size_t& next_disconnect = next_disconnect_;
+  const double streamed_before = streamed_s_;  // seconds of streaming in earlier calls (pauses excluded)
+  double t0 = monotonic_s(), streamed = streamed_before;
+  for (uint64_t tick = 0; tick < count; ++tick) {
     if (stop && *stop) break;
-    if (options_.duration_s > 0 ? double(tick) * per_packet >= options_.duration_s
-                                : (!options_.loop && tick >= n_))
-      break;
     sleep_until(t0 + double(tick) * per_packet);
-    streamed = double(tick) * per_packet;
+    streamed = streamed_before + double(tick) * per_packet;
+    streamed_s_ = streamed + per_packet;
     if (draw(f.stall)) {
       ++counters_.stalls;
       sleep_until(monotonic_s() + f.stall_s);  // later deadlines are past: the backlog goes at once
     }
-    make_packet(tick, streamed);
+    make_packet(first + tick, streamed);
     if (variant == Variant::Binary && draw(f.crlf)) {
       // CR LF as the two low bytes of one float: a tiny change to its value.
       const std::size_t j = std::size_t(rng.below(uint64_t(4 * packet_.chips)));
@@ -273,10 +286,7 @@ bool BoardEmulator::run(const volatile bool* stop) {
     if (next_disconnect < f.disconnects.size() && streamed >= f.disconnects[next_disconnect]) {
       ++next_disconnect;
       // Unplugged in the middle of this packet: flush what was held, send part of it, close.
-      if (!out.empty() && write_all(out.data(), out.size(), stop)) {
-        counters_.packets += batch.size();
-        if (options_.log_sent) sent_.insert(sent_.end(), batch.begin(), batch.end());
-      }
+      if (!out.empty() && write_all(out.data(), out.size(), stop)) log(batch);
       out.clear();
       batch.clear();
       merge_left = 0;
@@ -285,8 +295,12 @@ bool BoardEmulator::run(const volatile bool* stop) {
       drain();  // the hangup discards what the reader has not read yet
       close_pty();
       ++counters_.disconnects;
+      char msg[64];
+      std::snprintf(msg, sizeof msg, "unplugged for %g s", f.disconnect_s);
+      on_status_(msg);
       sleep_until(monotonic_s() + f.disconnect_s);
       open_pty();
+      on_status_("replugged as " + device_);
       if (!wait_reader(stop)) return false;
       t0 = monotonic_s() - double(tick + 1) * per_packet;  // resume the schedule from now
       continue;
@@ -321,16 +335,20 @@ bool BoardEmulator::run(const volatile bool* stop) {
       ok = write_all(out.data(), out.size(), stop);
     }
     if (!ok) break;
-    counters_.packets += batch.size();
-    if (options_.log_sent) sent_.insert(sent_.end(), batch.begin(), batch.end());
+    log(batch);
     out.clear();
     batch.clear();
   }
-  if (!out.empty() && write_all(out.data(), out.size(), stop)) {  // a merge still held at the end
-    counters_.packets += batch.size();
-    if (options_.log_sent) sent_.insert(sent_.end(), batch.begin(), batch.end());
-  }
+  if (!out.empty() && write_all(out.data(), out.size(), stop)) log(batch);  // a merge still held at the end
   return true;
+}
+
+void BoardEmulator::log(const std::vector<Packet>& batch) {
+  counters_.packets += batch.size();
+  if (!options_.log_sent) return;
+  const double t = monotonic_s();
+  sent_.insert(sent_.end(), batch.begin(), batch.end());
+  sent_times_.insert(sent_times_.end(), batch.size(), t);
 }
 
 }  // namespace plies::sensor

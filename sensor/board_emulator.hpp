@@ -16,10 +16,12 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
 #include "sensor/packet_parser.hpp"
+#include "src/rng.hpp"
 
 namespace plies::sensor {
 
@@ -74,11 +76,19 @@ class BoardEmulator {
   // Streams until done, or *stop becomes true (checked at least every 50 ms).
   // Returns false when no reader opened the port within wait_reader_s.
   bool run(const volatile bool* stop = nullptr);
+  // Streams readings first, first + 1, ... (count of them, wrapping), with
+  // the faults; successive calls continue the fault and disconnect schedule
+  // (a test sends one episode per call). False as run().
+  bool send(std::size_t first, uint64_t count, const volatile bool* stop = nullptr);
 
+  // Link events ("a reader opened the port", "unplugged", ...), one line each.
+  void set_on_status(std::function<void(const std::string&)> f) { on_status_ = std::move(f); }
   const std::string& link() const { return options_.link; }
   const std::string& device() const { return device_; }  // the current /dev/pts/N
   const EmulatorCounters& counters() const { return counters_; }
   const std::vector<Packet>& sent() const { return sent_; }
+  // CLOCK_MONOTONIC seconds when the write holding each sent packet's last byte returned.
+  const std::vector<double>& sent_times() const { return sent_times_; }
   // The bytes of one packet of reading i as the firmware sends them (tests).
   std::size_t encode(std::size_t i, uint8_t* out);
 
@@ -89,16 +99,23 @@ class BoardEmulator {
   void drain();
   bool write_all(const uint8_t* p, std::size_t n, const volatile bool* stop);
   void make_packet(std::size_t i, double t);
+  void log(const std::vector<Packet>& batch);
 
   std::vector<float> readings_;
   std::size_t n_ = 0;
   EmulatorOptions options_;
   EmulatorCounters counters_;
   std::vector<Packet> sent_;
+  std::vector<double> sent_times_;
+  Rng rng_{0};
+  bool reader_seen_ = false;
+  std::size_t next_disconnect_ = 0;
+  double streamed_s_ = 0;
   std::vector<float> chip_offset_;
   Packet packet_;
   int master_ = -1;
   std::string device_;
+  std::function<void(const std::string&)> on_status_ = [](const std::string&) {};
 };
 
 }  // namespace plies::sensor

@@ -5,3 +5,5 @@ plies_add_test(test_cli_classical SOURCES test_cli_classical.cpp DEPS nlohmann_j
 add_dependencies(test_cli_classical plies)
 plies_add_test(test_cli_sweep SOURCES test_cli_sweep.cpp DEPS nlohmann_json::nlohmann_json)
 add_dependencies(test_cli_sweep plies)
+plies_add_test(test_cli_sensor SOURCES test_cli_sensor.cpp DEPS plies::sensor plies::core nlohmann_json::nlohmann_json)
+add_dependencies(test_cli_sensor plies)

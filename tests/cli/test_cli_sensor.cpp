@@ -1,0 +1,242 @@
+// The live path end to end: the board emulator -> a pseudo-terminal ->
+// `plies run --port` (the real binary) with a trained CNN+LSTM, driven as a
+// controller drives it ("start" / "end" on stdin, JSON lines on stdout), gives
+// the same per-reading labels as `plies predict` on the same dataset, and the
+// latency from a packet's last byte to its prediction.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
+
+#include "tests/cli/cli_test_util.hpp"
+#include "sensor/board_emulator.hpp"
+#include "sensor/serial_reader.hpp"
+#include "src/hdf5_store.hpp"
+
+using namespace plies;
+using namespace plies::test;
+namespace fs = std::filesystem;
+
+namespace {
+
+// A child process with its stdin and stdout on pipes; killed (whole group) when destroyed.
+class Child {
+ public:
+  explicit Child(const std::vector<std::string>& argv) {
+    int in[2], out[2];
+    if (::pipe2(in, O_CLOEXEC) != 0 || ::pipe2(out, O_CLOEXEC) != 0) return;
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      ::setpgid(0, 0);
+      ::dup2(in[0], 0);
+      ::dup2(out[1], 1);
+      std::vector<char*> a;
+      for (const auto& s : argv) a.push_back(const_cast<char*>(s.c_str()));
+      a.push_back(nullptr);
+      ::execv(a[0], a.data());
+      ::_exit(127);
+    }
+    ::close(in[0]);
+    ::close(out[1]);
+    in_ = in[1];
+    out_ = out[0];
+  }
+  ~Child() {
+    if (in_ >= 0) ::close(in_);
+    if (out_ >= 0) ::close(out_);
+    if (pid_ > 0) {
+      ::kill(-pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+  }
+  void say(const std::string& line) { [[maybe_unused]] auto n = ::write(in_, (line + "\n").data(), line.size() + 1); }
+  // The next stdout line, or "" after timeout_s.
+  std::string line(double timeout_s = 20) {
+    const double give_up = sensor::monotonic_s() + timeout_s;
+    for (;;) {
+      const auto nl = buf_.find('\n');
+      if (nl != std::string::npos) {
+        std::string l = buf_.substr(0, nl);
+        buf_.erase(0, nl + 1);
+        return l;
+      }
+      const double left = give_up - sensor::monotonic_s();
+      if (left <= 0) return "";
+      pollfd p{out_, POLLIN, 0};
+      if (::poll(&p, 1, int(left * 1e3) + 1) <= 0) continue;
+      char b[65536];
+      const ssize_t n = ::read(out_, b, sizeof b);
+      if (n <= 0) return "";
+      buf_.append(b, std::size_t(n));
+    }
+  }
+  // The next line that is a JSON event of this kind (skipping others into `skipped`).
+  nlohmann::json event(const std::string& kind, double timeout_s = 20) {
+    for (;;) {
+      const std::string l = line(timeout_s);
+      if (l.empty()) return nullptr;
+      nlohmann::json j = nlohmann::json::parse(l, nullptr, false);
+      if (j.is_object() && j.value("event", "") == kind) return j;
+    }
+  }
+  int wait_exit() {
+    int status = 0;
+    ::waitpid(pid_, &status, 0);
+    pid_ = -1;
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+
+ private:
+  pid_t pid_ = -1;
+  int in_ = -1, out_ = -1;
+  std::string buf_;
+};
+
+std::vector<std::vector<std::string>> read_csv(const fs::path& p) {
+  std::vector<std::vector<std::string>> rows;
+  std::ifstream f(p);
+  std::string line;
+  while (std::getline(f, line)) {
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    std::string c;
+    while (std::getline(ss, c, ',')) cells.push_back(c);
+    rows.push_back(cells);
+  }
+  return rows;
+}
+
+double percentile(std::vector<double> v, double q) {
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, std::size_t(q * double(v.size())))];
+}
+
+}  // namespace
+
+// Must show (#18): emulator -> pty -> `plies run --port` with a trained
+// CNN+LSTM gives the same per-reading labels as `plies predict` on the same
+// dataset; latency from the last byte of a packet to its prediction.
+TEST(CliSensor, LiveRunGivesPredictsLabelsReadingForReading) {
+  const fs::path d = fresh_dir("sensor_e2e");
+  const std::string data = (d / "sim.h5").string(), model = (d / "cnn_lstm.plies").string();
+  ASSERT_EQ(run(plies_bin() + " simulate -q --episodes-per-class 2 --seed 7 -o " + data).exit_code, 0);
+  const RunResult tr = run(plies_bin() + " train --model cnn-lstm:conv=1,hidden=16,rnn=1,kernel=3 --epochs 2 " + data +
+                           " --train-frac 1 -o " + model);
+  ASSERT_EQ(tr.exit_code, 0) << tr.output;
+  const RunResult pr = run(plies_bin() + " predict " + model + " " + data + " -o " + (d / "pred.csv").string() +
+                           " --episodes " + (d / "episodes.csv").string() + " --rule log-proba");
+  ASSERT_EQ(pr.exit_code, 0) << pr.output;
+  const auto pred = read_csv(d / "pred.csv");      // episode,index,predicted,p_...
+  const auto decided = read_csv(d / "episodes.csv");  // episode,label,decided,...
+
+  const Dataset ds = read_dataset(data);
+  sensor::EmulatorOptions eo;
+  eo.link = (d / "board").string();
+  eo.log_sent = true;
+  sensor::BoardEmulator board(ds.readings.data(), ds.num_readings(), eo);
+  Child live({plies_bin(), "run", "--model", model, "--port", eo.link, "--json", "-", "--each-reading", "--rule",
+              "log-proba", "--vote", "100000"});
+  ASSERT_FALSE(live.event("ready").is_null());
+
+  std::vector<double> latency, done;
+  std::vector<uint64_t> seqs;
+  std::size_t compared = 0, e_tested = 0;
+  uint64_t sent_before = 0;
+  for (std::size_t e = 0; e < ds.num_episodes(); ++e) {
+    // As predict decides: the grasp from its onset (first labelled reading) to
+    // its last labelled reading; "start" before it, "end" after it.
+    const std::size_t b = std::size_t(ds.episode_offsets[e]), n = ds.episode_length(e);
+    std::size_t onset = 0, last = n;
+    while (onset < n && ds.reading_label(b + onset, e) < 0) ++onset;
+    while (last > onset && ds.reading_label(b + last - 1, e) < 0) --last;
+    ASSERT_LT(onset, last);
+    live.say("start");
+    ASSERT_FALSE(live.event("start").is_null());
+    bool sent = false;
+    std::thread sender([&] { sent = board.send(b + onset, last - onset); });  // while this thread reads
+    std::vector<int> labels;
+    for (std::size_t i = onset; i < last; ++i) {
+      const nlohmann::json r = live.event("reading");
+      if (r.is_null()) break;
+      labels.push_back(r["label"].get<int>());
+      const uint64_t seq = r["seq"].get<uint64_t>();
+      EXPECT_EQ(seq, sent_before + (i - onset));
+      seqs.push_back(seq);
+      done.push_back(r["done_s"].get<double>());
+    }
+    sender.join();
+    ASSERT_TRUE(sent);
+    ASSERT_EQ(labels.size(), last - onset) << "episode " << e;
+    const std::size_t n_sent = last - onset;
+    sent_before += n_sent;
+    live.say("end");
+    const nlohmann::json dec = live.event("decision");
+    ASSERT_FALSE(dec.is_null());
+    EXPECT_EQ(dec["label"].get<int>(), std::stoi(decided[e + 1][2])) << "episode " << e;
+    // predict's rows of this episode, from the onset on.
+    std::size_t row = 1;
+    while (row < pred.size() && std::stoul(pred[row][0]) != e) ++row;
+    for (std::size_t i = onset; i < last; ++i, ++compared) {
+      const auto& cells = pred[row + i];
+      ASSERT_EQ(std::stoul(cells[1]), i);
+      ASSERT_EQ(labels[i - onset], std::stoi(cells[2])) << "episode " << e << " reading " << i;
+    }
+    ++e_tested;
+  }
+  live.say("quit");
+  const nlohmann::json sum = live.event("summary");
+  ASSERT_FALSE(sum.is_null());
+  EXPECT_EQ(live.wait_exit(), 0);
+  EXPECT_EQ(sum["link"]["bytes_dropped"].get<uint64_t>(), 0u);
+  for (std::size_t i = 0; i < seqs.size(); ++i) latency.push_back(done[i] - board.sent_times()[seqs[i]]);
+  EXPECT_EQ(sum["link"]["packets"].get<uint64_t>(), board.counters().packets);
+  std::printf("%zu episodes, %zu readings: every label equal to plies predict's; latency from a packet's last byte "
+              "to its prediction on stdout's JSON: p50 %.1f us, p99 %.1f us, max %.1f us\n",
+              e_tested, compared, 1e6 * percentile(latency, 0.5), 1e6 * percentile(latency, 0.99),
+              1e6 * *std::max_element(latency.begin(), latency.end()));
+  EXPECT_EQ(e_tested, ds.num_episodes());
+}
+
+TEST(CliSensor, BadPortsAndStreamsAreOneLineErrors) {
+  const fs::path d = fresh_dir("sensor_bad");
+  const std::string data = (d / "sim.h5").string(), model = (d / "knn.plies").string();
+  ASSERT_EQ(run(plies_bin() + " simulate -q --episodes-per-class 1 --seed 3 -o " + data).exit_code, 0);
+  ASSERT_EQ(run(plies_bin() + " train --model knn " + data + " --train-frac 1 -o " + model).exit_code, 0);
+  const RunResult none = run(plies_bin() + " run --model " + model + " --port /dev/ttyNOPE9 </dev/null");
+  EXPECT_EQ(none.exit_code, 1);
+  EXPECT_EQ(count_lines(none.output), 1) << none.output;
+  EXPECT_NE(none.output.find("/dev/ttyNOPE9: no such serial port"), std::string::npos) << none.output;
+  const RunResult file = run(plies_bin() + " run --model " + model + " --port " + data + " </dev/null");
+  EXPECT_EQ(file.exit_code, 1);
+  EXPECT_NE(file.output.find(data + ": not a serial port"), std::string::npos) << file.output;
+  const RunResult devnull = run(plies_bin() + " run --model " + model + " --port /dev/null </dev/null");
+  EXPECT_EQ(devnull.exit_code, 1);
+  EXPECT_NE(devnull.output.find("/dev/null: not a terminal"), std::string::npos) << devnull.output;
+  const RunResult both = run(plies_bin() + " run --model " + model + " --port /dev/null --replay " + data);
+  EXPECT_EQ(both.exit_code, 2);
+  const RunResult chips = run(plies_bin() + " run --model " + model + " --port /dev/null --chips 4 </dev/null");
+  EXPECT_EQ(chips.exit_code, 1);
+  EXPECT_NE(chips.output.find("the model expects 15 channels per reading; a board of 4 chips sends 12"), std::string::npos)
+      << chips.output;
+
+  // A board of 4 chips, and a board sending text, read by a 5-chip binary run: diagnosed, exit 1.
+  for (const auto& [args, want] : std::vector<std::pair<std::string, std::string>>{
+           {"--chips 4", "packets are 66 bytes, a board of 4 chips"},
+           {"--variant ascii", "the board sends text lines (the ASCII variant)"}}) {
+    const std::string link = (d / "board").string();
+    Child em({"/bin/sh", "-c", plies_bin() + " emulate --replay " + data + " --link " + link + " --loop " + args});
+    for (int i = 0; i < 100 && !fs::exists(link); ++i) ::usleep(20000);
+    const RunResult r = run(plies_bin() + " run --model " + model + " --port " + link + " --duration 10 </dev/null");
+    EXPECT_EQ(r.exit_code, 1) << r.output;
+    EXPECT_EQ(count_lines(r.output), 2) << r.output;  // the greeting, then the one-line error
+    EXPECT_NE(r.output.find(want), std::string::npos) << r.output;
+  }
+}
