@@ -18,3 +18,4 @@ plies_add_bench(bench_engine SOURCES bench_engine.cpp DEPS plies::train_deep pli
 plies_add_bench(bench_sweep SOURCES bench_sweep.cpp DEPS plies::sweep)
 add_dependencies(bench_sweep plies)  # it simulates its data with the CLI
 plies_add_bench(bench_cv SOURCES bench_cv.cpp DEPS plies::train plies::datasets)
+plies_add_bench(bench_sensor_parse SOURCES bench_sensor_parse.cpp DEPS plies::sensor)  # serial packet parsing vs the Python driver (issue 18)

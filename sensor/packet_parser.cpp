@@ -39,22 +39,18 @@ float load_le_float(const uint8_t* b) {
 
 bool PacketParser::plausible(const Packet& pk, double time_s) const {
   const int C = format_.chips;
-  std::array<float, kMaxChips> t{};
+  float lo = 1e30f, hi = -1e30f;
   for (int k = 0; k < C; ++k) {
     const float temp = pk.temperature(k);
     // NaN fails both comparisons.
     if (!(temp >= limits_.temp_min_c && temp <= limits_.temp_max_c)) return false;
-    t[std::size_t(k)] = temp;
-    for (int a = 1; a <= 3; ++a) {
-      const float b = pk.values[std::size_t(4 * k + a)];
-      if (!(std::fabs(b) <= limits_.flux_max_ut)) return false;
-    }
+    lo = std::min(lo, temp);
+    hi = std::max(hi, temp);
+    for (int a = 1; a <= 3; ++a)
+      if (!(std::fabs(pk.values[std::size_t(4 * k + a)]) <= limits_.flux_max_ut)) return false;
   }
   // The chips of one board share its temperature.
-  std::nth_element(t.begin(), t.begin() + C / 2, t.begin() + C);
-  const float median = t[std::size_t(C / 2)];
-  for (int k = 0; k < C; ++k)
-    if (std::fabs(pk.temperature(k) - median) > limits_.temp_spread_c) return false;
+  if (hi - lo > limits_.temp_spread_c) return false;
   // And it changes slowly: a misaligned frame puts flux values or bytes of
   // two packets where the temperatures belong.
   if (have_last_ && time_s - last_time_ < limits_.step_reset_s)
@@ -63,27 +59,28 @@ bool PacketParser::plausible(const Packet& pk, double time_s) const {
   return true;
 }
 
-bool PacketParser::plausible_binary(const uint8_t* frame, double time_s) const {
-  // Text decodes to tiny positive floats that pass every range check; a real
-  // packet whose 16 * chips bytes are all printable has odds below 1e-30.
-  const std::size_t payload = std::size_t(16 * format_.chips);
-  std::size_t text = 0;
-  for (std::size_t i = 0; i < payload; ++i) text += (frame[i] >= 0x20 && frame[i] < 0x7f) || frame[i] == '\t';
-  if (text == payload) return false;
+bool PacketParser::plausible_binary(const uint8_t* frame, double time_s, Packet& into) const {
   const std::size_t n = std::size_t(4 * format_.chips);
-  for (std::size_t i = 0; i < n; ++i) scratch_.values[i] = load_le_float(frame + 4 * i);
-  return plausible(scratch_, time_s);
+  for (std::size_t i = 0; i < n; ++i) into.values[i] = load_le_float(frame + 4 * i);
+  if (!plausible(into, time_s)) return false;
+  // Text decodes to tiny positive floats that pass every range check; a real
+  // packet whose 16 * chips bytes are all printable has odds below 1e-30
+  // (its first non-text byte comes within a few bytes: the exponent of a
+  // temperature near 30 C is 0x41, its next byte above 0x7f).
+  for (std::size_t i = 0; i < 4 * n; ++i)
+    if (!((frame[i] >= 0x20 && frame[i] < 0x7f) || frame[i] == '\t')) return true;
+  return false;
 }
 
 bool PacketParser::accept_binary(const uint8_t* frame, double time_s) {
-  if (!plausible_binary(frame, time_s)) {
+  if (!plausible_binary(frame, time_s, packet_)) {
     ++counters_.implausible;
     return false;
   }
-  packet_ = scratch_;
   const std::size_t payload = std::size_t(16 * format_.chips);
-  for (std::size_t i = 0; i + 1 < payload; ++i)
-    if (frame[i] == '\r' && frame[i + 1] == '\n') {
+  for (const uint8_t* p = frame; (p = static_cast<const uint8_t*>(std::memchr(p, '\r', std::size_t(frame + payload - 1 - p))));
+       ++p)
+    if (p[1] == '\n') {
       ++counters_.crlf_inside;
       break;
     }

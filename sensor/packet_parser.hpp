@@ -54,7 +54,7 @@ struct Packet {
 // Plausibility limits (defaults: the MLX90393's range and a board in a lab).
 struct Plausibility {
   float temp_min_c = -40.0f, temp_max_c = 125.0f;  // the chip's operating range
-  float temp_spread_c = 15.0f;  // the chips of one board sit within this of their median
+  float temp_spread_c = 15.0f;  // the chips of one board sit within this of each other
   float temp_step_c = 3.0f;     // between consecutive packets (2.5 ms apart at 400 Hz)
   float flux_max_ut = 60000.0f; // |B| per axis: the chip saturates at 50 mT on its widest gain
   double step_reset_s = 1.0;    // the step check is skipped after a gap this long
@@ -130,7 +130,7 @@ class PacketParser {
       std::size_t s = p + 1;
       bool found = false;
       for (; size_ - s >= P; ++s)
-        if (buf_[s + P - 2] == '\r' && buf_[s + P - 1] == '\n' && plausible_binary(buf_.data() + s, time_s)) {
+        if (buf_[s + P - 2] == '\r' && buf_[s + P - 1] == '\n' && plausible_binary(buf_.data() + s, time_s, scratch_)) {
           found = true;
           break;
         }
@@ -162,7 +162,7 @@ class PacketParser {
 
   static constexpr std::size_t kMaxAsciiLine = 64 * kMaxChips;
 
-  bool plausible_binary(const uint8_t* frame, double time_s) const;  // decodes into scratch_
+  bool plausible_binary(const uint8_t* frame, double time_s, Packet& into) const;  // decodes into `into`
   bool accept_binary(const uint8_t* frame, double time_s);
   bool accept_ascii(const uint8_t* line, std::size_t n, double time_s);
   bool plausible(const Packet& pk, double time_s) const;
