@@ -45,6 +45,8 @@ add_subdirectory(infer)
 add_subdirectory(policy)
 add_subdirectory(sensor)   # the ReSkin serial reader, board emulator, recorder
 add_subdirectory(cli)
+add_subdirectory(ros)    # the ROS 1 node; PLIES_BUILD_ROS, on where roscpp is installed (docs/ros.md)
+include(PliesInstall)    # cmake --install, find_package(plies), plies-infer.pc, cpack -G DEB (docs/install.md)
 if(PLIES_BUILD_BENCH)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)

@@ -6,7 +6,8 @@ plies_add_library(infer
 set_source_files_properties(knn_predictor.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
 # The SVM kernel sums must round exactly like libsvm's (built without FMA): no contraction.
 set_source_files_properties(svm_predictor.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
-target_link_libraries(plies_infer PRIVATE Eigen3::Eigen)  # kNN tree: PCA axes
+# kNN tree: PCA axes. Build-only: Eigen is inside the .cpp files, so the installed plies::infer does not ask for it.
+target_link_libraries(plies_infer PRIVATE $<BUILD_INTERFACE:Eigen3::Eigen>)
 # The real-time engine (issue 6): streaming kernels, Engine, C API (plies_infer.h) and its C example.
 target_sources(plies_infer PRIVATE stream_kernels.cpp engine.cpp c_api.cpp)
 add_executable(plies_controller_example examples/controller.c)

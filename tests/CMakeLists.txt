@@ -6,4 +6,8 @@ add_subdirectory(infer)
 add_subdirectory(train)
 add_subdirectory(cli)
 add_subdirectory(policy)
+add_subdirectory(install)  # cmake --install + find_package(plies) + pkg-config, from a separate project
+if(TARGET plies_classifier_node)
+  add_subdirectory(ros)    # the ROS 1 node against a real roscore
+endif()
 add_subdirectory(sensor)
