@@ -5,7 +5,7 @@
 
 # The commands both binaries run: no LibTorch behind them.
 add_library(plies_cli_base OBJECT cmd_import.cpp cmd_info.cpp cmd_simulate.cpp cmd_plot.cpp cmd_run.cpp cmd_trials.cpp
-                                   cmd_emulate.cpp)  # the ReSkin board on a pseudo-terminal
+                                   cmd_emulate.cpp cmd_record.cpp)  # the ReSkin board: emulated, recorded
 plies_target_defaults(plies_cli_base)
 target_link_libraries(plies_cli_base PUBLIC plies::datasets plies::plot plies::policy plies::sensor plies::core CLI11::CLI11
                                             nlohmann_json::nlohmann_json)

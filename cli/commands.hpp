@@ -102,6 +102,7 @@ void add_predict(CLI::App& app);
 void add_export(CLI::App& app);    // cmd_export.cpp (deep: torchscript; any: native)
 void add_run(CLI::App& app);       // cmd_run.cpp (the 400 Hz engine loop, replayed or live)
 void add_emulate(CLI::App& app);   // cmd_emulate.cpp (the ReSkin board on a pseudo-terminal)
+void add_record(CLI::App& app);    // cmd_record.cpp (the board into a dataset, crash-safe)
 void add_sweep(CLI::App& app);     // cmd_sweep.cpp (issue 7)
 void add_trials(CLI::App& app);    // cmd_trials.cpp (grasp-policy trials, issue 8)
 void add_reproduce(CLI::App& app); // cmd_reproduce.cpp (the main job: every table of the reference work)

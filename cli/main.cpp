@@ -25,7 +25,7 @@ namespace {
 #if !PLIES_CLI_WITH_TORCH
 // The subcommands this binary runs itself; anything else goes to plies-torch.
 bool runs_without_torch(std::string_view arg) {
-  for (std::string_view c : {"import", "info", "simulate", "plot", "run", "trials", "emulate", "--version"})
+  for (std::string_view c : {"import", "info", "simulate", "plot", "run", "trials", "emulate", "record", "--version"})
     if (arg == c) return true;
   return false;
 }
@@ -79,6 +79,7 @@ int main(int argc, char** argv) {
 #endif
   plies::cli::add_run(app);
   plies::cli::add_emulate(app);
+  plies::cli::add_record(app);
 #if PLIES_CLI_WITH_TORCH
   plies::cli::add_sweep(app);
 #endif

@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -20,6 +21,7 @@
 #include "sensor/board_emulator.hpp"
 #include "sensor/serial_reader.hpp"
 #include "src/hdf5_store.hpp"
+#include "src/rng.hpp"
 
 using namespace plies;
 using namespace plies::test;
@@ -239,4 +241,102 @@ TEST(CliSensor, BadPortsAndStreamsAreOneLineErrors) {
     EXPECT_EQ(count_lines(r.output), 2) << r.output;  // the greeting, then the one-line error
     EXPECT_NE(r.output.find(want), std::string::npos) << r.output;
   }
+}
+
+namespace {
+
+// Index of `rows` (n readings of C fluxes) as a contiguous run of the sent packets' fluxes, or -1.
+long find_run(const std::vector<sensor::Packet>& sent, const float* rows, std::size_t n, std::size_t C) {
+  float f[3 * sensor::kMaxChips];
+  for (std::size_t s = 0; s + n <= sent.size(); ++s) {
+    sent[s].field(f);
+    if (std::memcmp(f, rows, C * sizeof(float)) != 0) continue;
+    std::size_t i = 1;
+    for (; i < n; ++i) {
+      sent[s + i].field(f);
+      if (std::memcmp(f, rows + i * C, C * sizeof(float)) != 0) break;
+    }
+    if (i == n) return long(s);
+  }
+  return -1;
+}
+
+}  // namespace
+
+// Must show (#18): `plies record` killed with SIGKILL mid-episode: the file
+// reads back, and every episode saved before is intact. Three kills at
+// random moments, each run appending to the file the one before left.
+TEST(CliSensor, RecordKilledMidEpisodeKeepsEverySavedEpisode) {
+  const fs::path d = fresh_dir("sensor_record");
+  const std::string data = (d / "sim.h5").string(), file = (d / "rec.h5").string();
+  ASSERT_EQ(run(plies_bin() + " simulate -q --episodes-per-class 4 --seed 8 -o " + data).exit_code, 0);
+  const Dataset src = read_dataset(data);
+  sensor::EmulatorOptions eo;
+  eo.link = (d / "board").string();
+  eo.log_sent = true;
+  eo.loop = true;
+  sensor::BoardEmulator board(src.readings.data(), src.num_readings(), eo);
+  volatile bool stop = false;
+  std::thread streaming([&] { board.run(&stop); });
+  struct Join {  // a failed ASSERT returns early: stop the board first
+    volatile bool& stop;
+    std::thread& t;
+    ~Join() {
+      stop = true;
+      if (t.joinable()) t.join();
+    }
+  } join{stop, streaming};
+
+  Rng rng(9);
+  std::size_t in_file = 0;  // episodes in the file, the killed ones included
+  std::vector<double> open_s;  // how long the killed episode had been open
+  for (int round = 0; round < 3; ++round) {
+    Child rec({plies_bin(), "record", "--port", eo.link, "-o", file, "--label", "a", "-q"});
+    ASSERT_NE(rec.line().find("plies record:"), std::string::npos);
+    for (int k = 0; k < 2; ++k) {
+      rec.say(k ? "start b" : "start a");
+      ::usleep(useconds_t(2e5 + 3e5 * rng.uniform()));
+      rec.say("end");
+      const std::string saved = rec.line();
+      ASSERT_NE(saved.find("episode " + std::to_string(in_file) + ": "), std::string::npos) << saved;
+      ASSERT_NE(saved.find("saved"), std::string::npos) << saved;
+      ++in_file;
+    }
+    ++in_file;  // the one killed below
+    rec.say("start c");
+    const double t0 = sensor::monotonic_s();
+    ::usleep(useconds_t(1.5e6 + 1e6 * rng.uniform()));
+    open_s.push_back(sensor::monotonic_s() - t0);
+    // ~Child: SIGKILL, mid-episode.
+  }
+  stop = true;
+  streaming.join();
+
+  const Dataset rec = read_dataset(file);  // throws if the file is not whole
+  ASSERT_EQ(rec.num_episodes(), 9u);  // per round: 2 saved, 1 killed
+  const MetaColumn* done = rec.meta("complete");
+  ASSERT_NE(done, nullptr);
+  for (std::size_t e = 0; e < rec.num_episodes(); ++e) {
+    const bool killed = e % 3 == 2;
+    EXPECT_EQ(done->numbers[e], killed ? 0.0 : 1.0) << "episode " << e;
+    EXPECT_EQ(rec.classes[std::size_t(rec.labels[e])], std::string(e % 3 == 0 ? "a" : e % 3 == 1 ? "b" : "c"));
+    // Every reading in the file is one the board sent, in the order sent, none missing inside an episode.
+    EXPECT_GE(find_run(board.sent(), rec.reading(std::size_t(rec.episode_offsets[e])), rec.episode_length(e), 15), 0)
+        << "episode " << e << " is not a run of the readings sent";
+    if (killed) {
+      // At most the last second (--flush 1) lost, and the rename's moment.
+      const double kept_s = double(rec.episode_length(e)) / 400.0, was_open = open_s[e / 3];
+      EXPECT_GE(kept_s, was_open - 1.0 - 0.35) << "episode " << e << " kept " << kept_s << " s of " << was_open;
+      std::printf("killed after %.2f s of episode %zu: %.2f s of it on disk\n", was_open, e, kept_s);
+    }
+  }
+  // A new run on the file clears the temporaries killed writers left, and adds to it.
+  {
+    Child rec({plies_bin(), "record", "--port", eo.link, "-o", file, "--label", "a", "-q"});
+    ASSERT_NE(rec.line().find("(9 episodes there already)"), std::string::npos);
+    rec.say("quit");
+    rec.wait_exit();
+  }
+  for (const auto& entry : fs::directory_iterator(d))
+    EXPECT_EQ(entry.path().filename().string().find(".rec.h5.tmp"), std::string::npos) << entry.path();
 }
