@@ -27,6 +27,7 @@
 #include "infer/vote.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
+#include "sensor/drift.hpp"
 #include "sensor/serial_reader.hpp"
 
 namespace plies::cli {
@@ -39,7 +40,8 @@ void on_sigint(int) { g_stop = true; }
 struct RunOptions {
   std::string model, replay, port, json, precision = "fp32", variant = "binary";
   int chips = 0;
-  bool each_reading = false;
+  bool each_reading = false, rebaseline = false;
+  double contact_threshold = 25;
   double rate = 400.0;
   double duration = 0;  // seconds; 0 = one pass over the dataset
   bool loop = false;
@@ -79,6 +81,36 @@ class Grasp {
   Prediction p_;
   std::size_t readings_ = 0, invalid_ = 0;
 };
+
+// The drift check (and with --rebaseline the correction) over the model's
+// training baseline; null when the readings are not 3 fluxes per chip.
+std::unique_ptr<sensor::Rebaseliner> make_rebaseliner(const RunOptions& o, const Engine& eng, double rate_hz) {
+  const std::size_t C = eng.channels();
+  const TrainingBaseline& b = eng.model().baseline;
+  if (C % 3 != 0 || C / 3 > std::size_t(sensor::kMaxChips)) {
+    if (o.rebaseline) throw UsageError("--rebaseline: the model's " + std::to_string(C) + " channels are not 3 fluxes per chip");
+    return nullptr;
+  }
+  if (o.rebaseline && b.empty())
+    throw Error(o.model + ": the file holds no training baseline (trained before plies 0.1's drift check); "
+                "retrain it with plies train to use --rebaseline");
+  sensor::ContactOptions co;
+  co.rate_hz = rate_hz;
+  co.threshold_ut = o.contact_threshold;
+  co.release_ut = o.contact_threshold / 2;
+  return std::make_unique<sensor::Rebaseliner>(int(C / 3), co, b.lo, b.hi, b.centre, o.rebaseline);
+}
+
+std::string drift_message(const sensor::Rebaseliner& rb, const Engine& eng) {
+  const int c = rb.worst_channel();
+  char m[256];
+  std::snprintf(m, sizeof m,
+                "drift: the no-contact field of %s is %.1f uT, %.1f uT past the training range %.1f .. %.1f (and its "
+                "margin)%s",
+                eng.model().channels[std::size_t(c)].c_str(), double(rb.baseline(c)), double(rb.excess_ut()),
+                double(rb.lo(c)), double(rb.hi(c)), rb.has_range() ? "; --rebaseline corrects for it" : "");
+  return m;
+}
 
 struct EpisodeResult {
   int label = -1, vote = -1;
@@ -128,6 +160,9 @@ void run_replay(const RunOptions& o, Engine& eng) {
   std::vector<EpisodeResult> first_pass(E);
   std::vector<uint64_t> confusion(ds.num_classes() * ds.num_classes(), 0);  // [true, vote] over every pass
   Grasp grasp(eng, std::size_t(o.vote), o.rule);
+  const auto rb = make_rebaseliner(o, eng, ds.rate_hz > 0 ? ds.rate_hz : o.rate);
+  uint64_t drifted = 0;
+  std::string first_drift;
   std::size_t r = 0, e = 0, pass = 0, labelled = 0, correct = 0, invalid = 0, episodes_done = 0, episodes_right = 0;
   EpisodeResult cur;
 
@@ -136,7 +171,12 @@ void run_replay(const RunOptions& o, Engine& eng) {
       [&](uint64_t) {
         if (r == std::size_t(ds.episode_offsets[e]) || r == onset[e]) grasp.start();
         const int32_t y = ds.reading_label(r, e);
-        const Prediction& p = grasp.push(ds.reading(r), C, y >= 0);
+        const float* x = ds.reading(r);
+        if (rb) {
+          x = rb->apply(x, y >= 0 ? 1 : 0);  // labelled readings are the grasp; the rest, the open gripper
+          if (rb->drifted() && drifted++ == 0) first_drift = drift_message(*rb, eng);  // once: allocates
+        }
+        const Prediction& p = grasp.push(x, C, y >= 0);
         if (y >= 0 && p.valid) {
           ++cur.labelled;
           cur.correct += p.label == y;
@@ -171,6 +211,10 @@ void run_replay(const RunOptions& o, Engine& eng) {
               st.ticks ? 100.0 * double(st.misses) / double(st.ticks) : 0.0, (unsigned long long)st.miss_events,
               (unsigned long long)st.worst_tick, double(st.worst_tick) / o.rate);
   invalid = grasp.invalid();
+  if (rb && !eng.model().baseline.empty())
+    std::printf("baseline: %s%s\n", drifted ? (std::to_string(drifted) + " readings past the training range; first " + first_drift).c_str()
+                                            : "within the training range throughout",
+                o.rebaseline ? " (re-baselined)" : "");
   if (invalid) std::printf("invalid readings (NaN/Inf): %zu\n", invalid);
   std::printf("\nper episode (first pass; vote = %s of the last %d labelled predictions):\n", episode_rule_name(o.rule), o.vote);
   std::printf("  %7s %-14s %-14s %9s\n", "episode", "true", "vote", "readings");
@@ -240,6 +284,10 @@ void run_port(const RunOptions& o, Engine& eng) {
   std::fflush(stdout);
 
   Grasp grasp(eng, std::size_t(o.vote), o.rule);
+  const auto rb = make_rebaseliner(o, eng, 400.0);
+  bool was_drifted = false;
+  double last_drift_note = -1e300;
+  uint64_t drifted = 0;
   Commands commands;
   LatencyHistogram compute, response;
   sensor::Sample s;
@@ -285,10 +333,22 @@ void run_port(const RunOptions& o, Engine& eng) {
     if (g_stop) break;
     if (!reader.next(s, 5)) continue;
     ++readings;
-    if (!collecting) continue;
     s.packet.field(x.data());
+    const float* in = x.data();
+    if (rb) {  // every reading, grasp or not: the baseline follows the field between grasps
+      in = rb->apply(in, collecting ? 1 : -1);  // a grasp touches; between grasps, the detector decides
+      drifted += rb->drifted();
+      if (rb->drifted() && !was_drifted && s.time_s - last_drift_note > 10.0) {
+        last_drift_note = s.time_s;
+        const std::string m = drift_message(*rb, eng);
+        if (jsonl) std::printf("{\"event\":\"drift\",\"message\":%s}\n", nlohmann::json(m).dump().c_str());
+        std::fprintf(stderr, "plies run: %s\n", m.c_str());
+      }
+      was_drifted = rb->drifted();
+    }
+    if (!collecting) continue;
     const double t_in = sensor::monotonic_s();
-    const Prediction& p = grasp.push(x.data(), C, true);
+    const Prediction& p = grasp.push(in, C, true);
     const double t_done = sensor::monotonic_s();
     compute.add(int64_t((t_done - t_in) * 1e9));
     response.add(int64_t((t_done - s.time_s) * 1e9));
@@ -314,6 +374,7 @@ void run_port(const RunOptions& o, Engine& eng) {
   j["compute"] = latency_json(compute);
   j["response"] = latency_json(response);
   j["invalid"] = grasp.invalid();
+  j["drifted_readings"] = drifted;
   j["link"] = {{"packets", c.parser.packets}, {"bytes", c.parser.bytes}, {"bytes_dropped", c.parser.bytes_dropped},
                {"resyncs", c.parser.resyncs}, {"implausible", c.parser.implausible},
                {"truncated_bytes", c.parser.truncated_bytes}, {"disconnects", c.disconnects},
@@ -372,6 +433,11 @@ void add_run(CLI::App& app) {
   sub->add_option("--chips", o->chips, "--port: chips on the board (0 = the model's channels / 3)")
       ->capture_default_str()->check(whole_number(0, sensor::kMaxChips));
   sub->add_flag("--each-reading", o->each_reading, "--port: print every reading's prediction while a grasp is on");
+  sub->add_flag("--rebaseline", o->rebaseline,
+                "Follow the no-contact field and give the model x - (baseline - training centre), so drift does not "
+                "reach it (docs/sensor.md); without it the drift is only reported");
+  sub->add_option("--contact-threshold", o->contact_threshold, "Field change of a chip that means contact, uT (baseline tracking)")
+      ->capture_default_str()->check(finite_number(0, true));
   sub->add_option("--rate", o->rate, "Readings per second")->capture_default_str()->check(finite_number(0, true));
   sub->add_option("--duration", o->duration, "Replay for this many seconds, wrapping around the dataset (0 = one pass)")
       ->capture_default_str()->check(finite_number(0));

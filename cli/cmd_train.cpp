@@ -9,6 +9,7 @@
 #include "models/classical.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
+#include "train/baseline.hpp"
 #include "train/cv.hpp"
 #include "train/deep_eval.hpp"
 #include "train/fold.hpp"
@@ -69,7 +70,8 @@ void add_train(CLI::App& app) {
       o.seed = *seed;
       o.threads = sub->count("--threads") ? *threads : 0;
       const DeepArch arch = deep_arch_from_spec(ms, int(ds.num_channels()), int(ds.num_classes()));
-      const DeepModel m = train_deep(ds, split.train, arch, o, ms.str());
+      DeepModel m = train_deep(ds, split.train, arch, o, ms.str());
+      m.baseline = training_baseline(ds, split.train);  // for the live loop's drift check
       std::printf("trained %s on %zu episodes: %d epochs, best validation balanced accuracy %.3f (epoch %d)%s\n",
                   m.spec.c_str(), split.train.size(), m.training.value("epochs_run", 0),
                   m.training.value("best_val_bacc", -1.0), m.training.value("best_epoch", 0),
@@ -84,7 +86,8 @@ void add_train(CLI::App& app) {
       std::printf("wrote %s\n", out->c_str());
       return;
     }
-    const ClassicalModel m = fit_classical_model(ds, split.train, *spec, *seed, *threads);
+    ClassicalModel m = fit_classical_model(ds, split.train, *spec, *seed, *threads);
+    m.baseline = training_baseline(ds, split.train);  // for the live loop's drift check
     std::size_t n_train = 0;
     for (auto e : split.train) n_train += sizes[e];
     std::printf("trained %s on %zu episodes (%zu readings)%s\n", m.spec.c_str(), split.train.size(), n_train,

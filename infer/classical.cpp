@@ -78,6 +78,7 @@ void save_classical_model(const ClassicalModel& m, const std::string& path) {
   f.put_f32("scaler.mean", m.scaler.mean.data(), {int64_t(C)});
   f.put_f32("scaler.scale", m.scaler.scale.data(), {int64_t(C)});
   m.predictor->save(f);
+  if (!m.baseline.empty()) f.config["baseline"] = m.baseline.to_json();
   if (m.classes.size() != K)
     throw Error(path + ": " + std::to_string(m.classes.size()) + " class names for a " + std::to_string(K) +
                 "-class model");
@@ -116,6 +117,11 @@ ClassicalModel classical_model_from_file(const ModelFile& f) {
   }
   const int64_t C = int64_t(m.channels.size());
   m.scaler = read_scaler(f, C);
+  try {
+    m.baseline = TrainingBaseline::from_config(f.config, std::size_t(C));
+  } catch (const std::exception& e) {
+    throw Error(path + ": " + e.what());
+  }
   m.predictor = load_classical_predictor(f);
   if (m.predictor->num_features() != m.channels.size() || m.predictor->num_classes() != m.classes.size())
     throw Error(path + ": the " + f.kind + " predictor has " + std::to_string(m.predictor->num_features()) +

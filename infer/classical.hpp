@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "infer/training_baseline.hpp"
 #include "infer/model_file.hpp"
 
 namespace plies {
@@ -71,6 +72,7 @@ struct ClassicalModel {
   std::vector<std::string> channels;  // [C]
   Scaler scaler;
   std::unique_ptr<ClassicalPredictor> predictor;
+  TrainingBaseline baseline;          // the training data's no-contact field (empty: unknown)
 };
 
 void save_classical_model(const ClassicalModel& m, const std::string& path);

@@ -112,6 +112,7 @@ ModelFile deep_model_to_file(const DeepModel& m) {
   f.put_f32("scaler.mean", m.scaler.mean.data(), {C});
   f.put_f32("scaler.scale", m.scaler.scale.data(), {C});
   for (const auto& [name, shape] : m.arch.weight_shapes()) f.put_f32(name, m.weight(name).data(), shape);
+  if (!m.baseline.empty()) f.config["baseline"] = m.baseline.to_json();
   return f;
 }
 
@@ -128,6 +129,11 @@ DeepModel deep_model_from_file(const ModelFile& f) {
     throw Error(where + ": class or channel names do not match the architecture's sizes");
   m.training = f.config.value("training", nlohmann::json::object());
   const int64_t C = m.arch.channels;
+  try {
+    m.baseline = TrainingBaseline::from_config(f.config, std::size_t(C));
+  } catch (const std::exception& e) {
+    throw Error(where + ": " + e.what());
+  }
   m.scaler = read_scaler(f, C);
   for (const auto& [name, shape] : m.arch.weight_shapes()) {
     m.weights[name] = f.get_f32(name, shape);

@@ -29,6 +29,8 @@
 
 #include <map>
 #include <nlohmann/json.hpp>
+
+#include "infer/training_baseline.hpp"
 #include <string>
 #include <vector>
 
@@ -78,6 +80,7 @@ struct DeepModel {
   std::string spec;                   // the SPEC it was trained from
   std::map<std::string, std::vector<float>> weights;  // name -> row-major values (shapes: arch.weight_shapes())
   nlohmann::json training;            // how it was trained (epochs, seed, metrics), for provenance
+  TrainingBaseline baseline;          // the training data's no-contact field (empty: unknown)
 
   const std::vector<float>& weight(const std::string& name) const;  // throws if missing
 };

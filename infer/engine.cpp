@@ -48,6 +48,7 @@ std::shared_ptr<EngineModel> pack_deep(const DeepModel& dm, EngineOptions opt) {
     throw Error(where + ": the scaler has " + std::to_string(dm.scaler.mean.size()) + " channels, the network " +
                 std::to_string(a.channels));
   m->kind = a.name();
+  m->baseline = dm.baseline;
   m->deep = true;
   m->arch = a;
   m->precision = opt.precision;
@@ -132,6 +133,11 @@ std::shared_ptr<const EngineModel> EngineModel::from_file(const ModelFile& f, En
                 std::to_string(kMaxClasses));
   const auto C = int64_t(m->channels.size());
   m->scaler = read_scaler(f, C);
+  try {
+    m->baseline = TrainingBaseline::from_config(f.config, std::size_t(C));
+  } catch (const std::exception& e) {
+    throw Error(where + ": " + e.what());
+  }
   const auto probe = load_classical_predictor(f);  // validates the predictor's tensors now, not at first push
   if (probe->num_features() != m->channels.size() || probe->num_classes() != m->classes.size())
     throw Error(where + ": the " + f.kind + " predictor has " + std::to_string(probe->num_features()) +

@@ -74,6 +74,7 @@ struct EngineModel {
   bool classical_proba = true;
   std::vector<std::string> classes, channels;
   Scaler scaler;
+  TrainingBaseline baseline;  // the training data's no-contact field (empty: the file predates it)
 
   // Deep: one packed matrix per layer (bias folded in).
   struct Rnn {

@@ -18,9 +18,10 @@ void ContactDetector::reset() {
   sum_.fill(0.0);
 }
 
-ContactDetector::Event ContactDetector::update(const float* field) {
+ContactDetector::Event ContactDetector::update(const float* field, int touching) {
   const std::size_t C = std::size_t(3 * chips_);
   if (n_ < warmup_) {  // the first mean: no contact can be told before it
+    if (touching == 1) return Event::None;  // and a touched reading is no baseline
     for (std::size_t c = 0; c < C; ++c) sum_[c] += field[c];
     if (++n_ == warmup_)
       for (std::size_t c = 0; c < C; ++c) baseline_[c] = float(sum_[c] / double(warmup_));
@@ -37,6 +38,15 @@ ContactDetector::Event ContactDetector::update(const float* field) {
     max_change_ = std::max(max_change_, change_[std::size_t(k)]);
   }
   Event ev = Event::None;
+  if (touching >= 0) {  // the caller knows
+    const bool now = touching == 1;
+    if (now != contact_) ev = now ? Event::Contact : Event::Release;
+    contact_ = now;
+    above_ = below_ = 0;
+    if (!contact_)
+      for (std::size_t c = 0; c < C; ++c) baseline_[c] += float(alpha_ * (double(field[c]) - double(baseline_[c])));
+    return ev;
+  }
   if (!contact_) {
     above_ = max_change_ > o_.threshold_ut ? above_ + 1 : 0;
     if (above_ >= hold_) {

@@ -32,8 +32,9 @@ class ContactDetector {
  public:
   enum class Event { None, Contact, Release };
   ContactDetector(int chips, ContactOptions options);
-  // One reading's 3 * chips fluxes.
-  Event update(const float* field);
+  // One reading's 3 * chips fluxes. `touching` (1 or 0) overrides the
+  // detector's own decision when the caller knows; -1 detects.
+  Event update(const float* field, int touching = -1);
   bool ready() const { return n_ >= warmup_; }  // the baseline has its first mean
   bool in_contact() const { return contact_; }
   float chip_change(int chip) const { return change_[std::size_t(chip)]; }

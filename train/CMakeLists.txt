@@ -1,6 +1,6 @@
 # train: cross-validation runner, fit/evaluate of the classical models.
 plies_add_library(train
-  SOURCES cv.cpp
+  SOURCES cv.cpp baseline.cpp
   PUBLIC_DEPS plies::models plies::infer plies::core)
 # Deep training and TorchScript export (the two LibTorch translation units of train/).
 plies_add_library(train_deep
