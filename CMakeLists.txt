@@ -35,6 +35,8 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 # translation units (models/deep_net.cpp, train/deep_trainer.cpp,
 # train/torchscript_export.cpp, the deep tests and benchmarks).
 find_package(Torch REQUIRED)
+# Python bindings (python/, PLIES_BUILD_PYTHON): before the folders, which it makes -fPIC.
+include(PliesPython)
 
 # ---- the folders, in dependency order (DESIGN.md's table) -------------------
 add_subdirectory(src)
@@ -45,6 +47,9 @@ add_subdirectory(infer)
 add_subdirectory(policy)
 add_subdirectory(sensor)   # the ReSkin serial reader, board emulator, recorder
 add_subdirectory(cli)
+if(PLIES_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
 add_subdirectory(ros)    # the ROS 1 node; PLIES_BUILD_ROS, on where roscpp is installed (docs/ros.md)
 include(PliesInstall)    # cmake --install, find_package(plies), plies-infer.pc, cpack -G DEB (docs/install.md)
 if(PLIES_BUILD_BENCH)

@@ -11,3 +11,6 @@ if(TARGET plies_classifier_node)
   add_subdirectory(ros)    # the ROS 1 node against a real roscore
 endif()
 add_subdirectory(sensor)
+if(PLIES_BUILD_PYTHON)
+  add_subdirectory(python)  # the pytest suite of python/
+endif()

@@ -1,0 +1,265 @@
+// plies._train: plies.cv and plies.train for Python, over the same library
+// calls as `plies cv` and `plies train` (cli/cmd_cv.cpp, cli/cmd_train.cpp):
+// same SPEC strings, same splits, same defaults, same model file. Links
+// LibTorch (the deep models), so plies/__init__.py imports it on first use.
+// The GIL is released while a run fits and scores; the results come back as
+// the dict `plies cv --json` writes, and a summary dict for train.
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <functional>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "infer/classical.hpp"
+#include "infer/deep_model.hpp"
+#include "models/deep_spec.hpp"
+#include "models/spec.hpp"
+#include "src/atomic_file.hpp"
+#include "src/dataset.hpp"
+#include "src/error.hpp"
+#include "src/hdf5_store.hpp"
+#include "src/splits.hpp"
+#include "train/baseline.hpp"
+#include "train/cv.hpp"
+#include "train/deep_eval.hpp"
+#include "train/deep_trainer.hpp"
+#include "train/fold.hpp"
+
+namespace py = pybind11;
+using namespace pybind11::literals;
+
+namespace plies::python {
+namespace {
+
+// The dataset argument: a file name (read here, without the GIL) or a
+// plies.Dataset from plies._engine (used in place; the caller's object keeps
+// it alive for the call).
+struct DataArg {
+  std::optional<Dataset> owned;
+  const Dataset* given = nullptr;
+  std::string path;  // "" for an in-memory dataset
+  const Dataset& get() const { return owned ? *owned : *given; }
+};
+DataArg data_arg(py::handle data) {
+  DataArg a;
+  if (py::isinstance<py::str>(data) || py::hasattr(data, "__fspath__")) {
+    a.path = py::str(py::module_::import("os").attr("fspath")(data));
+    py::gil_scoped_release nogil;
+    a.owned = read_dataset(a.path);
+  } else {
+    a.given = &data.cast<const Dataset&>();
+  }
+  return a;
+}
+
+// Deep training options by their CLI names with '_' for '-' (epochs,
+// burn_in, aug_noise, ...); an unknown one is a UsageError listing them.
+void set_deep_options(DeepTrainOptions& o, const py::kwargs& kw, bool checkpointing) {
+  const std::map<std::string, std::function<void(py::handle)>> set = {
+      {"epochs", [&](py::handle v) { o.epochs = v.cast<int>(); }},
+      {"batch", [&](py::handle v) { o.batch = v.cast<int>(); }},
+      {"lr", [&](py::handle v) { o.lr = v.cast<double>(); }},
+      {"window", [&](py::handle v) { o.window = v.cast<int>(); }},
+      {"stride", [&](py::handle v) { o.stride = v.cast<int>(); }},
+      {"burn_in", [&](py::handle v) { o.burn_in = v.cast<int>(); }},
+      {"patience", [&](py::handle v) { o.patience = v.cast<int>(); }},
+      {"val_frac", [&](py::handle v) { o.val_frac = v.cast<double>(); }},
+      {"clip", [&](py::handle v) { o.clip = v.cast<double>(); }},
+      {"weight_decay", [&](py::handle v) { o.weight_decay = v.cast<double>(); }},
+      {"aug_offset", [&](py::handle v) { o.aug_offset = v.cast<double>(); }},
+      {"aug_gain", [&](py::handle v) { o.aug_gain = v.cast<double>(); }},
+      {"aug_noise", [&](py::handle v) { o.aug_noise = v.cast<double>(); }},
+      {"balanced", [&](py::handle v) { o.balanced = v.cast<bool>(); }},
+  };
+  const std::map<std::string, std::function<void(py::handle)>> ckpt = {
+      {"checkpoint", [&](py::handle v) { o.checkpoint = v.cast<std::string>(); }},
+      {"resume", [&](py::handle v) { o.resume = v.cast<bool>(); }},
+      {"metrics", [&](py::handle v) { o.metrics_log = v.cast<std::string>(); }},
+  };
+  for (auto [k, v] : kw) {
+    const std::string key = py::str(k);
+    if (auto it = set.find(key); it != set.end()) it->second(v);
+    else if (auto jt = ckpt.find(key); checkpointing && jt != ckpt.end()) jt->second(v);
+    else {
+      std::string known;
+      for (const auto& [name, f] : set) known += (known.empty() ? "" : ", ") + name;
+      if (checkpointing)
+        for (const auto& [name, f] : ckpt) known += ", " + name;
+      throw UsageError("unknown option '" + key + "'; deep training options are: " + known);
+    }
+  }
+}
+
+py::object to_python(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
+
+nlohmann::json held_out_json(const Evaluation& ev, std::size_t episodes) {
+  return {{"episodes", episodes},
+          {"reading_balanced_accuracy", ev.reading.balanced_accuracy()},
+          {"episode_balanced_accuracy", ev.episode.balanced_accuracy()},
+          {"rule", episode_rule_name(ev.rule)}};
+}
+
+// `plies train`: the split, fit, held-out score and model file of
+// cli/cmd_train.cpp, returning what it prints.
+py::object train(const std::string& spec, py::object data, const std::string& output, double train_frac,
+                 uint64_t seed, std::optional<int> threads, bool progress, const py::kwargs& kw) {
+  DeepTrainOptions deep;
+  set_deep_options(deep, kw, true);
+  deep.progress = progress;
+  const ModelSpec ms = ModelSpec::parse(spec);
+  check_model_spec(spec);
+  if (!(train_frac > 0.0 && train_frac <= 1.0)) throw UsageError("train_frac must be in (0, 1]");
+  if (output.empty()) throw UsageError("output: a model file name is required");
+  DataArg d = data_arg(data);
+  std::vector<std::string> inputs;
+  if (!d.path.empty()) inputs.push_back(d.path);
+  check_outputs_spare_inputs({{"output", output}, {"metrics", deep.metrics_log}, {"checkpoint", deep.checkpoint}},
+                             inputs);
+  nlohmann::json r;
+  {
+    py::gil_scoped_release nogil;
+    const Dataset& ds = d.get();
+    Split split;
+    const auto sizes = labelled_sizes(ds);
+    r["unlabelled_episodes"] = unlabelled_episodes(sizes);  // left out of training, reported
+    if (train_frac >= 1.0) {
+      for (std::size_t e = 0; e < ds.num_episodes(); ++e)
+        if (sizes[e]) split.train.push_back(e);
+    } else {
+      SplitOptions so;
+      so.scheme = SplitScheme::Paper;
+      so.folds = 1;
+      so.train_frac = train_frac;
+      so.seed = seed;
+      split = make_splits(ds.labels, episode_groups(ds, ""), sizes, ds.classes, so)[0];
+    }
+    r["train_episodes"] = split.train;
+    r["test_episodes"] = split.test;
+    r["simulated"] = ds.is_simulated();
+    r["output"] = output;
+    if (is_deep_model(ms.name)) {
+      deep.seed = seed;
+      deep.threads = threads ? *threads : 0;
+      const DeepArch arch = deep_arch_from_spec(ms, int(ds.num_channels()), int(ds.num_classes()));
+      DeepModel m = train_deep(ds, split.train, arch, deep, ms.str());
+      m.baseline = training_baseline(ds, split.train);  // as plies train: for the live loop's drift check
+      r["spec"] = m.spec;
+      r["deep"] = true;
+      r["training"] = m.training;
+      if (!split.test.empty()) r["held_out"] = held_out_json(evaluate_deep(m, ds, split.test), split.test.size());
+      save_deep_model(m, output);
+    } else {
+      ClassicalModel m = fit_classical_model(ds, split.train, spec, seed, threads ? *threads : 1);
+      m.baseline = training_baseline(ds, split.train);  // as plies train: for the live loop's drift check
+      std::size_t n_train = 0;
+      for (auto e : split.train) n_train += sizes[e];
+      r["spec"] = m.spec;
+      r["deep"] = false;
+      r["train_readings"] = n_train;
+      if (!split.test.empty()) r["held_out"] = held_out_json(evaluate_classical(m, ds, split.test), split.test.size());
+      save_classical_model(m, output);
+    }
+  }
+  return to_python(r);
+}
+
+// `plies cv`: run_cv with the deep fold function cli/cmd_cv.cpp installs.
+py::object cv(const std::string& spec, py::object data, std::optional<std::size_t> folds, const std::string& scheme,
+              double train_frac, uint64_t seed, const std::string& group_column, const std::string& rule,
+              int threads, bool progress, const py::kwargs& kw) {
+  CvOptions opt;
+  opt.spec = spec;
+  opt.split.scheme = parse_split_scheme(scheme);
+  opt.split.folds = folds ? *folds : (opt.split.scheme == SplitScheme::Paper ? 100 : 5);
+  if (opt.split.folds < 1 || opt.split.folds > kMaxFolds)
+    throw UsageError("folds must be in 1.." + std::to_string(kMaxFolds));
+  opt.split.train_frac = train_frac;
+  opt.split.seed = seed;
+  opt.group_column = group_column;
+  if (!parse_episode_rule(rule, opt.rule))
+    throw UsageError("rule: '" + rule + "' is not one of " + std::string(kEpisodeRuleNames));
+  if (threads < 0) throw UsageError("threads must be >= 0");
+  opt.threads = threads;
+  opt.progress = progress;
+  DeepTrainOptions deep;
+  set_deep_options(deep, kw, false);
+  deep.progress = progress;
+  check_model_spec(spec);
+  DataArg d = data_arg(data);
+  nlohmann::json j;
+  {
+    py::gil_scoped_release nogil;
+    const Dataset& ds = d.get();
+    if (is_deep_spec(spec))
+      opt.fold_fn = [&ds, spec, threads, deep, r = opt.rule](const Split& s, uint64_t fold_seed) {
+        return run_fold(ds, spec, s, fold_seed, threads, deep, r).eval;
+      };
+    CvResult res = run_cv(ds, opt);
+    res.data = d.path;
+    j = cv_json(res);
+  }
+  return to_python(j);
+}
+
+}  // namespace
+}  // namespace plies::python
+
+PYBIND11_MODULE(_train, m) {
+  using namespace plies;
+  using namespace plies::python;
+  m.doc() = "plies' cross-validation and training (links LibTorch). Use plies.cv and plies.train.";
+
+  // The exception classes live in plies._engine so that one `except plies.Error` catches both modules' errors.
+  py::module_ engine = py::module_::import("plies._engine");
+  static py::object error = engine.attr("Error"), usage_error = engine.attr("UsageError");
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const Error& e) {
+      PyErr_SetString(error.ptr(), e.what());
+    } catch (const UsageError& e) {
+      PyErr_SetString(usage_error.ptr(), e.what());
+    }
+  });
+
+  m.def("train", &train, "spec"_a, "data"_a, "output"_a, py::kw_only(), "train_frac"_a = 0.95, "seed"_a = 0,
+        "threads"_a = py::none(), "progress"_a = false, R"doc(
+Trains a model and writes its native file, as `plies train --model SPEC DATA -o OUTPUT`.
+
+spec: a model SPEC, classical ("knn:k=10,weights=distance", "svm:C=1", "logreg",
+    "forest:trees=100") or deep ("mlp", "cnn", "lstm", "bilstm", "gru",
+    "cnn-lstm:conv=4,hidden=256,rnn=2", "cnn-gru").
+data: a dataset file name or a plies.Dataset.
+output: the model file to write (plies.Engine(output) loads it).
+train_frac: per-class share of the episodes to train on (1 = all); the rest is held out and scored.
+seed: seed of the split and the model. threads: fitting threads (classical, default 1) or
+    LibTorch intra-op threads (deep, default all cores).
+Deep models take the training options of `plies train --help` by keyword, '-' written '_':
+    epochs, batch, lr, window, stride, burn_in, patience, val_frac, clip, weight_decay,
+    aug_offset, aug_gain, aug_noise, balanced (False = --no-balance), checkpoint, resume, metrics.
+Returns a dict: spec, deep, train_episodes, test_episodes, unlabelled_episodes (left out),
+    held_out {episodes, reading_balanced_accuracy, episode_balanced_accuracy, rule} when
+    train_frac < 1, training (deep: epochs_run, best_val_bacc, ...) or train_readings (classical).
+Releases the GIL while it runs. Raises plies.UsageError for a bad SPEC or option, plies.Error for bad data.
+)doc");
+  m.def("cv", &cv, "spec"_a, "data"_a, py::kw_only(), "folds"_a = py::none(), "scheme"_a = "paper",
+        "train_frac"_a = 0.8, "seed"_a = 0, "group_column"_a = "", "rule"_a = episode_rule_name(kDefaultEpisodeRule),
+        "threads"_a = 0, "progress"_a = false, R"doc(
+Cross-validates a model with episode-grouped splits, as `plies cv --model SPEC DATA --json FILE`.
+
+spec: a model SPEC (see plies.train). data: a dataset file name or a plies.Dataset.
+folds: default 100 for scheme "paper", 5 otherwise. scheme: "paper", "group-kfold" or
+    "stratified-group-kfold". train_frac: "paper" only. group_column: "" (episodes),
+    "groups" or a per-episode metadata column. rule: the episode decision reported first
+    ("log-proba", "mode", "mean-proba", "last"; every rule is scored).
+threads: worker threads (0 = all cores). Deep models take the training options of plies.train
+    by keyword (epochs=..., window=..., ...).
+Returns the dict `plies cv --json` writes: "reading" and "episode" (balanced_accuracy
+    {mean, std} over folds, confusion matrices, per-class accuracy; episode: per rule too),
+    "per_fold" (each fold's scores and test episodes), "folds", "model", "scheme", ...
+Releases the GIL while it runs.
+)doc");
+}
