@@ -19,10 +19,14 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_util.hpp"
 #include "src/hdf5_store.hpp"
 #include "src/rng.hpp"
 
 namespace {
+
+using plies::bench::copy_bandwidth;
+using plies::bench::median;
 
 std::size_t bench_readings() {
   const char* s = std::getenv("PLIES_BENCH_READINGS");
@@ -55,11 +59,6 @@ const std::string& bench_file() {
   return path;
 }
 
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : v[v.size() / 2];
-}
-
 // The peer, run once per process: median seconds of h5py's reads.
 double h5py_seconds() {
   static const double s = [] {
@@ -73,19 +72,6 @@ double h5py_seconds() {
     return v;
   }();
   return s;
-}
-
-// Memcpy bandwidth over a buffer the size of /readings, in bytes/s.
-double copy_bandwidth(std::size_t bytes) {
-  std::vector<char> a(bytes, 1), b(bytes, 0);
-  std::vector<double> t;
-  for (int r = 0; r < 7; ++r) {
-    const auto t0 = std::chrono::steady_clock::now();
-    std::memcpy(b.data(), a.data(), bytes);
-    benchmark::DoNotOptimize(b.data());
-    t.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-  }
-  return double(bytes) / median(t);
 }
 
 void BM_ReadDataset(benchmark::State& state) {

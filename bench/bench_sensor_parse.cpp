@@ -25,10 +25,14 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_util.hpp"
 #include "sensor/packet_parser.hpp"
 #include "src/rng.hpp"
 
 namespace {
+
+using plies::bench::copy_bandwidth;
+using plies::bench::median;
 
 using plies::sensor::Packet;
 
@@ -78,11 +82,6 @@ const Stream& stream() {
   return s;
 }
 
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : v[v.size() / 2];
-}
-
 struct Peer {
   double seconds = 0;
   std::size_t packets = 0;
@@ -103,18 +102,6 @@ const Peer& peer() {
     return r;
   }();
   return p;
-}
-
-double copy_bandwidth(std::size_t bytes) {
-  std::vector<char> a(bytes, 1), b(bytes, 0);
-  std::vector<double> t;
-  for (int r = 0; r < 7; ++r) {
-    const auto t0 = std::chrono::steady_clock::now();
-    std::memcpy(b.data(), a.data(), bytes);
-    benchmark::DoNotOptimize(b.data());
-    t.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-  }
-  return double(bytes) / median(t);
 }
 
 // The reader's way: 4096-byte reads fed to the parser, each packet's 15 fluxes taken out.
