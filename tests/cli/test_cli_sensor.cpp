@@ -233,9 +233,9 @@ TEST(CliSensor, BadPortsAndStreamsAreOneLineErrors) {
   for (const auto& [args, want] : std::vector<std::pair<std::string, std::string>>{
            {"--chips 4", "packets are 66 bytes, a board of 4 chips"},
            {"--variant ascii", "the board sends text lines (the ASCII variant)"}}) {
-    const std::string link = (d / "board").string();
+    const std::string link = (d / ("board" + std::to_string(args.size()))).string();  // its own link: a killed emulator leaves its link behind
     Child em({"/bin/sh", "-c", plies_bin() + " emulate --replay " + data + " --link " + link + " --loop " + args});
-    for (int i = 0; i < 100 && !fs::exists(link); ++i) ::usleep(20000);
+    for (int i = 0; i < 1000 && !fs::exists(link); ++i) ::usleep(20000);  // up to 20 s on a loaded machine
     const RunResult r = run(plies_bin() + " run --model " + model + " --port " + link + " --duration 10 </dev/null");
     EXPECT_EQ(r.exit_code, 1) << r.output;
     EXPECT_EQ(count_lines(r.output), 2) << r.output;  // the greeting, then the one-line error

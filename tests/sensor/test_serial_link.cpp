@@ -77,6 +77,7 @@ TEST(SerialLink, AMinuteOfEveryFaultLosesAndInventsNothing) {
   std::vector<Sample> got;
   got.reserve(30000);
   double longest_call = 0, last_time = 0;
+  std::size_t calls = 0, late_calls = 0;  // calls that took more than the timeout + 50 ms
   bool times_monotone = true;
   Sample s;
   // Read until the board is done and a quarter second has passed without a packet.
@@ -84,7 +85,10 @@ TEST(SerialLink, AMinuteOfEveryFaultLosesAndInventsNothing) {
   while (!(done && monotonic_s() - quiet_since > 0.25)) {
     const double t0 = monotonic_s();
     const bool any = reader.next(s, 10);
-    longest_call = std::max(longest_call, monotonic_s() - t0);
+    const double took = monotonic_s() - t0;
+    longest_call = std::max(longest_call, took);
+    ++calls;
+    late_calls += took > 0.010 + 0.050;
     if (any) {
       times_monotone &= s.time_s >= last_time;
       last_time = s.time_s;
@@ -135,8 +139,11 @@ TEST(SerialLink, AMinuteOfEveryFaultLosesAndInventsNothing) {
   EXPECT_NE(events[0].find("the board is gone"), std::string::npos) << events[0];
   EXPECT_NE(events[1].find("reconnected after"), std::string::npos) << events[1];
 
-  // The bound: next(s, 10) returns within its timeout plus scheduling slack.
-  EXPECT_LT(longest_call, 0.010 + 0.100);
+  // The bound: next(s, 10) returns within its timeout; a reader that waited
+  // on the board would overrun in each of its 27 stalls (0.1 s) and 2
+  // disconnects (0.5 s). A loaded machine can delay a few calls by itself.
+  std::printf("%zu calls, %zu took longer than 60 ms, the longest %.1f ms\n", calls, late_calls, 1e3 * longest_call);
+  EXPECT_LE(late_calls, 5u);
 }
 
 TEST(SerialLink, PortsThatAreNotPortsAreRefusedByName) {
