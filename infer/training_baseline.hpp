@@ -1,6 +1,6 @@
 // What a model's training data looked like with nothing touching the skin:
 // per channel, the range [lo, hi] and the mean (centre) of its training
-// episodes' no-contact baselines. Stored in the model file (config
+// episodes' readings at rest (before each grasp's onset). Stored in the model file (config
 // "baseline"), so a live loop can tell when the board's field has drifted
 // beyond what the model has seen (docs/sensor.md, Baseline and drift).
 // Files from before it have none: the drift check then says so.
@@ -20,7 +20,7 @@ struct TrainingBaseline {
 
   nlohmann::json to_json() const {
     return {{"lo", lo}, {"hi", hi}, {"centre", centre}, {"episodes", episodes},
-            {"how", "per episode: the mean of its readings before grasp onset, or of its first 20"}};
+            {"how", "readings before each episode's grasp onset (or its first 20): per-channel min, max and mean"}};
   }
   // From a model file's config; empty when absent. Throws std::runtime_error
   // (the caller names the file) when present but not [C] finite values.

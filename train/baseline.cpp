@@ -1,6 +1,7 @@
 #include "train/baseline.hpp"
 
 #include <algorithm>
+#include <limits>
 
 namespace plies {
 
@@ -8,28 +9,27 @@ TrainingBaseline training_baseline(const Dataset& ds, const std::vector<std::siz
   const std::size_t C = ds.num_channels();
   TrainingBaseline b;
   if (episodes.empty() || C == 0) return b;
-  b.lo.assign(C, 0.0f);
-  b.hi.assign(C, 0.0f);
-  std::vector<double> sum(C, 0.0), mean(C);
+  b.lo.assign(C, std::numeric_limits<float>::infinity());
+  b.hi.assign(C, -std::numeric_limits<float>::infinity());
+  std::vector<double> sum(C, 0.0);
+  std::size_t n_rest = 0;
   for (std::size_t e : episodes) {
     const std::size_t first = std::size_t(ds.episode_offsets[e]), n = ds.episode_length(e);
     std::size_t onset = 0;
     while (onset < n && ds.reading_label(first + onset, e) < 0) ++onset;
     const std::size_t m = onset >= 8 && onset < n ? onset : std::min<std::size_t>(20, n);
-    std::fill(mean.begin(), mean.end(), 0.0);
     for (std::size_t i = 0; i < m; ++i)
-      for (std::size_t c = 0; c < C; ++c) mean[c] += ds.reading(first + i)[c];
-    for (std::size_t c = 0; c < C; ++c) {
-      const auto v = float(mean[c] / double(m));
-      b.lo[c] = b.episodes ? std::min(b.lo[c], v) : v;
-      b.hi[c] = b.episodes ? std::max(b.hi[c], v) : v;
-      sum[c] += v;
-    }
+      for (std::size_t c = 0; c < C; ++c) {
+        const float v = ds.reading(first + i)[c];
+        b.lo[c] = std::min(b.lo[c], v);
+        b.hi[c] = std::max(b.hi[c], v);
+        sum[c] += v;
+      }
+    n_rest += m;
     ++b.episodes;
   }
   b.centre.resize(C);
-  for (std::size_t c = 0; c < C; ++c)
-    b.centre[c] = std::clamp(float(sum[c] / double(b.episodes)), b.lo[c], b.hi[c]);
+  for (std::size_t c = 0; c < C; ++c) b.centre[c] = std::clamp(float(sum[c] / double(n_rest)), b.lo[c], b.hi[c]);
   return b;
 }
 

@@ -10,10 +10,13 @@
 
 namespace plies {
 
-// Per episode, the baseline is the mean of its readings before the grasp
-// onset (its first labelled reading) when it has at least 8 of them, else of
-// its first 20 readings (recordings that start in contact make this an upper
-// bound of the spread); the result spans those baselines per channel.
+// The readings at rest are each episode's readings before the grasp onset
+// (its first labelled reading) when it has at least 8, else its first 20
+// (recordings that start in contact make that an overestimate of the
+// spread). lo and hi are their per-channel minimum and maximum, centre their
+// mean: a live baseline that averages readings like them (an exponential
+// average is a convex combination) stays inside [lo, hi], so the drift check
+// does not fire on the data the model was trained on.
 TrainingBaseline training_baseline(const Dataset& ds, const std::vector<std::size_t>& episodes);
 
 }  // namespace plies
