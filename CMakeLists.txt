@@ -5,6 +5,7 @@ project(plies VERSION 0.1.0 LANGUAGES C CXX)
 option(PLIES_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(PLIES_BUILD_BENCH "Build the Google Benchmark binaries" ON)
 option(PLIES_NATIVE "Compile for this machine's CPU (-march=native)" ON)
+option(PLIES_BUILD_FUZZ "Build the libFuzzer targets in fuzz/ (clang only; docs/robustness.md)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -38,6 +39,18 @@ find_package(Torch REQUIRED)
 # Python bindings (python/, PLIES_BUILD_PYTHON): before the folders, which it makes -fPIC.
 include(PliesPython)
 
+# A fuzz build instruments everything it compiles (coverage for libFuzzer,
+# ASan, UBSan that aborts), so a bug deep in a library the reader calls is
+# found too. fuzz/run.sh configures it in its own build folder.
+if(PLIES_BUILD_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "PLIES_BUILD_FUZZ needs clang's libFuzzer: configure with CC=clang CXX=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -gline-tables-only)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 # ---- the folders, in dependency order (DESIGN.md's table) -------------------
 add_subdirectory(src)
 add_subdirectory(datasets)
@@ -55,6 +68,9 @@ include(PliesInstall)    # cmake --install, find_package(plies), plies-infer.pc,
 if(PLIES_BUILD_BENCH)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)
+endif()
+if(PLIES_BUILD_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 if(PLIES_BUILD_TESTS)
   enable_testing()

@@ -4,14 +4,19 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <bit>
 #include <cerrno>
 #include <filesystem>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <string_view>
 
 #include "src/error.hpp"
+
+// XXH3-64 over a 4 MB LSTM file costs well under a millisecond at open.
+#include "infer/detail/xxh3.hpp"
 
 static_assert(std::endian::native == std::endian::little, "plies model files assume a little-endian host");
 
@@ -55,6 +60,16 @@ std::string shape_str(const std::vector<int64_t>& s) {
   std::string r = "[";
   for (std::size_t i = 0; i < s.size(); ++i) r += (i ? ", " : "") + std::to_string(s[i]);
   return r + "]";
+}
+
+uint64_t load_le64(const uint8_t* p) {
+  uint64_t v;
+  std::memcpy(&v, p, 8);  // little-endian host (static_assert above)
+  return v;
+}
+
+bool contains(const std::vector<uint8_t>& bytes, std::string_view what) {
+  return std::search(bytes.begin(), bytes.end(), what.begin(), what.end()) != bytes.end();
 }
 
 std::size_t shape_numel(const std::vector<int64_t>& shape) {
@@ -119,13 +134,17 @@ void write_model_file(const ModelFile& m, const std::string& path) {
                             {"config", m.config.dump()}};
   std::size_t offset = 0;
   for (const auto& [name, t] : m.tensors) {
-    if (name == "__metadata__") throw Error(path + ": a tensor may not be named __metadata__");
+    if (name == "__metadata__" || name == kModelChecksumTensor)
+      throw Error(path + ": a tensor may not be named " + name);
     if (t.bytes.size() != t.numel() * dtype_size(t.dtype))
       throw Error(path + ": tensor '" + name + "' holds " + std::to_string(t.bytes.size()) + " bytes, its shape " +
                   shape_str(t.shape) + " needs " + std::to_string(t.numel() * dtype_size(t.dtype)));
     header[name] = {{"dtype", dtype_name(t.dtype)}, {"shape", t.shape}, {"data_offsets", {offset, offset + t.bytes.size()}}};
     offset += t.bytes.size();
   }
+  // The seal: last in the data, so a safetensors reader sees an ordinary U8 tensor.
+  header[kModelChecksumTensor] = {
+      {"dtype", "U8"}, {"shape", nlohmann::json::array({8})}, {"data_offsets", {offset, offset + 8}}};
   std::string h = header.dump();
   while (h.size() % 8) h += ' ';  // safetensors pads the header to 8 bytes
   // Atomic: temporary beside the target, fsync, rename (infer/ may not link
@@ -145,9 +164,18 @@ void write_model_file(const ModelFile& m, const std::string& path) {
     std::ofstream f(temp, std::ios::binary | std::ios::trunc);
     if (!f) throw Error(path + ": cannot write (" + std::strerror(errno) + ")");
     const uint64_t hl = h.size();
-    f.write(reinterpret_cast<const char*>(&hl), 8);
-    f.write(h.data(), std::streamsize(h.size()));
-    for (const auto& [name, t] : m.tensors) f.write(reinterpret_cast<const char*>(t.bytes.data()), std::streamsize(t.bytes.size()));
+    XXH3_state_t st;
+    XXH3_INITSTATE(&st);
+    XXH3_64bits_reset(&st);
+    auto out = [&](const void* p, std::size_t n) {
+      XXH3_64bits_update(&st, p, n);
+      f.write(static_cast<const char*>(p), std::streamsize(n));
+    };
+    out(&hl, 8);
+    out(h.data(), h.size());
+    for (const auto& [name, t] : m.tensors) out(t.bytes.data(), t.bytes.size());
+    const uint64_t sum = XXH3_64bits_digest(&st);
+    f.write(reinterpret_cast<const char*>(&sum), 8);
     f.flush();
     if (!f) throw Error(path + ": write failed (" + std::strerror(errno) + ")");
   }
@@ -164,19 +192,32 @@ void write_model_file(const ModelFile& m, const std::string& path) {
 ModelFile read_model_file(const std::string& path, const std::string& expected_kind) {
   std::ifstream f(path, std::ios::binary);
   if (!f) throw Error(path + ": cannot open model file (" + std::strerror(errno) + ")");
+  // The whole file at once: the checksum is checked before a byte is parsed,
+  // so a damaged file is reported as damaged, not as whatever the flip made it.
   f.seekg(0, std::ios::end);
-  const auto size = static_cast<uint64_t>(f.tellg());
+  const auto end = f.tellg();
   f.seekg(0);
+  if (end < 0) throw Error(path + ": cannot read model file (not a regular file?)");
+  const uint64_t size = uint64_t(end);
+  std::vector<uint8_t> bytes(size);
+  if (size) f.read(reinterpret_cast<char*>(bytes.data()), std::streamsize(size));
+  if (!f) throw Error(path + ": cannot read model file (" + std::strerror(errno) + ")");
+  const bool sealed = size >= 16 && XXH3_64bits(bytes.data(), size - 8) == load_le64(bytes.data() + size - 8);
+  // Not sealed: a version 1 file (no checksum), a foreign file, or a sealed
+  // file that changed. A single flip cannot erase both marks of a sealed one.
+  if (!sealed && (contains(bytes, std::string("\"") + kModelChecksumTensor + "\"") ||
+                  contains(bytes, "\"format_version\":\"" + std::to_string(kModelFormatVersion) + "\"")))
+    throw Error(path + ": damaged model file: its checksum does not match its bytes (changed on disk or in a copy, "
+                       "or truncated); copy it again or retrain");
   const std::string not_model = path + ": not a plies model file (expected a safetensors file written by 'plies train')";
   if (size < 8) throw Error(not_model + ": only " + std::to_string(size) + " bytes");
-  uint64_t hl = 0;
-  f.read(reinterpret_cast<char*>(&hl), 8);
+  // The likeliest mix-up: a dataset where the model belongs.
+  if (std::memcmp(bytes.data(), "\x89HDF\r\n\x1a\n", 8) == 0) throw Error(not_model + ": it is an HDF5 file (a dataset?)");
+  const uint64_t hl = load_le64(bytes.data());
   if (hl == 0 || hl > size - 8 || hl > (uint64_t(100) << 20))
     throw Error(not_model + ": header length " + std::to_string(hl) + " does not fit the file's " +
                 std::to_string(size) + " bytes (truncated?)");
-  std::string h(hl, '\0');
-  f.read(h.data(), std::streamsize(hl));
-  if (!f) throw Error(path + ": truncated model file (cannot read the header)");
+  const std::string_view h(reinterpret_cast<const char*>(bytes.data()) + 8, hl);
   nlohmann::json header = nlohmann::json::parse(h, nullptr, /*allow_exceptions=*/false);
   if (header.is_discarded() || !header.is_object()) throw Error(not_model + ": header is not JSON");
   const auto meta = header.find("__metadata__");
@@ -197,6 +238,11 @@ ModelFile read_model_file(const std::string& path, const std::string& expected_k
   if (version < 1 || version > kModelFormatVersion)
     throw Error(path + ": model format version " + std::to_string(version) + ", this plies reads versions 1.." +
                 std::to_string(kModelFormatVersion) + (version > kModelFormatVersion ? " (update plies)" : ""));
+  // From version 2 on a file must be sealed; only version 1 predates the seal.
+  if ((version >= 2) != sealed)
+    throw Error(path + (sealed ? ": a version 1 model file with a checksum (not written by plies)"
+                               : ": damaged model file: a version " + std::to_string(version) +
+                                     " file without a valid checksum; copy it again or retrain"));
   ModelFile m;
   m.path = path;
   m.kind = meta_str("kind");
@@ -205,12 +251,18 @@ ModelFile read_model_file(const std::string& path, const std::string& expected_k
   m.config = nlohmann::json::parse(meta_str("config"), nullptr, false);
   if (m.config.is_discarded()) throw Error(path + ": __metadata__.config is not JSON");
 
-  const uint64_t data_size = size - 8 - hl;
-  std::vector<uint8_t> data(data_size);
-  if (data_size) f.read(reinterpret_cast<char*>(data.data()), std::streamsize(data_size));
-  if (!f) throw Error(path + ": truncated model file (cannot read the tensor data)");
+  const uint8_t* data = bytes.data() + 8 + hl;
+  // The seal's own 8 bytes are not a tensor of the model.
+  const uint64_t data_size = size - 8 - hl - (sealed ? 8 : 0);
+  if (sealed) {
+    const auto c = header.find(kModelChecksumTensor);
+    const nlohmann::json want = {
+        {"dtype", "U8"}, {"shape", nlohmann::json::array({8})}, {"data_offsets", {data_size, data_size + 8}}};
+    if (c == header.end() || *c != want)
+      throw Error(not_model + ": the checksum is not the last 8 bytes, as tensor '" + kModelChecksumTensor + "'");
+  }
   for (auto it = header.begin(); it != header.end(); ++it) {
-    if (it.key() == "__metadata__") continue;
+    if (it.key() == "__metadata__" || (sealed && it.key() == kModelChecksumTensor)) continue;
     const auto& v = it.value();
     const std::string bad = path + ": tensor '" + it.key() + "': ";
     if (!v.is_object() || !v.contains("dtype") || !v.contains("shape") || !v.contains("data_offsets"))
@@ -223,6 +275,11 @@ ModelFile read_model_file(const std::string& path, const std::string& expected_k
       if (!d.is_number_integer() || d.get<int64_t>() < 0) throw Error(bad + "bad shape " + v["shape"].dump());
       t.shape.push_back(d.get<int64_t>());
     }
+    // The product must not wrap: [2^62, 4] would "match" a few bytes and size loops elsewhere.
+    uint64_t n = 1;
+    for (auto d : t.shape)
+      if (d != 0 && n > (uint64_t(1) << 62) / uint64_t(d)) throw Error(bad + "shape " + v["shape"].dump() + " is too large");
+      else n *= uint64_t(d);
     const auto& off = v["data_offsets"];
     if (!off.is_array() || off.size() != 2 || !off[0].is_number_unsigned() || !off[1].is_number_unsigned())
       throw Error(bad + "bad data_offsets " + off.dump());
@@ -232,7 +289,7 @@ ModelFile read_model_file(const std::string& path, const std::string& expected_k
                   std::to_string(data_size) + " data bytes (truncated file?)");
     if (e - b != t.numel() * dtype_size(t.dtype))
       throw Error(bad + std::to_string(e - b) + " bytes do not match shape " + shape_str(t.shape));
-    t.bytes.assign(data.begin() + std::ptrdiff_t(b), data.begin() + std::ptrdiff_t(e));
+    t.bytes.assign(data + b, data + e);
     m.tensors[it.key()] = std::move(t);
   }
   return m;

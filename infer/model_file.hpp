@@ -10,6 +10,11 @@
 // plies keeps in __metadata__: "format" = "plies-model", "format_version",
 // "kind" (knn, svm, logreg, forest, cnn-lstm, ...), and "config" (a JSON
 // string: spec, classes, channels, hyper-parameters).
+// Version 2 seals the file: the last tensor, "__checksum__" (U8 [8]), holds
+// the XXH3-64 (little-endian) of every byte before it, header included, so a
+// flipped bit anywhere is "damaged", never a silently different model. It is
+// checked at open before anything is parsed. Version 1 files (no checksum)
+// still load, unchecked; `plies export --format native` rewrites one sealed.
 #pragma once
 
 #include <cstdint>
@@ -21,7 +26,8 @@
 namespace plies {
 
 inline constexpr const char* kModelFormat = "plies-model";
-inline constexpr int kModelFormatVersion = 1;
+inline constexpr int kModelFormatVersion = 2;
+inline constexpr const char* kModelChecksumTensor = "__checksum__";
 
 enum class DType { F32, F64, I32, I64, U8 };
 
@@ -54,7 +60,8 @@ struct ModelFile {
 
 // Atomic write (temporary + rename). Throws plies::Error.
 void write_model_file(const ModelFile& m, const std::string& path);
-// Reads and checks format, version and every tensor's bounds. `expected_kind`
+// Reads and checks the checksum ("<file>: damaged model file: ..."), format,
+// version and every tensor's bounds. `expected_kind`
 // (if non-empty) must match, else "<file>: a <kind> model, expected <expected>".
 ModelFile read_model_file(const std::string& path, const std::string& expected_kind = "");
 

@@ -6,6 +6,7 @@
 #include <hdf5.h>
 #include <sys/mman.h>
 
+#include <algorithm>
 #include <cstring>
 #include <filesystem>
 #include <memory>
@@ -66,7 +67,16 @@ class Writer {
   template <class T>
   void array(hid_t where, const char* name, hid_t type, const T* data, std::vector<hsize_t> dims) {
     Handle space(H5Screate_simple(int(dims.size()), dims.data(), nullptr), H5Sclose);
-    Handle set(H5Dcreate2(where, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
+    // Fletcher32 on every numeric array (issue 20): HDF5 checks it on each
+    // read, so a flipped bit is an error, not a silently different reading.
+    // It needs chunks: about 1 MiB of rows each (HDF5's default chunk cache).
+    Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+    hsize_t rows = 1;
+    for (std::size_t i = 1; i < dims.size(); ++i) rows *= dims[i];
+    std::vector<hsize_t> chunk = dims;
+    chunk[0] = std::max<hsize_t>(1, std::min<hsize_t>(dims[0], (hsize_t(1) << 20) / (sizeof(T) * std::max<hsize_t>(rows, 1))));
+    if (dims[0] > 0 && (H5Pset_chunk(dcpl, int(chunk.size()), chunk.data()) < 0 || H5Pset_fletcher32(dcpl) < 0)) fail(name);
+    Handle set(H5Dcreate2(where, name, type, space, H5P_DEFAULT, dims[0] > 0 ? hid_t(dcpl) : H5P_DEFAULT, H5P_DEFAULT), H5Dclose);
     if (!set.ok() || H5Dwrite(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0) fail(name);
   }
 
@@ -115,9 +125,42 @@ class Writer {
 
 class Reader {
  public:
-  Reader(hid_t file, const std::string& path) : file_(file), path_(path) {}
+  Reader(hid_t file, const std::string& path, uint64_t file_bytes) : file_(file), path_(path), file_bytes_(file_bytes) {}
+
+  // A damaged dataspace can claim 2^60 values: refuse what the file cannot
+  // hold before allocating for it (found by fuzz_hdf5). Deflate packs at
+  // most about 1,000:1, so compressed data gets that much room.
+  void check_fits(const char* name, hid_t set, hsize_t count, std::size_t bytes_each) const {
+    bool compressed = false;
+    if (set >= 0) {
+      Handle dcpl(H5Dget_create_plist(set), H5Pclose);
+      const int nf = dcpl.ok() ? H5Pget_nfilters(dcpl) : 0;
+      for (int i = 0; i < nf; ++i) {
+        unsigned flags = 0;
+        std::size_t nv = 0;
+        compressed |= H5Pget_filter2(dcpl, unsigned(i), &flags, &nv, nullptr, 0, nullptr, nullptr) != H5Z_FILTER_FLETCHER32;
+      }
+    }
+    const long double need = (long double)count * (long double)bytes_each;
+    const long double room = (long double)file_bytes_ * (compressed ? 1100.0L : 1.0L) + (compressed ? 1e6L : 0.0L);
+    if (need > room)
+      throw Error(path_ + ": '" + name + "' claims " + std::to_string(count) + " values, more than the file's " +
+                  std::to_string(file_bytes_) + " bytes can hold (damaged file?)");
+  }
 
   bool has(const char* name) const { return H5Lexists(file_, name, H5P_DEFAULT) > 0; }
+
+  // After a failed read: did HDF5's Fletcher32 filter report a mismatch?
+  static bool checksum_failed() {
+    bool found = false;
+    H5Ewalk2(H5E_DEFAULT, H5E_WALK_DOWNWARD,
+             [](unsigned, const H5E_error2_t* e, void* found) -> herr_t {
+               if (e->desc && ::strcasestr(e->desc, "fletcher32")) *static_cast<bool*>(found) = true;
+               return 0;
+             },
+             &found);
+    return found;
+  }
 
   // Reads a numeric array, converting to T's native type; checks the rank.
   template <class T>
@@ -144,13 +187,19 @@ class Reader {
                   ", expected " + (want_int ? "integers" : "numbers"));
     std::vector<hsize_t> dims(static_cast<std::size_t>(rank), 0);
     H5Sget_simple_extent_dims(space, dims.data(), nullptr);
-    hsize_t total = 1;
-    for (auto d : dims) total *= d;
+    const hssize_t points = H5Sget_simple_extent_npoints(space);
+    if (points < 0) throw Error(path_ + ": cannot read the shape of '" + name + "' (damaged file?)");
+    const hsize_t total = hsize_t(points);
+    check_fits(name, set, total, std::max<std::size_t>(1, H5Tget_size(type)));
     std::vector<T> out;
     reserve_huge(out, total);
     out.resize(total);
-    if (total && H5Dread(set, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) < 0)
-      throw Error(path_ + ": cannot read '" + name + "' as " + typeid(T).name());
+    if (total && H5Dread(set, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) < 0) {
+      if (checksum_failed())
+        throw Error(path_ + ": damaged dataset file: '" + name + "' fails its Fletcher32 checksum (changed on disk or "
+                    "in a copy); copy it again or re-import it");
+      throw Error(path_ + ": cannot read '" + name + "' (truncated or damaged file?)");
+    }
     if (dims_out) *dims_out = dims;
     return out;
   }
@@ -164,6 +213,9 @@ class Reader {
       throw Error(path_ + ": '" + name + "' holds " + "non-string data, expected strings");
     Handle space(attribute ? H5Aget_space(h) : H5Dget_space(h), H5Sclose);
     const hssize_t n = H5Sget_simple_extent_npoints(space);
+    if (n < 0) throw Error(path_ + ": cannot read the shape of '" + name + "' (damaged file?)");
+    check_fits(name, attribute ? hid_t(-1) : hid_t(h), hsize_t(n),
+               H5Tis_variable_str(ftype) > 0 ? 1 : std::max<std::size_t>(1, H5Tget_size(ftype)));
     std::vector<std::string> out;
     if (H5Tis_variable_str(ftype) > 0) {
       Handle mtype(H5Tcopy(H5T_C_S1), H5Tclose);
@@ -203,6 +255,7 @@ class Reader {
  private:
   hid_t file_;
   const std::string& path_;
+  uint64_t file_bytes_;
 };
 
 }  // namespace
@@ -216,8 +269,8 @@ void write_dataset(const Dataset& ds, const std::string& path) {
     if (!file.ok()) throw Error(path + ": cannot create file");
     Writer w(file, path);
     const hsize_t N = ds.num_readings(), C = ds.num_channels(), E = ds.num_episodes();
-    // Contiguous, uncompressed: readings are the bulk and are read whole, so
-    // this is the fastest layout for both plies and h5py.
+    // Uncompressed, in 1 MiB chunks with Fletcher32 (Writer::array): the
+    // checksum costs a few ms per 60 MB read (docs/robustness.md).
     w.array(file, "readings", H5T_NATIVE_FLOAT, ds.readings.data(), {N, C});
     w.array(file, "episode_offsets", H5T_NATIVE_INT64, ds.episode_offsets.data(), {E + 1});
     w.array(file, "labels", H5T_NATIVE_INT32, ds.labels.data(), {E});
@@ -253,7 +306,7 @@ Dataset read_dataset(const std::string& path) {
   if (H5Fis_hdf5(path.c_str()) <= 0) throw Error(path + ": not an HDF5 file");
   Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!file.ok()) throw Error(path + ": cannot open HDF5 file (truncated or damaged?)");
-  Reader r(file, path);
+  Reader r(file, path, std::filesystem::file_size(path, ec));
   Dataset ds;
   if (r.has_attr("format_version")) {
     const int v = r.scalar_attr<int>("format_version", H5T_NATIVE_INT);

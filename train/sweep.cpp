@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <array>
+#include <climits>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -17,6 +18,7 @@
 #include <sstream>
 #include <thread>
 #include <tuple>
+#include <type_traits>
 
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
@@ -80,6 +82,15 @@ void read_train_options(const nlohmann::json& t, DeepTrainOptions& o, const std:
     if (!known) throw UsageError(where + ": unknown key train." + it.key());
   }
   for_each_train_key(o, [&](const char* key, auto& member) {
+    // nlohmann casts a JSON float to int as C does: 2.5 becomes 2 silently,
+    // and 1e104 is undefined behaviour (found by fuzz_sweep). Whole numbers only.
+    if constexpr (std::is_same_v<std::decay_t<decltype(member)>, int>) {
+      const auto it = t.find(key);
+      if (it != t.end() && it->is_number() &&
+          (!it->is_number_integer() || (it->is_number_unsigned() && it->template get<uint64_t>() > uint64_t(INT_MAX)) ||
+           it->template get<int64_t>() < INT_MIN || it->template get<int64_t>() > INT_MAX))
+        throw UsageError(where + ": train." + key + " must be a whole number, not " + it->dump());
+    }
     try {
       member = t.value(key, member);
     } catch (const nlohmann::json::exception& e) {
@@ -126,7 +137,11 @@ SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& w
     auto add_cell = [&](const std::string& spec, const std::string& label) {
       at = "references." + label;
       SweepCell cell{spec, label, refs.contains(label) ? refs[label].get<double>() : -1.0};
-      check_model_spec(spec);
+      try {
+        check_model_spec(spec);
+      } catch (const UsageError& e) {  // name the config, as every other config error does
+        throw UsageError(where + ": cell '" + label + "': " + e.what());
+      }
       c.cells.push_back(cell);
     };
     if (j.contains("base")) {

@@ -1,5 +1,7 @@
 
 plies_add_test(test_model_file SOURCES test_model_file.cpp DEPS plies::infer)
+# Issue 20: every single-bit flip of knn, logreg, svm, forest, LSTM and CNN+LSTM files is "damaged".
+plies_add_test(test_model_file_damage SOURCES test_model_file_damage.cpp DEPS plies::infer plies::models plies::core)
 # The engine (issue 6): kernels, streaming, C API, vote (no LibTorch); allocation counting; LibTorch parity.
 plies_add_test(test_engine SOURCES test_engine.cpp DEPS plies::infer plies::models plies::core)
 add_dependencies(test_engine plies)  # its PliesRun test runs the binary

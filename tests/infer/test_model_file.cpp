@@ -13,6 +13,8 @@
 #include "infer/model_file.hpp"
 #include "src/error.hpp"
 
+#include "infer/detail/xxh3.hpp"
+
 using namespace plies;
 namespace fs = std::filesystem;
 
@@ -82,7 +84,10 @@ TEST(ModelFile, IsPlainSafetensors) {
   EXPECT_EQ(hl % 8, 0u);
   const auto j = nlohmann::json::parse(b.substr(8, hl));
   EXPECT_EQ(j["__metadata__"]["format"], "plies-model");
-  EXPECT_EQ(j["__metadata__"]["format_version"], "1");
+  EXPECT_EQ(j["__metadata__"]["format_version"], "2");
+  // The seal (issue 20): the last 8 data bytes, an ordinary U8 tensor to safetensors.
+  EXPECT_EQ(j["__checksum__"]["dtype"], "U8");
+  EXPECT_EQ(j["__checksum__"]["data_offsets"][1].get<std::size_t>() + 8 + hl, b.size());
   EXPECT_EQ(j["a.f"]["dtype"], "F32");
   EXPECT_EQ(j["a.f"]["shape"], nlohmann::json::array({2, 3}));
   const auto off = j["a.f"]["data_offsets"];
@@ -124,11 +129,13 @@ TEST(ModelFile, RejectsDamagedAndForeignFiles) {
   EXPECT_NE(error_of(bad).find("truncated"), std::string::npos) << error_of(bad);
   write_bytes(bad, b.substr(0, 40));  // truncated header
   EXPECT_NE(error_of(bad).find("truncated"), std::string::npos) << error_of(bad);
-  // A newer format version.
+  // A newer format version (sealed again, as a newer plies would write it).
   std::string newer = b;
-  const auto pos = newer.find("\"format_version\":\"1\"");
+  const auto pos = newer.find("\"format_version\":\"2\"");
   ASSERT_NE(pos, std::string::npos);
   newer[pos + std::string("\"format_version\":\"").size()] = '9';
+  const uint64_t sum = XXH3_64bits(newer.data(), newer.size() - 8);
+  std::memcpy(newer.data() + newer.size() - 8, &sum, 8);
   write_bytes(bad, newer);
   EXPECT_NE(error_of(bad).find("version 9"), std::string::npos) << error_of(bad);
   // Another kind than expected.

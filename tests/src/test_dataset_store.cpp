@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 #include <hdf5.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 
@@ -191,4 +192,90 @@ TEST(Dataset, CountsAndStats) {
   double m = 0;
   for (std::size_t i = 0; i < ds.num_readings(); ++i) m += ds.readings[i * 2];
   EXPECT_NEAR(st.mean[0], m / double(ds.num_readings()), 1e-9);
+}
+
+// Issue 20: the numeric arrays carry HDF5's Fletcher32 checksum, so a
+// flipped bit in /readings is a one-line "damaged" error naming the file,
+// never a reading that silently changed. Every flip below is tried alone.
+TEST(Store, FlippedBitInReadingsIsCaughtByFletcher32) {
+  const auto dir = temp_dir();
+  Dataset ds;
+  for (int c = 0; c < 15; ++c) ds.channels.push_back("m" + std::to_string(c));
+  ds.classes = {"a", "b"};
+  ds.rate_hz = 400;
+  std::vector<float> rows(40000 * 15);  // 2.4 MB: three chunks
+  for (std::size_t i = 0; i < rows.size(); ++i) rows[i] = 1000.0f + float(i % 7919) * 0.37f + float(i) * 1e-3f;
+  ds.add_episode(rows.data(), 20000, 0);
+  ds.add_episode(rows.data() + 20000 * 15, 20000, 1);
+  const auto good = (dir / "flip_good.h5").string();
+  write_dataset(ds, good);
+  std::string bytes;
+  {
+    std::ifstream f(good, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(f), {});
+  }
+  // Where each chunk's rows lie in the file (chunks of 1 MiB / 60 bytes =
+  // 17,476 rows): search for the chunk's first 64 bytes.
+  const std::size_t chunk_rows = (std::size_t(1) << 20) / 60;
+  std::vector<std::pair<std::size_t, std::size_t>> chunks;  // file offset, bytes
+  for (std::size_t row = 0; row < 40000; row += chunk_rows) {
+    const auto at = bytes.find(std::string(reinterpret_cast<const char*>(rows.data() + row * 15), 64));
+    ASSERT_NE(at, std::string::npos) << row;
+    chunks.push_back({at, std::min(chunk_rows, 40000 - row) * 60});
+  }
+  ASSERT_EQ(chunks.size(), 3u);
+  const auto bad = (dir / "flip_bad.h5").string();
+  int caught = 0, tried = 0;
+  for (const auto& [s, n] : chunks)
+    for (std::size_t k = 0; k < 10; ++k) {
+      std::string b = bytes;
+      const std::size_t pos = s + 1 + k * (n / 10);  // spread over the chunk's rows
+      ASSERT_LT(pos, b.size());
+      b[pos] = char(b[pos] ^ (1 << (k % 8)));
+      std::ofstream(bad, std::ios::binary | std::ios::trunc) << b;
+      ++tried;
+      try {
+        read_dataset(bad);
+        ADD_FAILURE() << "flip at byte " << pos << " read without a word";
+      } catch (const Error& e) {
+        const std::string w = e.what();
+        EXPECT_EQ(w.find(bad + ": damaged dataset file: 'readings' fails its Fletcher32 checksum"), 0u) << w;
+        EXPECT_EQ(w.find('\n'), std::string::npos);
+        caught += w.find("Fletcher32") != std::string::npos;
+      }
+    }
+  EXPECT_EQ(caught, tried);
+  // h5py reads the chunked, checksummed file as before (it is plain HDF5).
+  EXPECT_EQ(read_dataset(good).readings, ds.readings);
+}
+
+// Found by fuzz_hdf5 (issue 20): a damaged dataspace claiming 2^40 readings
+// made read_dataset reserve 66 TB (std::bad_alloc, no file named). Now the
+// claim is checked against what the file can hold before any allocation.
+TEST(Store, DatasetClaimingMoreThanTheFileHoldsIsRefused) {
+  const auto dir = temp_dir();
+  const auto path = (dir / "huge_claim.h5").string();
+  write_dataset(small_dataset(15, 4), path);
+  {
+    const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    ASSERT_GE(H5Ldelete(f, "readings", H5P_DEFAULT), 0);
+    const hsize_t dims[2] = {hsize_t(1) << 40, 15}, chunk[2] = {1024, 15};
+    const hid_t space = H5Screate_simple(2, dims, nullptr), dcpl = H5Pcreate(H5P_DATASET_CREATE);
+    H5Pset_chunk(dcpl, 2, chunk);
+    const hid_t d = H5Dcreate2(f, "readings", H5T_NATIVE_FLOAT, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+    ASSERT_GE(d, 0);  // never written: no chunk is stored, the file stays small
+    H5Dclose(d);
+    H5Pclose(dcpl);
+    H5Sclose(space);
+    H5Fclose(f);
+  }
+  try {
+    read_dataset(path);
+    FAIL() << "read a dataset of 2^40 readings from a " << fs::file_size(path) << "-byte file";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(path + ": 'readings' claims 16492674416640 values, more than the file's"),
+              std::string::npos)
+        << e.what();
+  }
 }

@@ -86,6 +86,13 @@ TEST(SweepConfig, GridExpandsAndStrictKeys) {
             std::string::npos);
   EXPECT_NE(message({{"cells", {"knn"}}, {"seeds", {-1}}}).find("seeds must be whole numbers >= 0, not -1"),
             std::string::npos);
+  // Found by fuzz_sweep (issue 20): a float where a whole number belongs was
+  // truncated (2.5 epochs ran 2) or, out of int's range, undefined behaviour.
+  EXPECT_EQ(message({{"cells", {"knn"}}, {"train", {{"window", 1.2777e104}}}}),
+            "x: train.window must be a whole number, not 1.2777e+104");
+  EXPECT_EQ(message({{"cells", {"knn"}}, {"train", {{"epochs", 2.5}}}}), "x: train.epochs must be a whole number, not 2.5");
+  EXPECT_EQ(message({{"cells", {"knn"}}, {"train", {{"batch", 4294967296}}}}),
+            "x: train.batch must be a whole number, not 4294967296");
   EXPECT_NE(message({{"cells", "knn"}}).find("\"cells\" must be a list"), std::string::npos);
   EXPECT_NE(message({{"cells", {{{"label", "x"}}}}}).find("a cell must be a SPEC or"), std::string::npos);
   const auto p = SweepConfig::preset("table3.5", true);
