@@ -46,11 +46,7 @@ void record(const RecordOptions& o) {
   ro.flush_s = o.flush;
   ro.source = "recorded: plies record --port " + o.port;
   sensor::Recorder rec(ro);
-  sensor::ContactOptions co;
-  co.rate_hz = o.rate;
-  co.threshold_ut = o.threshold;
-  co.release_ut = o.threshold / 2;
-  sensor::ContactDetector contact(fmt.chips, co);
+  sensor::ContactDetector contact(fmt.chips, sensor::ContactOptions::at(o.rate, o.threshold));
   const bool view = !o.quiet && ::isatty(1);
   reader.set_on_status([&](const std::string& m) {
     std::printf("%s%s: %s\n", view ? "\r\033[K" : "", o.port.c_str(), m.c_str());

@@ -580,12 +580,7 @@ void reproduce(const ReproduceOptions& o) {
 
   // 4. The deployed kNN: 95 % of the gray episodes (paper-scheme split), saved, loaded as an engine model.
   t0 = Clock::now();
-  SplitOptions dso;
-  dso.scheme = SplitScheme::Paper;
-  dso.folds = 1;
-  dso.train_frac = 0.95;
-  dso.seed = o.seed;
-  const Split deploy_split = make_splits(gray.labels, episode_groups(gray, ""), labelled_sizes(gray), gray.classes, dso)[0];
+  const Split deploy_split = train_split(gray, labelled_sizes(gray), 0.95, o.seed);
   const ClassicalModel knn = fit_classical_model(gray, deploy_split.train, kKnnSpec, o.seed, o.threads > 0 ? o.threads : 1);
   const std::string model_path = (work / "models" / "knn.plies").string();
   save_classical_model(knn, model_path);

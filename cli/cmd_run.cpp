@@ -94,11 +94,8 @@ std::unique_ptr<sensor::Rebaseliner> make_rebaseliner(const RunOptions& o, const
   if (o.rebaseline && b.empty())
     throw Error(o.model + ": the file holds no training baseline (trained before plies 0.1's drift check); "
                 "retrain it with plies train to use --rebaseline");
-  sensor::ContactOptions co;
-  co.rate_hz = rate_hz;
-  co.threshold_ut = o.contact_threshold;
-  co.release_ut = o.contact_threshold / 2;
-  return std::make_unique<sensor::Rebaseliner>(int(C / 3), co, b.lo, b.hi, b.centre, o.rebaseline);
+  return std::make_unique<sensor::Rebaseliner>(int(C / 3), sensor::ContactOptions::at(rate_hz, o.contact_threshold), b.lo,
+                                               b.hi, b.centre, o.rebaseline);
 }
 
 std::string drift_message(const sensor::Rebaseliner& rb, const Engine& eng) {

@@ -50,21 +50,10 @@ void add_train(CLI::App& app) {
     check_model_spec(*spec);
     if (!(*frac > 0.0 && *frac <= 1.0)) throw UsageError("--train-frac must be in (0, 1]");
     const Dataset ds = read_dataset(*data);
-    Split split;
     const auto sizes = labelled_sizes(ds);
     if (const auto unlabelled = unlabelled_episodes(sizes); !unlabelled.empty())
       std::fprintf(stderr, "train: %s\n", left_out_message(unlabelled, ds.num_episodes(), "no labelled reading").c_str());
-    if (*frac >= 1.0) {
-      for (std::size_t e = 0; e < ds.num_episodes(); ++e)
-        if (sizes[e]) split.train.push_back(e);
-    } else {
-      SplitOptions so;
-      so.scheme = SplitScheme::Paper;
-      so.folds = 1;
-      so.train_frac = *frac;
-      so.seed = *seed;
-      split = make_splits(ds.labels, episode_groups(ds, ""), sizes, ds.classes, so)[0];
-    }
+    const Split split = train_split(ds, sizes, *frac, *seed);
     if (is_deep_model(ms.name)) {
       DeepTrainOptions o = *deep;
       o.seed = *seed;

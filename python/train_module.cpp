@@ -122,20 +122,9 @@ py::object train(const std::string& spec, py::object data, const std::string& ou
   {
     py::gil_scoped_release nogil;
     const Dataset& ds = d.get();
-    Split split;
     const auto sizes = labelled_sizes(ds);
     r["unlabelled_episodes"] = unlabelled_episodes(sizes);  // left out of training, reported
-    if (train_frac >= 1.0) {
-      for (std::size_t e = 0; e < ds.num_episodes(); ++e)
-        if (sizes[e]) split.train.push_back(e);
-    } else {
-      SplitOptions so;
-      so.scheme = SplitScheme::Paper;
-      so.folds = 1;
-      so.train_frac = train_frac;
-      so.seed = seed;
-      split = make_splits(ds.labels, episode_groups(ds, ""), sizes, ds.classes, so)[0];
-    }
+    const Split split = train_split(ds, sizes, train_frac, seed);
     r["train_episodes"] = split.train;
     r["test_episodes"] = split.test;
     r["simulated"] = ds.is_simulated();

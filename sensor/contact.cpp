@@ -18,6 +18,11 @@ void ContactDetector::reset() {
   sum_.fill(0.0);
 }
 
+void ContactDetector::follow(const float* field) {
+  for (std::size_t c = 0; c < std::size_t(3 * chips_); ++c)
+    baseline_[c] += float(alpha_ * (double(field[c]) - double(baseline_[c])));
+}
+
 ContactDetector::Event ContactDetector::update(const float* field, int touching) {
   const std::size_t C = std::size_t(3 * chips_);
   if (n_ < warmup_) {  // the first mean: no contact can be told before it
@@ -43,8 +48,7 @@ ContactDetector::Event ContactDetector::update(const float* field, int touching)
     if (now != contact_) ev = now ? Event::Contact : Event::Release;
     contact_ = now;
     above_ = below_ = 0;
-    if (!contact_)
-      for (std::size_t c = 0; c < C; ++c) baseline_[c] += float(alpha_ * (double(field[c]) - double(baseline_[c])));
+    if (!contact_) follow(field);
     return ev;
   }
   if (!contact_) {
@@ -54,8 +58,7 @@ ContactDetector::Event ContactDetector::update(const float* field, int touching)
       below_ = 0;
       ev = Event::Contact;
     } else if (above_ == 0) {
-      // Follow the drift only while clearly untouched.
-      for (std::size_t c = 0; c < C; ++c) baseline_[c] += float(alpha_ * (double(field[c]) - double(baseline_[c])));
+      follow(field);  // the drift, only while clearly untouched
     }
   } else {
     below_ = max_change_ < o_.release_ut ? below_ + 1 : 0;

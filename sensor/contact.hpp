@@ -26,6 +26,14 @@ struct ContactOptions {
   double release_s = 0.25;
   double tau_s = 2.0;
   double warmup_s = 0.5;
+  // A board at `rate_hz` with contact at `threshold_ut`, released at half of it.
+  static ContactOptions at(double rate_hz, double threshold_ut) {
+    ContactOptions o;
+    o.rate_hz = rate_hz;
+    o.threshold_ut = threshold_ut;
+    o.release_ut = threshold_ut / 2;
+    return o;
+  }
 };
 
 class ContactDetector {
@@ -44,6 +52,8 @@ class ContactDetector {
   void reset();
 
  private:
+  void follow(const float* field);  // the baseline's exponential average takes one untouched reading
+
   int chips_;
   ContactOptions o_;
   std::size_t warmup_, hold_, release_;

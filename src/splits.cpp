@@ -29,6 +29,21 @@ const char* split_scheme_name(SplitScheme s) {
   return "?";
 }
 
+Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, double train_frac, uint64_t seed) {
+  if (train_frac >= 1.0) {
+    Split split;
+    for (std::size_t e = 0; e < ds.num_episodes(); ++e)
+      if (sizes[e]) split.train.push_back(e);
+    return split;
+  }
+  SplitOptions so;
+  so.scheme = SplitScheme::Paper;
+  so.folds = 1;
+  so.train_frac = train_frac;
+  so.seed = seed;
+  return make_splits(ds.labels, episode_groups(ds, ""), sizes, ds.classes, so)[0];
+}
+
 std::vector<std::size_t> labelled_sizes(const Dataset& ds) {
   std::vector<std::size_t> s(ds.num_episodes(), 0);
   for (std::size_t e = 0; e < ds.num_episodes(); ++e)

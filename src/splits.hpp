@@ -60,6 +60,12 @@ std::vector<Split> make_splits(const std::vector<int32_t>& labels, const std::ve
 // UsageError naming the column and listing the available ones.
 std::vector<int64_t> episode_groups(const Dataset& ds, const std::string& column);
 
+// The split `plies train` makes: train_frac of each class's episodes for
+// training, the rest for testing (the paper scheme, one fold), or, when
+// train_frac >= 1, every episode with a labelled reading and no test.
+// `sizes` from labelled_sizes. Throws as make_splits.
+Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, double train_frac, uint64_t seed);
+
 // Labelled readings (reading_label >= 0) per episode.
 std::vector<std::size_t> labelled_sizes(const Dataset& ds);
 // The episodes without a labelled reading (`sizes` from labelled_sizes):
