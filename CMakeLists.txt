@@ -23,6 +23,7 @@ endif()
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(PliesHelpers)
+include(PliesSanitize)   # PLIES_SANITIZE=address|thread|realtime (scripts/sanitize.sh)
 include(PliesData)   # data/*.tar.xz -> ${PLIES_DATA_DIR} (build/data)
 
 # ---- dependencies: one find_package each, all from Debian packages ---------

@@ -1,6 +1,7 @@
 // plies emulate --replay data.h5 --link /tmp/reskin: a ReSkin board on a
 // pseudo-terminal, sending a dataset's readings as the firmware's byte stream
 // at the board's rate, with faults on request (sensor/board_emulator.hpp).
+#include <atomic>
 #include <csignal>
 #include <algorithm>
 #include <cstdio>
@@ -15,7 +16,7 @@ namespace plies::cli {
 
 namespace {
 
-volatile bool g_stop = false;
+std::atomic<bool> g_stop{false};  // lock-free: set from a signal handler, read by other threads
 void on_signal(int) { g_stop = true; }
 
 struct EmulateOptions {

@@ -4,6 +4,7 @@
 // stdin (typed, or a controller's: "start [LABEL]", "end", "discard",
 // "label NAME", "quit"; an empty line toggles) or, with --auto, by contact
 // against the no-contact baseline. A live view on a terminal.
+#include <atomic>
 #include <unistd.h>
 
 #include <csignal>
@@ -21,7 +22,7 @@ namespace plies::cli {
 
 namespace {
 
-volatile bool g_stop = false;
+std::atomic<bool> g_stop{false};  // lock-free: set from a signal handler, read by other threads
 void on_signal(int) { g_stop = true; }
 
 struct RecordOptions {

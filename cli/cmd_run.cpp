@@ -9,6 +9,7 @@
 // Both call the same Grasp (engine push + vote over the last --vote
 // predictions, as the grasp policy decides): one code path from reading to
 // decision.
+#include <atomic>
 #include <poll.h>
 #include <unistd.h>
 
@@ -34,7 +35,7 @@ namespace plies::cli {
 
 namespace {
 
-volatile bool g_stop = false;
+std::atomic<bool> g_stop{false};  // lock-free: set from a signal handler, read by other threads
 void on_sigint(int) { g_stop = true; }
 
 struct RunOptions {

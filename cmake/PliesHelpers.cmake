@@ -39,3 +39,13 @@ function(plies_add_test name)
   include(GoogleTest)
   gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 60)
 endfunction()
+
+# plies_test_runs_cli(TEST): TEST has cases that run the plies binary, so it is
+# built first. The thread and realtime sanitizer builds (scripts/sanitize.sh)
+# build no CLI (it would instrument every LibTorch file for nothing) and skip
+# those cases by name.
+function(plies_test_runs_cli name)
+  if(NOT PLIES_SANITIZE MATCHES "^(thread|realtime)$")
+    add_dependencies(${name} plies)
+  endif()
+endfunction()

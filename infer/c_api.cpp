@@ -69,11 +69,11 @@ const char* plies_class_name(const plies_engine* e, int k) {
 const char* plies_kind(const plies_engine* e) { return e ? e->engine.kind().c_str() : nullptr; }
 int plies_window(const plies_engine* e) { return e ? int(e->engine.streaming_window()) : 0; }
 
-void plies_reset(plies_engine* e) {
+void plies_reset(plies_engine* e) PLIES_NONBLOCKING {
   if (e) e->engine.reset();
 }
 
-int plies_push(plies_engine* e, const float* reading, int n, float* proba, int proba_cap) {
+int plies_push(plies_engine* e, const float* reading, int n, float* proba, int proba_cap) PLIES_NONBLOCKING {
   if (!e || !reading) return PLIES_BAD_ARG;
   const int K = int(e->engine.classes());
   if (proba && proba_cap < K) return PLIES_BAD_ARG;
@@ -94,14 +94,14 @@ plies_vote* plies_vote_new(int window, int classes) {
   });
 }
 void plies_vote_free(plies_vote* v) { delete v; }
-void plies_vote_reset(plies_vote* v) {
+void plies_vote_reset(plies_vote* v) PLIES_NONBLOCKING {
   if (v) v->vote.reset();
 }
-int plies_vote_add(plies_vote* v, int label, const float* proba, int n) {
+int plies_vote_add(plies_vote* v, int label, const float* proba, int n) PLIES_NONBLOCKING {
   if (!v || !proba || n < 0 || std::size_t(n) != v->vote.classes()) return 0;
   return v->vote.add(label, proba) ? 1 : 0;
 }
-int plies_vote_decide(const plies_vote* v, int rule) {
+int plies_vote_decide(const plies_vote* v, int rule) PLIES_NONBLOCKING {
   if (!v || rule < 0 || rule >= int(plies::kEpisodeRules)) return -1;
   return v->vote.decide(plies::EpisodeRule(rule));
 }

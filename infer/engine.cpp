@@ -249,7 +249,7 @@ Engine::~Engine() = default;
 
 Engine Engine::open(const std::string& path, EngineOptions opt) { return Engine(EngineModel::load(path, opt)); }
 
-void Engine::reset() noexcept {
+void Engine::reset() noexcept PLIES_NONBLOCKING {
   State& s = *s_;
   s.step = 0;
   for (auto& r : s.ring) {
@@ -296,7 +296,7 @@ void lstm_run(const PackedMatrix& A, const float* X, std::size_t ld, std::size_t
 
 }  // namespace
 
-bool Engine::push(const float* reading, std::size_t n, Prediction& out) noexcept {
+bool Engine::push(const float* reading, std::size_t n, Prediction& out) noexcept PLIES_NONBLOCKING {
   if (n != s_->C || reading == nullptr) {
     out.valid = false;
     out.label = -1;
@@ -306,7 +306,7 @@ bool Engine::push(const float* reading, std::size_t n, Prediction& out) noexcept
   return push(reading, out);
 }
 
-bool Engine::push(const float* reading, Prediction& out) noexcept {
+bool Engine::push(const float* reading, Prediction& out) noexcept PLIES_NONBLOCKING {
   State& s = *s_;
   const EngineModel& m = *model_;
   out.classes = int(s.K);
@@ -402,7 +402,7 @@ bool Engine::push(const float* reading, Prediction& out) noexcept {
   return true;
 }
 
-const float* Engine::logits() const noexcept { return s_->logits.data(); }
+const float* Engine::logits() const noexcept PLIES_NONBLOCKING { return s_->logits.data(); }
 
 void Engine::predict_window(const float* raw, std::size_t T, float* proba) noexcept {
   reset();

@@ -44,6 +44,7 @@
 #include "infer/classical.hpp"
 #include "infer/deep_model.hpp"
 #include "infer/stream_kernels.hpp"
+#include "infer/nonblocking.hpp"
 
 namespace plies {
 
@@ -106,14 +107,14 @@ class Engine {
   ~Engine();
 
   // Zeroes ring buffers and recurrent state. noexcept, no allocation.
-  void reset() noexcept;
+  void reset() noexcept PLIES_NONBLOCKING;
   // reading: [C] raw (unstandardised) values. Returns out.valid.
-  bool push(const float* reading, Prediction& out) noexcept;
+  bool push(const float* reading, Prediction& out) noexcept PLIES_NONBLOCKING;
   // The checked form: refuses (returns false, state untouched, out.valid =
   // false) a reading whose width n is not channels().
-  bool push(const float* reading, std::size_t n, Prediction& out) noexcept;
+  bool push(const float* reading, std::size_t n, Prediction& out) noexcept PLIES_NONBLOCKING;
   // Raw per-step logits of the last valid push (deep: [K] logits; classical: proba).
-  const float* logits() const noexcept;
+  const float* logits() const noexcept PLIES_NONBLOCKING;
 
   // Batch: reset(), then push T readings raw [T, C]; proba [T, K] (rows of
   // invalid readings are NaN). May not be called concurrently with push.

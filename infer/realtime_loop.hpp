@@ -14,6 +14,7 @@
 // callable (a template, no std::function). POSIX only.
 #pragma once
 
+#include <atomic>
 #include <pthread.h>
 #include <sched.h>
 #include <sys/mman.h>
@@ -129,7 +130,7 @@ inline std::string realtime_setup(bool fifo, int priority, int cpu) {
 // it, which hides the kernel's wake-up latency (milliseconds on a loaded,
 // non-real-time kernel) at the cost of spin_ns of CPU per period.
 template <class Tick>
-LoopStats run_periodic(double rate_hz, uint64_t ticks, Tick&& tick, const volatile bool* stop = nullptr,
+LoopStats run_periodic(double rate_hz, uint64_t ticks, Tick&& tick, const std::atomic<bool>* stop = nullptr,
                        int64_t spin_ns = 0) {
   LoopStats st;
   const auto period = int64_t(1e9 / rate_hz);

@@ -68,15 +68,15 @@ class Vote {
     if (M == 0 || K == 0 || K > kMaxClasses) throw std::invalid_argument("Vote: M and K must be > 0, K <= kMaxClasses");
   }
 
-  void reset() noexcept {
+  void reset() noexcept PLIES_NONBLOCKING {
     for (auto& c : counts_) c = 0;
     size_ = head_ = 0;
   }
 
   // Adds one prediction; an invalid one is skipped. Returns whether it was counted.
-  bool add(const Prediction& p) noexcept { return p.valid && add(p.label, p.proba.data()); }
+  bool add(const Prediction& p) noexcept PLIES_NONBLOCKING { return p.valid && add(p.label, p.proba.data()); }
   // The same from a label and its probabilities [K].
-  bool add(int label, const float* proba) noexcept {
+  bool add(int label, const float* proba) noexcept PLIES_NONBLOCKING {
     if (label < 0 || std::size_t(label) >= K_) return false;
     if (size_ == M_) --counts_[std::size_t(labels_[head_])];  // drop the oldest
     else ++size_;
@@ -88,7 +88,7 @@ class Vote {
   }
 
   // The episode decision under `rule`; -1 while empty.
-  int decide(EpisodeRule rule) const noexcept {
+  int decide(EpisodeRule rule) const noexcept PLIES_NONBLOCKING {
     if (size_ == 0) return -1;
     switch (rule) {
       case EpisodeRule::Mode: return mode();

@@ -1,5 +1,6 @@
 #include "policy/controller.hpp"
 
+#include <atomic>
 #include <algorithm>
 #include <array>
 #include <cctype>
@@ -51,7 +52,7 @@ Evidence run_attempt(Gripper& g, double height_mm, const TrialWorldParams& wp, E
     // One reading per 400 Hz tick on absolute deadlines. The reading is
     // fetched one tick ahead so that every tick does a real push.
     bool have = g.next_reading(r.data());
-    bool stop = !have;
+    std::atomic<bool> stop{!have};
     std::array<float, 64> next{};
     const LoopStats st = run_periodic(
         g.rate_hz(), ~uint64_t(0),

@@ -140,7 +140,7 @@ void BoardEmulator::close_pty() {
   master_ = -1;
 }
 
-bool BoardEmulator::wait_reader(const volatile bool* stop) {
+bool BoardEmulator::wait_reader(const std::atomic<bool>* stop) {
   const double give_up = monotonic_s() + options_.wait_reader_s;
   while (!(stop && *stop)) {
     pollfd p{master_, POLLOUT, 0};
@@ -174,7 +174,7 @@ void BoardEmulator::drain() {
   ::close(s);
 }
 
-bool BoardEmulator::write_all(const uint8_t* p, std::size_t n, const volatile bool* stop) {
+bool BoardEmulator::write_all(const uint8_t* p, std::size_t n, const std::atomic<bool>* stop) {
   while (n > 0) {
     const ssize_t w = ::write(master_, p, n);
     if (w > 0) {
@@ -238,14 +238,14 @@ std::size_t BoardEmulator::encode(std::size_t i, uint8_t* out) {
   return encode_packet(packet_, options_.format.variant, out);
 }
 
-bool BoardEmulator::run(const volatile bool* stop) {
+bool BoardEmulator::run(const std::atomic<bool>* stop) {
   const uint64_t ticks = options_.duration_s > 0 ? uint64_t(std::llround(options_.duration_s * options_.rate_hz))
                          : options_.loop         ? UINT64_MAX
                                                  : uint64_t(n_);
   return send(0, ticks, stop);
 }
 
-bool BoardEmulator::send(std::size_t first, uint64_t count, const volatile bool* stop) {
+bool BoardEmulator::send(std::size_t first, uint64_t count, const std::atomic<bool>* stop) {
   const EmulatorFaults& f = options_.faults;
   const Variant variant = options_.format.variant;
   const double per_packet = 1.0 / options_.rate_hz;

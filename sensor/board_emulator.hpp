@@ -15,6 +15,7 @@
 // so a test can check a reader packet for packet.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -75,11 +76,11 @@ class BoardEmulator {
 
   // Streams until done, or *stop becomes true (checked at least every 50 ms).
   // Returns false when no reader opened the port within wait_reader_s.
-  bool run(const volatile bool* stop = nullptr);
+  bool run(const std::atomic<bool>* stop = nullptr);
   // Streams readings first, first + 1, ... (count of them, wrapping), with
   // the faults; successive calls continue the fault and disconnect schedule
   // (a test sends one episode per call). False as run().
-  bool send(std::size_t first, uint64_t count, const volatile bool* stop = nullptr);
+  bool send(std::size_t first, uint64_t count, const std::atomic<bool>* stop = nullptr);
 
   // Link events ("a reader opened the port", "unplugged", ...), one line each.
   void set_on_status(std::function<void(const std::string&)> f) { on_status_ = std::move(f); }
@@ -95,9 +96,9 @@ class BoardEmulator {
  private:
   void open_pty();
   void close_pty();
-  bool wait_reader(const volatile bool* stop);
+  bool wait_reader(const std::atomic<bool>* stop);
   void drain();
-  bool write_all(const uint8_t* p, std::size_t n, const volatile bool* stop);
+  bool write_all(const uint8_t* p, std::size_t n, const std::atomic<bool>* stop);
   void make_packet(std::size_t i, double t);
   void log(const std::vector<Packet>& batch);
 

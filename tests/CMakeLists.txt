@@ -6,7 +6,9 @@ add_subdirectory(infer)
 add_subdirectory(train)
 add_subdirectory(cli)
 add_subdirectory(policy)
-add_subdirectory(install)  # cmake --install + find_package(plies) + pkg-config, from a separate project
+if(PLIES_SANITIZE STREQUAL "")
+  add_subdirectory(install)  # cmake --install + find_package(plies) + pkg-config, from a separate project
+endif()
 if(TARGET plies_classifier_node)
   add_subdirectory(ros)    # the ROS 1 node against a real roscore
 endif()

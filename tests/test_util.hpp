@@ -12,6 +12,20 @@
 
 namespace plies::test {
 
+// A sanitizer build (scripts/sanitize.sh) runs several times slower: it checks
+// memory, threads and real-time safety, not time. Timing bounds hold elsewhere.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+inline constexpr bool kSanitized = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(realtime_sanitizer)
+inline constexpr bool kSanitized = true;
+#else
+inline constexpr bool kSanitized = false;
+#endif
+#else
+inline constexpr bool kSanitized = false;
+#endif
+
 // FOLDER/NAME under the temp directory, FOLDER made unique to this process
 // (ctest runs test binaries in parallel) and created.
 inline std::filesystem::path temp_file(const std::string& folder, const std::string& name) {

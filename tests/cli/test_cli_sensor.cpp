@@ -3,6 +3,7 @@
 // controller drives it ("start" / "end" on stdin, JSON lines on stdout), gives
 // the same per-reading labels as `plies predict` on the same dataset, and the
 // latency from a packet's last byte to its prediction.
+#include <atomic>
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <poll.h>
@@ -276,10 +277,10 @@ TEST(CliSensor, RecordKilledMidEpisodeKeepsEverySavedEpisode) {
   eo.log_sent = true;
   eo.loop = true;
   sensor::BoardEmulator board(src.readings.data(), src.num_readings(), eo);
-  volatile bool stop = false;
+  std::atomic<bool> stop{false};
   std::thread streaming([&] { board.run(&stop); });
   struct Join {  // a failed ASSERT returns early: stop the board first
-    volatile bool& stop;
+    std::atomic<bool>& stop;
     std::thread& t;
     ~Join() {
       stop = true;

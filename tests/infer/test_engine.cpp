@@ -48,6 +48,21 @@ std::vector<float> run_logits(Engine& eng, const float* raw, std::size_t T) {
 
 }  // namespace
 
+// ---- RealtimeSanitizer (-DPLIES_SANITIZE=realtime): the check is live ----------------
+// In that build every test below runs push, reset and the vote helper inside the
+// sanitizer's real-time context; this one shows that an allocation there aborts,
+// so their passing means something.
+#if defined(__has_feature)
+#if __has_feature(realtime_sanitizer)
+namespace {
+std::size_t allocates(std::size_t n) PLIES_NONBLOCKING { return std::vector<float>(n).size(); }
+}  // namespace
+TEST(Realtime, AnAllocationInsideANonblockingFunctionAborts) {
+  EXPECT_DEATH(allocates(15), "RealtimeSanitizer: unsafe-library-call");
+}
+#endif
+#endif
+
 // ---- kernels: fast == reference -------------------------------------------------
 
 TEST(EngineKernels, GemvMatchesReferenceAllPrecisions) {
