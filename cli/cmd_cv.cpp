@@ -86,6 +86,9 @@ void add_cv(CLI::App& app) {
       std::error_code ec;
       std::filesystem::create_directories(*report, ec);
       if (ec) throw Error(*report + ": cannot create report folder (" + ec.message() + ")");
+      // report.md goes first and comes back last: a report.md is never beside
+      // the figures or cv.json of another run (a killed run leaves none).
+      std::filesystem::remove(*report + "/report.md", ec);
       const std::size_t K = ds.num_classes();
       const std::string tag = r.simulated ? " [SIMULATED]" : "";
       plot::write_heatmap(*report + "/confusion.png", matrix_rows(r.confusion, K), ds.classes, ds.classes,

@@ -807,7 +807,15 @@ void reproduce(const ReproduceOptions& o) {
   write_text_atomic((work / "summary.json").string(), summary.dump(2) + "\n");
   write_text_atomic((work / "report.md").string(), md.str());
 
-  // Publish: replace this run's entries in DIR, report.md last.
+  // Publish: replace this run's entries in DIR, report.md last. The old
+  // report.md goes first: a report.md is never beside entries of another run
+  // (a run killed while publishing leaves none; the same command again
+  // publishes a whole run).
+  {
+    std::error_code ec;
+    fs::remove(out / "report.md", ec);
+    if (ec) throw Error((out / "report.md").string() + ": cannot remove the earlier run's report (" + ec.message() + ")");
+  }
   std::vector<fs::path> entries;
   for (const auto& e : fs::directory_iterator(work))
     if (e.path().filename() != "report.md") entries.push_back(e.path());

@@ -1,6 +1,8 @@
 // Atomic output: write to a temporary file beside the target, then rename.
 // A killed or failed write leaves no partial file and never damages an
-// existing one (rename(2) is atomic within a file system).
+// existing one (rename(2) is atomic within a file system). The temporary a
+// killed writer leaves (".NAME.tmp.PID") is removed by the next writer of the
+// same target.
 #pragma once
 
 #include <string>
@@ -8,9 +10,15 @@
 
 namespace plies {
 
+// Removes ".NAME.tmp.PID" beside `target` whose PID is no longer running on
+// this machine: temporaries of writers killed before their rename (never read
+// as data, but each holds a whole file's bytes). Errors are ignored.
+void remove_dead_temporaries(const std::string& target);
+
 class AtomicOutput {
  public:
   // `target` is the final path; the temporary lives in the same directory.
+  // Clears the dead temporaries of `target` (remove_dead_temporaries).
   explicit AtomicOutput(std::string target);
   ~AtomicOutput();  // removes the temporary unless commit() succeeded
   AtomicOutput(const AtomicOutput&) = delete;

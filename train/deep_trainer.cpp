@@ -172,6 +172,27 @@ void save_checkpoint(const std::string& path, TactileNet& net, torch::optim::Ada
   }
 }
 
+// A resumed run's metrics log keeps the rows of the checkpoint's epochs and
+// drops any after them: a run killed after logging an epoch but before that
+// epoch's checkpoint was in place reruns the epoch, and would log it twice. A
+// torn last line goes too. A log that is not a regular file (a pipe) is left alone.
+void cut_metrics_log(const std::string& path, int epochs) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) return;
+  std::ifstream in(path, std::ios::binary);
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::size_t keep = 0;
+  for (std::size_t pos = 0; pos < text.size();) {
+    const std::size_t nl = text.find('\n', pos);
+    if (nl == std::string::npos) break;
+    const auto row = nlohmann::json::parse(text.substr(pos, nl - pos), nullptr, false);
+    if (!row.is_object() || !row.contains("epoch") || !row["epoch"].is_number_integer() || row["epoch"].get<int>() > epochs)
+      break;
+    pos = keep = nl + 1;
+  }
+  if (keep < text.size()) std::filesystem::resize_file(path, keep, ec);
+}
+
 bool load_checkpoint(const std::string& path, TactileNet& net, torch::optim::Adam& opt, TactileNet& best,
                      Progressed& p, const nlohmann::json& identity) {
   std::error_code ec;
@@ -354,6 +375,7 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
 
   std::ofstream log;
   if (!opt.metrics_log.empty()) {
+    if (prog.epoch > 0) cut_metrics_log(opt.metrics_log, prog.epoch);
     log.open(opt.metrics_log, prog.epoch > 0 ? std::ios::app : std::ios::trunc);
     if (!log) throw Error(opt.metrics_log + ": cannot open the metrics log for writing");
   }

@@ -782,6 +782,10 @@ std::string sweep_analysis_markdown(const SweepConfig& c, const std::vector<nloh
 
 void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>& rows, const std::string& out_dir,
                         const std::string& data_name, bool simulated, const Dataset* ds) {
+  // report.md goes first and comes back last: a report.md is never beside the
+  // results.csv, bars.png or winner.txt of other rows (a killed run leaves none).
+  std::error_code ec;
+  fs::remove(fs::path(out_dir) / "report.md", ec);
   const auto st = cell_stats(c, rows);
   std::ostringstream csv;
   csv << "label,spec,jobs,failed,reading_bacc_mean,reading_bacc_std,episode_bacc_mean,episode_bacc_std,reference\n";
