@@ -19,3 +19,9 @@ plies_add_bench(bench_sweep SOURCES bench_sweep.cpp DEPS plies::sweep)
 add_dependencies(bench_sweep plies)  # it simulates its data with the CLI
 plies_add_bench(bench_cv SOURCES bench_cv.cpp DEPS plies::train plies::datasets)
 plies_add_bench(bench_sensor_parse SOURCES bench_sensor_parse.cpp DEPS plies::sensor)  # serial packet parsing vs the Python driver (issue 18)
+# The engine's soak (issue 20): a plain main (CLI11), no LibTorch, no Google Benchmark.
+add_executable(bench_soak bench_soak.cpp)
+plies_target_defaults(bench_soak)
+target_link_libraries(bench_soak PRIVATE plies::infer plies::models plies::datasets plies::core CLI11::CLI11)
+target_compile_definitions(bench_soak PRIVATE PLIES_DATA_DIR="${PLIES_DATA_DIR}")
+set_target_properties(bench_soak PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)

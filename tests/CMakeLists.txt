@@ -16,3 +16,9 @@ add_subdirectory(sensor)
 if(PLIES_BUILD_PYTHON)
   add_subdirectory(python)  # the pytest suite of python/
 endif()
+if(TARGET bench_soak)
+  # The soak (bench/bench_soak.cpp, docs/robustness.md) stays runnable: a few
+  # seconds of every model kind at 400 Hz; it exits 1 on any allocation in push or reset.
+  add_test(NAME bench.soak_smoke COMMAND bench_soak --minutes 0.05)
+  set_tests_properties(bench.soak_smoke PROPERTIES TIMEOUT 120 LABELS bench)
+endif()
