@@ -30,7 +30,6 @@ void add_export(CLI::App& app) {
   sub->add_option("-o,--output", *out, "File to write")->check(non_empty_path())->required();
   sub->callback([=] {
     check_outputs_spare_inputs({{"-o", *out}}, {*model});
-    remove_dead_temporaries(*out);  // of runs killed while writing (infer's write_model_file; TorchScript's AtomicOutput)
     const ModelFile f = read_model_file(*model);
     if (*format == "torchscript") {
       if (f.kind != "deep")

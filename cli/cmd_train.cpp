@@ -46,7 +46,6 @@ void add_train(CLI::App& app) {
   sub->callback([=] {
     check_outputs_spare_inputs({{"-o", *out}, {"--metrics", deep->metrics_log}, {"--checkpoint", deep->checkpoint}},
                                {*data});
-    remove_dead_temporaries(*out);  // of runs killed while writing the model file (infer's atomic write)
     const ModelSpec ms = ModelSpec::parse(*spec);
     check_model_spec(*spec);
     if (!(*frac > 0.0 && *frac <= 1.0)) throw UsageError("--train-frac must be in (0, 1]");

@@ -13,6 +13,7 @@
 #include <fstream>
 #include <string_view>
 
+#include "src/dead_temporaries.hpp"
 #include "src/error.hpp"
 
 // XXH3-64 over a 4 MB LSTM file costs well under a millisecond at open.
@@ -155,6 +156,7 @@ void write_model_file(const ModelFile& m, const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::is_directory(dir, ec)) throw Error(path + ": output directory '" + dir.string() + "' does not exist");
   const std::string temp = (dir / ("." + p.filename().string() + ".tmp." + std::to_string(::getpid()))).string();
+  remove_dead_temporaries(path);
   struct Remove {
     const std::string& t;
     bool keep = false;

@@ -1,14 +1,11 @@
 #include "sensor/recorder.hpp"
 
-#include <signal.h>
-#include <unistd.h>
-
 #include <algorithm>
-#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
 
+#include "src/dead_temporaries.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
 
@@ -26,21 +23,6 @@ std::vector<std::string> meta_names(int chips) {
   n.push_back("complete");
   n.push_back("started_unix_s");
   return n;
-}
-
-// Temporaries of earlier writers to this file that were killed before their
-// rename (".NAME.tmp.PID" whose PID is gone): never read as data, but litter.
-void remove_dead_temporaries(const std::string& path) {
-  const fs::path p(path);
-  const fs::path dir = p.has_parent_path() ? p.parent_path() : fs::path(".");
-  const std::string prefix = "." + p.filename().string() + ".tmp.";
-  std::error_code ec;
-  for (const auto& entry : fs::directory_iterator(dir, ec)) {
-    const std::string name = entry.path().filename().string();
-    if (name.rfind(prefix, 0) != 0) continue;
-    const long pid = std::atol(name.c_str() + prefix.size());
-    if (pid > 0 && ::kill(pid_t(pid), 0) != 0 && errno == ESRCH) fs::remove(entry.path(), ec);
-  }
 }
 
 }  // namespace

@@ -1,7 +1,6 @@
 #include "src/atomic_file.hpp"
 
 #include <fcntl.h>
-#include <signal.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -13,24 +12,6 @@
 #include "src/error.hpp"
 
 namespace plies {
-
-void remove_dead_temporaries(const std::string& target) {
-  const std::filesystem::path p(target);
-  if (p.filename().empty()) return;
-  const auto dir = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
-  const std::string prefix = "." + p.filename().string() + ".tmp.";
-  std::error_code ec;
-  for (const auto& entry : std::filesystem::directory_iterator(dir, ec)) {
-    const std::string name = entry.path().filename().string();
-    if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) continue;
-    const std::string digits = name.substr(prefix.size());
-    if (digits.find_first_not_of("0123456789") != std::string::npos || digits.size() > 9) continue;
-    const long pid = std::atol(digits.c_str());
-    std::error_code rm;
-    if (pid > 0 && pid != long(::getpid()) && ::kill(pid_t(pid), 0) != 0 && errno == ESRCH)
-      std::filesystem::remove(entry.path(), rm);
-  }
-}
 
 AtomicOutput::AtomicOutput(std::string target) : target_(std::move(target)) {
   if (target_.empty()) throw UsageError("the output path is empty");

@@ -8,17 +8,14 @@
 #include <string>
 #include <vector>
 
-namespace plies {
+#include "src/dead_temporaries.hpp"  // remove_dead_temporaries, which the constructor calls
 
-// Removes ".NAME.tmp.PID" beside `target` whose PID is no longer running on
-// this machine: temporaries of writers killed before their rename (never read
-// as data, but each holds a whole file's bytes). Errors are ignored.
-void remove_dead_temporaries(const std::string& target);
+namespace plies {
 
 class AtomicOutput {
  public:
   // `target` is the final path; the temporary lives in the same directory.
-  // Clears the dead temporaries of `target` (remove_dead_temporaries).
+  // Clears the dead temporaries of `target` (src/dead_temporaries.hpp).
   explicit AtomicOutput(std::string target);
   ~AtomicOutput();  // removes the temporary unless commit() succeeded
   AtomicOutput(const AtomicOutput&) = delete;

@@ -399,9 +399,16 @@ void kill_file_writer(const std::string& what, const std::vector<std::string>& a
               what.c_str(), T, 1e3 * W, kills, killed, finished, old_kept, mid_write, new_whole);
 }
 
-// Runs `args` to the end, timing it and its temporary of `target`.
+// Runs `args` to the end, timing it and its temporary of `target`. A small
+// file's temporary (a JSON report on tmpfs) can live for less than one 50 us
+// poll, and a loaded machine can delay the poller more: such a run is timed
+// again (up to 5 runs), since the kills are aimed from its write time.
 Ran reference_run(const std::vector<std::string>& args, const fs::path& target) {
-  const Ran r = spawn(args, Kill::watch(target));
+  Ran r;
+  for (int attempt = 0; attempt < 5; ++attempt) {
+    r = spawn(args, Kill::watch(target));
+    if (r.exit_code != 0 || r.write_s >= 0) break;
+  }
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_GE(r.write_s, 0) << "no temporary of " << target << " seen";
   return r;
