@@ -11,6 +11,34 @@ namespace plies::cli {
 static void report(const Dataset& ds, const std::string& out) {
   std::printf("wrote %s: %zu episodes, %zu readings, %zu channels, %zu classes, %g Hz\n", out.c_str(),
               ds.num_episodes(), ds.num_readings(), ds.num_channels(), ds.num_classes(), ds.rate_hz);
+  if (!ds.frames.empty())
+    std::printf("frames: %zu of %d x %d (%.1f KiB each), %g fps, crop %d around (%g, %g)\n", ds.frames.size(),
+                ds.frames.width, ds.frames.height, double(ds.frames.encoded.size()) / 1024.0 / double(ds.frames.size()),
+                ds.frames.fps, ds.frames.crop, ds.frames.sensor_x, ds.frames.sensor_y);
+}
+
+// --frames and its companions (datasets/importers.hpp, FrameImportOptions).
+static void add_frame_options(CLI::App* sub, FrameImportOptions& f, const char* layout) {
+  auto* o = sub->add_option("--frames", f.dir, std::string("Folder of camera frames (PNG or JPEG), one folder per episode: ") +
+                                                   layout + ". Names carry the frame's time in s (0.125.png) or an index "
+                                                   "(frame_0012.png, with --frames-fps)");
+  o->check(non_empty_path());
+  sub->add_option("--frames-fps", f.fps, "Frames in name order at this rate (frame k at --frames-start + k / fps); "
+                                         "0 = each name is the frame's time in seconds")
+      ->capture_default_str()
+      ->check(finite_number(0))
+      ->needs(o);
+  sub->add_option("--frames-start", f.start_s, "With --frames-fps: time of each episode's first frame (s)")
+      ->capture_default_str()
+      ->check(finite_number(0))
+      ->needs(o);
+  sub->add_option("--sensor-x", f.sensor_x, "Sensor pixel column in the frames (the crop's centre); default the centre")
+      ->check(finite_number(0))
+      ->needs(o);
+  sub->add_option("--sensor-y", f.sensor_y, "Sensor pixel row in the frames; default the centre")->check(finite_number(0))->needs(o);
+  sub->add_option("--crop", f.crop, "Side of the square crop around the sensor (pixels); default 3/4 of the frame height")
+      ->check(whole_number(1, 65536))
+      ->needs(o);
 }
 
 void add_import(CLI::App& app) {
@@ -25,7 +53,9 @@ void add_import(CLI::App& app) {
     auto* sub = imp->add_subcommand("reskin-dir",
                                     "The reference work's layout: DIR/<class>/<episode>/reskin_data_cmd.csv\n"
                                     "(no header; 15 magnetometer columns, label = layers + 1, one more column).\n"
-                                    "Example: plies import reskin-dir recordings/ -o gray.h5");
+                                    "Examples:\n"
+                                    "  plies import reskin-dir recordings/ -o gray.h5\n"
+                                    "  plies import reskin-dir recordings/ --frames webcam/ --frames-fps 30 -o gray_cam.h5");
     auto dir = std::make_shared<std::string>();
     auto out = std::make_shared<std::string>();
     auto opt = std::make_shared<ReskinDirOptions>();
@@ -33,6 +63,7 @@ void add_import(CLI::App& app) {
     sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(non_empty_path())->required();
     sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(finite_number(0, true));
     sub->add_option("--file", opt->file_name, "Episode file name inside each episode folder")->capture_default_str();
+    add_frame_options(sub, opt->frames, "FRAMES/<class folder>/<episode folder>/");
     sub->callback([=] {
       std::vector<std::string> read;  // checked before anything is written
       ReskinDirOptions o = *opt;
@@ -65,6 +96,7 @@ void add_import(CLI::App& app) {
         ->delimiter(',');
     sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(finite_number(0, true));
     sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(non_empty_path())->required();
+    add_frame_options(sub, opt->frames, "FRAMES/<episode file stem>/ (e.g. FRAMES/seq_002/ for seq_002.csv)");
     sub->callback([=] {
       std::vector<std::string> read;  // checked before anything is written
       CsvDirOptions o = *opt;

@@ -1,5 +1,7 @@
 // plies plot episodes data.h5 -o DIR: the 15 channels of one episode per
 // class over time (like the reference work's Figure 3.2), as PNG files.
+// plies plot frames a.h5 [b.h5 ...] -o DIR: a contact sheet of camera frames
+// (like its Figure 3.3). plies plot confusion: a heatmap.
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
@@ -7,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.hpp"
+#include "datasets/frames.hpp"
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
@@ -134,12 +137,75 @@ void plot_confusion(const std::string& json_path, const std::string& png, std::s
   std::printf("wrote %s\n", png.c_str());
 }
 
+struct FramePlotOptions {
+  std::vector<std::string> data;
+  std::string out_dir, name = "contact_sheet.png";
+  int per_class = 2;     // episodes per class and file
+  double at = 0.5;       // which frame of an episode: fraction of the way through its frames
+  int cell = 240;        // pixels per cell
+};
+
+// Rows: classes (by name, in the first file's order, then any new ones);
+// columns: per_class episodes of each file spread evenly over that class's
+// episodes with frames; each cell the crop around the sensor that the image
+// classifier sees, captioned class | cloth | episode.
+void plot_frames(const FramePlotOptions& o) {
+  std::vector<Dataset> sets;
+  std::vector<std::string> row_names;
+  bool simulated = false;
+  for (const auto& path : o.data) {
+    sets.push_back(read_dataset(path));
+    const Dataset& ds = sets.back();
+    if (ds.frames.empty())
+      throw Error(path + ": no camera frames (simulate with --camera, or import with --frames)");
+    simulated |= ds.is_simulated();
+    for (const auto& c : ds.classes)
+      if (std::find(row_names.begin(), row_names.end(), c) == row_names.end()) row_names.push_back(c);
+  }
+  std::vector<std::vector<SheetCell>> rows(row_names.size());
+  for (std::size_t d = 0; d < sets.size(); ++d) {
+    const Dataset& ds = sets[d];
+    const Frames& fr = ds.frames;
+    const MetaColumn* cloth = ds.meta("cloth");
+    const std::string source = cloth && !cloth->is_numeric ? "" : std::filesystem::path(o.data[d]).stem().string();
+    for (std::size_t r = 0; r < row_names.size(); ++r) {
+      std::vector<std::size_t> eps;  // episodes of this class with frames
+      for (std::size_t e = 0; e < ds.num_episodes(); ++e)
+        if (ds.classes[std::size_t(ds.labels[e])] == row_names[r] && fr.episode_frames(e) > 0) eps.push_back(e);
+      for (int k = 0; k < o.per_class; ++k) {
+        SheetCell cell;
+        if (!eps.empty() && (int(eps.size()) > k || k == 0)) {
+          const std::size_t e = eps[std::min(eps.size() - 1, std::size_t((k + 0.5) * double(eps.size()) / o.per_class))];
+          const auto n = fr.episode_frames(e);
+          const std::size_t f = std::size_t(fr.episode_offsets[e]) +
+                                std::min<std::size_t>(n - 1, std::size_t(std::floor(o.at * double(n))));
+          const Image im = dataset_frame(ds, f, o.data[d]);
+          const int side = fr.crop > 0 ? fr.crop : std::min(fr.width, fr.height);
+          cell.image = crop_resize(im, fr.crop > 0 ? fr.sensor_x : 0.5 * fr.width, fr.crop > 0 ? fr.sensor_y : 0.5 * fr.height,
+                                   side, o.cell);
+          cell.caption = row_names[r] + " | " + (source.empty() ? cloth->texts[e] : source) + " | ep " + std::to_string(e);
+        }
+        rows[r].push_back(std::move(cell));
+      }
+    }
+  }
+  const Frames& f0 = sets.front().frames;
+  std::string title = "Camera frames: crop " + std::to_string(f0.crop) + " x " + std::to_string(f0.crop) +
+                      " around the sensor of " + std::to_string(f0.width) + " x " + std::to_string(f0.height) + " frames";
+  if (simulated) title += " [SIMULATED]";
+  const Image sheet = contact_sheet(title, row_names, rows, o.cell);
+  const std::string file = (std::filesystem::path(o.out_dir) / o.name).string();
+  write_png(sheet, file);
+  std::printf("wrote %s (%zu classes x %zu cells)\n", file.c_str(), row_names.size(), rows.empty() ? 0 : rows[0].size());
+}
+
 }  // namespace
 
 void add_plot(CLI::App& app) {
   auto* plt = app.add_subcommand("plot", "Draw PNG plots of a dataset or a confusion matrix.\n"
                                          "Examples:\n"
                                          "  plies plot episodes gray.h5 -o docs/img/\n"
+                                         "  plies plot frames gray.h5 white.h5 patterned.h5 -o docs/img/\n"
                                          "  plies plot confusion knn.json -o knn_confusion.png");
   plt->require_subcommand(1);
   auto* sub = plt->add_subcommand("episodes",
@@ -153,6 +219,30 @@ void add_plot(CLI::App& app) {
   sub->callback([o] {
     check_output_folder("-o", o->out_dir);
     plot_episodes(*o);
+  });
+
+  auto* fs = plt->add_subcommand(
+      "frames",
+      "A contact sheet of camera frames (like the reference's Fig. 3.3): rows = classes, columns = a few episodes of\n"
+      "each class from each file, each cell the crop around the sensor that the image classifier sees, captioned\n"
+      "class | cloth | episode. Writes DIR/contact_sheet.png.\n"
+      "Example: plies plot frames gray_cam.h5 white_cam.h5 patterned_cam.h5 -o docs/img/");
+  auto fo = std::make_shared<FramePlotOptions>();
+  fs->add_option("DATA", fo->data, "Dataset files with frames (plies simulate --camera, plies import --frames)")->required();
+  fs->add_option("-o,--output", fo->out_dir, "Output directory")->check(non_empty_path())->required();
+  fs->add_option("--name", fo->name, "File name of the sheet inside the directory")->capture_default_str()->check(non_empty_path());
+  fs->add_option("--per-class", fo->per_class, "Episodes per class and file")->capture_default_str()->check(whole_number(1, 20));
+  fs->add_option("--at", fo->at, "Which frame of an episode: 0 = first, 0.5 = middle, 1 = last")
+      ->capture_default_str()
+      ->check(finite_number(0));
+  fs->add_option("--cell", fo->cell, "Cell size in pixels")->capture_default_str()->check(whole_number(32, 1024));
+  fs->callback([fo] {
+    if (fo->at > 1) throw UsageError("--at must be in [0, 1], got " + CLI::detail::to_string(fo->at));
+    check_output_folder("-o", fo->out_dir);
+    if (!std::filesystem::is_directory(fo->out_dir)) throw Error(fo->out_dir + ": output directory does not exist");
+    if (fo->name.find('/') != std::string::npos) throw UsageError("--name: a file name, not a path ('" + fo->name + "')");
+    check_outputs_spare_inputs({{"-o", (std::filesystem::path(fo->out_dir) / fo->name).string()}}, fo->data);
+    plot_frames(*fo);
   });
 
   auto* cm = plt->add_subcommand("confusion", "A confusion matrix (JSON with \"classes\" and \"confusion\", as "

@@ -15,8 +15,14 @@ void add_simulate(CLI::App& app) {
   auto* sub = app.add_subcommand(
       "simulate",
       "Simulate ReSkin readings of cloth grasps (physics model in docs/simulator.md) and write a dataset.\n"
-      "Default size: the reference work's (~19,000 labelled grasp readings; episodes per class 20/12/11/11).\n"
-      "Example: plies simulate --cloth gray_towel --seed 1 -o gray.h5");
+      "Default size: the reference work's (~19,000 labelled grasp readings; episodes per class 20/12/11/11 planned).\n"
+      "Labels follow what a final lift would carry: a grasp whose top layer was swept past the skin is labelled\n"
+      "with the layers still between the pads (the planned pinch stays in the 'layers' column); the count of\n"
+      "such relabelled episodes is printed.\n"
+      "--camera adds a simulated webcam's frames of every labelled grasp (docs/simulator.md, \"The camera\").\n"
+      "Examples:\n"
+      "  plies simulate --cloth gray_towel --seed 1 -o gray.h5\n"
+      "  plies simulate --cloth white_towel --camera --camera-width 160 -o white_cam.h5");
   auto opt = std::make_shared<SimOptions>();
   auto out = std::make_shared<std::string>();
   auto cloths = std::make_shared<std::string>(default_cloths_path());
@@ -39,6 +45,19 @@ void add_simulate(CLI::App& app) {
                   "contact); 0 = swept by the time the tips meet")
       ->capture_default_str();
   sub->add_option("--threads", opt->threads, "Worker threads (0 = all cores)")->capture_default_str();
+  sub->add_flag("--camera", opt->camera,
+                "Also render a webcam's frames of every labelled grasp (JPEG, stored in /frames of the file)");
+  auto* o_cw = sub->add_option("--camera-width", opt->camera_options.width,
+                               "Frame width in pixels (height = 3/4 of it); the crop around the sensor scales with it "
+                               "(360 at 640, 90 at 160)")
+                   ->capture_default_str();
+  auto* o_cf = sub->add_option("--camera-fps", opt->camera_options.fps, "Frames per second; 0 = rate / 7.5")
+                   ->capture_default_str()
+                   ->check(finite_number(0));
+  bool* fixed = &opt->camera_options.vary;
+  auto* o_cn = sub->add_flag_callback("--camera-fixed", [fixed] { *fixed = false; },
+                                      "Nominal camera: no per-episode lighting, white balance, pose, blur, noise or "
+                                      "JPEG-quality changes");
   sub->add_flag("-q,--quiet", *quiet, "No progress bar");
   sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(non_empty_path())->required();
   sub->callback([=, &app] {
@@ -47,6 +66,8 @@ void add_simulate(CLI::App& app) {
     if (o_epc->count() && *epc > 1'000'000) throw UsageError("--episodes-per-class: at most 1000000");
     if (o_rd->count() && opt->readings <= 0)
       throw UsageError("--readings must be positive, got " + std::to_string(opt->readings));
+    for (auto* o : {o_cw, o_cf, o_cn})
+      if (o->count() && !opt->camera) throw UsageError(o->get_name() + " needs --camera");
     opt->episodes_per_class = int(*epc);
     opt->progress = !*quiet;
     // Provenance: the command as given (the source string starts with "simulated").
@@ -58,6 +79,11 @@ void add_simulate(CLI::App& app) {
     if (opt->sensor_instances != 1) cmd += " --sensor-instances " + std::to_string(opt->sensor_instances);
     if (opt->sweep_tau_s != 0) cmd += " --sweep-tau " + CLI::detail::to_string(opt->sweep_tau_s);
     if (*cloths != default_cloths_path()) cmd += " --cloths " + *cloths;
+    if (opt->camera) {
+      cmd += " --camera --camera-width " + std::to_string(opt->camera_options.width);
+      if (opt->camera_options.fps > 0) cmd += " --camera-fps " + CLI::detail::to_string(opt->camera_options.fps);
+      if (!opt->camera_options.vary) cmd += " --camera-fixed";
+    }
     opt->command = cmd;
     const SimConfig cfg = load_sim_config(*cloths);
     const auto t0 = std::chrono::steady_clock::now();
@@ -70,6 +96,33 @@ void add_simulate(CLI::App& app) {
                 "in %.2f s (%.0f readings/s)\n",
                 out->c_str(), ds.num_episodes(), ds.num_readings(), labelled, ds.num_classes(), ds.rate_hz,
                 opt->cloth.c_str(), secs, double(ds.num_readings()) / std::max(secs, 1e-9));
+    const std::size_t relabelled = count_relabelled(ds);
+    std::printf("relabelled %zu of %zu episodes: a layer swept past the skin left the pinch, so each is labelled with "
+                "the layers a lift would carry (the planned pinch stays in the 'layers' column)\n",
+                relabelled, ds.num_episodes());
+    if (relabelled) {
+      // A class that lost episodes to the relabelling may be left too small to split.
+      std::fflush(stdout);
+      const ClassCounts counts = count_classes(ds);
+      const auto &planned = ds.meta("layers")->numbers, &held = ds.meta("layers_held")->numbers;
+      for (std::size_t k = 0; k < ds.num_classes(); ++k) {
+        bool lost = false;
+        for (std::size_t e = 0; e < planned.size(); ++e)
+          lost |= planned[e] != held[e] && ds.classes[k].rfind(std::to_string(int(planned[e])) + " layer", 0) == 0;
+        if (lost && counts.episodes[k] < 2)
+          std::fprintf(stderr,
+                       "plies simulate: note: class '%s' has %zu episode%s after relabelling (cv's paper split needs "
+                       "at least 2 per class; simulate more episodes)\n",
+                       ds.classes[k].c_str(), counts.episodes[k], counts.episodes[k] == 1 ? "" : "s");
+      }
+    }
+    if (!ds.frames.empty()) {
+      const Frames& f = ds.frames;
+      std::printf("camera: %zu frames of %d x %d at %g fps, crop %d around (%g, %g), %.1f KiB per frame (JPEG) "
+                  "[SIMULATED]\n",
+                  f.size(), f.width, f.height, f.fps, f.crop, f.sensor_x, f.sensor_y,
+                  double(f.encoded.size()) / 1024.0 / double(f.size()));
+    }
   });
 }
 

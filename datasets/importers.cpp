@@ -3,11 +3,15 @@
 #include <fnmatch.h>
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <map>
 #include <set>
 
+#include "datasets/frames.hpp"
 #include "src/csv.hpp"
 #include "src/error.hpp"
 
@@ -42,6 +46,109 @@ bool is_number(const std::string& s, double& v) {
   return !s.empty() && r.ec == std::errc() && r.ptr == s.data() + s.size();
 }
 
+std::string lower(std::string s) {
+  for (auto& c : s) c = char(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+// The number in a frame's name: after an optional non-numeric prefix, the
+// rest of the stem ("0.125", "frame_0012", "t_1.5").
+bool name_number(const std::string& stem, double& v) {
+  std::size_t i = 0;
+  while (i < stem.size() && !std::isdigit(static_cast<unsigned char>(stem[i])) &&
+         !(stem[i] == '.' && i + 1 < stem.size() && std::isdigit(static_cast<unsigned char>(stem[i + 1]))))
+    ++i;
+  return i < stem.size() && is_number(stem.substr(i), v) && std::isfinite(v);
+}
+
+// Reads every episode's frames (FrameImportOptions) into ds.frames.
+// `folders[e]`: episode e's frame folder; `what[e]`: how errors name the episode.
+void attach_frames(Dataset& ds, const std::vector<fs::path>& folders, const std::vector<std::string>& what,
+                   const FrameImportOptions& fo, std::vector<std::string>* files_read) {
+  if (!(fo.fps >= 0) || !std::isfinite(fo.fps)) throw UsageError("--frames-fps must be a finite number >= 0");
+  if (!std::isfinite(fo.start_s)) throw UsageError("--frames-start must be finite");
+  Frames& F = ds.frames;
+  F = Frames{};
+  F.episode_offsets.push_back(0);
+  F.byte_offsets.push_back(0);
+  std::string first;  // the first frame: what every other must match
+  std::vector<double> intervals;
+  for (std::size_t e = 0; e < folders.size(); ++e) {
+    std::error_code ec;
+    if (!fs::is_directory(folders[e], ec))
+      throw Error(folders[e].string() + ": no frames folder for " + what[e] + " (--frames " + fo.dir +
+                  " expects a folder of PNG or JPEG files per episode)");
+    struct Named {
+      double number;
+      fs::path path;
+    };
+    std::vector<Named> files;
+    for (const auto& p : sorted_entries(folders[e], false)) {
+      const std::string name = p.filename().string();
+      if (!name.empty() && name[0] == '.') continue;  // hidden files (editors, file managers)
+      const std::string ext = lower(p.extension().string());
+      if (ext != ".png" && ext != ".jpg" && ext != ".jpeg")
+        throw Error(p.string() + ": not a frame (frames are .png, .jpg or .jpeg files)");
+      double v;
+      if (!name_number(p.stem().string(), v))
+        throw Error(p.string() + ": no number in the file name (expected e.g. 0.125.png, a time in s, or frame_0012.png "
+                    "with --frames-fps)");
+      files.push_back({v, p});
+    }
+    if (files.empty()) throw Error(folders[e].string() + ": no PNG or JPEG frames for " + what[e]);
+    std::stable_sort(files.begin(), files.end(), [](const Named& a, const Named& b) { return a.number < b.number; });
+    const std::size_t n = ds.episode_length(e);
+    const double last = double(n - 1) / ds.rate_hz;
+    double prev = -1e300;
+    for (std::size_t k = 0; k < files.size(); ++k) {
+      const std::string path = files[k].path.string();
+      if (k > 0 && files[k].number == files[k - 1].number)
+        throw Error(path + ": the same number as " + files[k - 1].path.filename().string() + " (two frames at one time)");
+      const double t = fo.fps > 0 ? fo.start_s + double(k) / fo.fps : files[k].number;
+      if (t < 0 || t > last + 1e-9) {
+        char buf[160];
+        std::snprintf(buf, sizeof buf, ": time %.6g s is outside the episode's readings (0 .. %.6g s at %g Hz)", t, last,
+                      ds.rate_hz);
+        throw Error(path + buf);
+      }
+      FrameFile ff = read_frame_file(path);
+      if (files_read) files_read->push_back(path);
+      if (first.empty()) {
+        first = path;
+        F.width = ff.image.width;
+        F.height = ff.image.height;
+      } else if (ff.image.width != F.width || ff.image.height != F.height) {
+        throw Error(path + ": " + std::to_string(ff.image.width) + " x " + std::to_string(ff.image.height) + ", expected " +
+                    std::to_string(F.width) + " x " + std::to_string(F.height) + " like " + first +
+                    " (every frame of a data set has one size)");
+      }
+      if (k > 0) intervals.push_back(t - prev);
+      prev = t;
+      F.encoded.insert(F.encoded.end(), ff.bytes.begin(), ff.bytes.end());
+      F.byte_offsets.push_back(int64_t(F.encoded.size()));
+      const auto row = std::min<std::size_t>(n - 1, std::size_t(std::floor(t * ds.rate_hz + 1e-9)));
+      F.reading.push_back(ds.episode_offsets[e] + int64_t(row));
+      F.timestamps.push_back(t);
+    }
+    F.episode_offsets.push_back(int64_t(F.reading.size()));
+  }
+  if (fo.fps > 0) {
+    F.fps = fo.fps;
+  } else if (!intervals.empty()) {  // nominal rate: the median interval between frames
+    std::nth_element(intervals.begin(), intervals.begin() + std::ptrdiff_t(intervals.size() / 2), intervals.end());
+    F.fps = intervals[intervals.size() / 2] > 0 ? 1.0 / intervals[intervals.size() / 2] : 0.0;
+  }
+  F.sensor_x = fo.sensor_x >= 0 ? fo.sensor_x : 0.5 * F.width;
+  F.sensor_y = fo.sensor_y >= 0 ? fo.sensor_y : 0.5 * F.height;
+  if (F.sensor_x > F.width || F.sensor_y > F.height)
+    throw UsageError("--sensor-x/--sensor-y: (" + std::to_string(F.sensor_x) + ", " + std::to_string(F.sensor_y) +
+                     ") is outside the " + std::to_string(F.width) + " x " + std::to_string(F.height) + " frames");
+  F.crop = fo.crop >= 0 ? fo.crop : int(std::lround(0.75 * F.height));
+  if (F.crop < 1 || F.crop > 4 * std::max(F.width, F.height))
+    throw UsageError("--crop must be 1 .. " + std::to_string(4 * std::max(F.width, F.height)) + " pixels for " +
+                     std::to_string(F.width) + " x " + std::to_string(F.height) + " frames");
+}
+
 }  // namespace
 
 Dataset import_reskin_dir(const std::string& dir, const ReskinDirOptions& opt) {
@@ -53,6 +160,8 @@ Dataset import_reskin_dir(const std::string& dir, const ReskinDirOptions& opt) {
   ds.rate_hz = opt.rate_hz;
   ds.source = "imported: reskin-dir " + dir;
   MetaColumn class_folder{"class_folder", false, {}, {}}, episode{"episode", false, {}, {}};
+  std::vector<fs::path> frame_folders;
+  std::vector<std::string> frame_what;
   int max_class = -1;
   std::vector<float> rows;
   std::vector<int32_t> row_labels;
@@ -91,6 +200,8 @@ Dataset import_reskin_dir(const std::string& dir, const ReskinDirOptions& opt) {
       ds.add_episode(rows.data(), csv.rows(), episode_class, nullptr, row_labels.data());
       class_folder.texts.push_back(cls.filename().string());
       episode.texts.push_back(ep.filename().string());
+      frame_folders.push_back(fs::path(opt.frames.dir) / cls.filename() / ep.filename());
+      frame_what.push_back("episode " + (cls.filename() / ep.filename()).string());
     }
   }
   if (ds.num_episodes() == 0) throw Error(dir + ": no episode folders found (expected DIR/<class>/<episode>/" + opt.file_name + ")");
@@ -99,6 +210,10 @@ Dataset import_reskin_dir(const std::string& dir, const ReskinDirOptions& opt) {
   if (std::none_of(ds.reading_labels.begin(), ds.reading_labels.end(), [](int32_t y) { return y == kUnlabelled; }))
     ds.reading_labels.clear();
   ds.episode_meta = {std::move(class_folder), std::move(episode)};
+  if (!opt.frames.dir.empty()) {
+    require_dir(opt.frames.dir);
+    attach_frames(ds, frame_folders, frame_what, opt.frames, opt.files_read);
+  }
   ds.validate(dir);
   return ds;
 }
@@ -225,6 +340,16 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
     if (m.is_numeric) m.texts.clear();
     else m.numbers.clear();
     ds.episode_meta.push_back(std::move(m));
+  }
+  if (!opt.frames.dir.empty()) {
+    require_dir(opt.frames.dir);
+    std::vector<fs::path> folders;
+    std::vector<std::string> what;
+    for (const auto& f : files) {
+      folders.push_back(fs::path(opt.frames.dir) / fs::path(f).stem());
+      what.push_back("episode '" + f + "'");
+    }
+    attach_frames(ds, folders, what, opt.frames, opt.files_read);
   }
   ds.validate(dir);
   return ds;

@@ -9,6 +9,23 @@
 
 namespace plies {
 
+// Camera frames beside the readings (`--frames DIR`): one folder of PNG or
+// JPEG files per episode, each frame tied to the last reading at or before
+// its time (reading i of an episode is at i / rate). Every frame must be
+// 8-bit 3-channel colour and every frame of the data set one size.
+// File names carry a number after an optional prefix ("0.125.png",
+// "frame_0012.jpg"): with fps > 0 it only orders the frames, and frame k is
+// at start_s + k / fps; with fps = 0 it is the frame's time in seconds.
+// Layouts: import_csv_dir reads DIR/<episode file stem>/, import_reskin_dir
+// DIR/<class folder>/<episode folder>/. docs/dataset-format.md, "Importers".
+struct FrameImportOptions {
+  std::string dir;             // empty: no frames
+  double fps = 0;              // > 0: frames in name order at this rate; 0: names are times (s)
+  double start_s = 0;          // with fps: time of each episode's first frame
+  double sensor_x = -1, sensor_y = -1;  // the sensor's pixel (the crop's centre); < 0: the frame's centre
+  int crop = -1;               // side of the crop around the sensor; < 0: 3/4 of the frame height (360 at 480)
+};
+
 // The original ReSkin layout of the reference work:
 //   DIR/<class folder>/<episode folder>/reskin_data_cmd.csv
 // no header; 15 magnetometer columns (m0_x .. m4_z), then the label
@@ -17,6 +34,7 @@ namespace plies {
 struct ReskinDirOptions {
   double rate_hz = 400.0;
   std::string file_name = "reskin_data_cmd.csv";
+  FrameImportOptions frames;
   std::vector<std::string>* files_read = nullptr;  // if set, receives every file read (the CLI's overwrite check)
 };
 Dataset import_reskin_dir(const std::string& dir, const ReskinDirOptions& opt = {});
@@ -32,6 +50,7 @@ struct CsvDirOptions {
   std::vector<std::string> channel_patterns;  // glob patterns over header names; empty = all
   std::vector<std::string> classes;      // explicit class names in order; a label outside is an error
   double rate_hz = 100.0;
+  FrameImportOptions frames;
   std::vector<std::string>* files_read = nullptr;  // if set, receives every file read (the CLI's overwrite check)
 };
 Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt);

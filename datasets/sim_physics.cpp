@@ -300,6 +300,17 @@ void check_spec(const GraspSpec& g) {
   if (g.sensor_instance < 0) bad("sensor_instance must be >= 0");
   if (!(g.lift_mm_s >= 0 && g.lift_mm_s < 100)) bad("lift_mm_s must be in [0, 100)");
   if (!(g.sweep_tau_s >= 0 && g.sweep_tau_s <= 10)) bad("sweep_tau_s must be in [0, 10] s");
+  if (g.stack_layers != 0 && (g.stack_layers < g.layers_pinched || g.stack_layers > 16))
+    bad("stack_layers must be 0 (layers_pinched + 3) or layers_pinched .. 16, got " + std::to_string(g.stack_layers));
+}
+
+// Layers whose fold lies on the skin once a fraction `swept` of the sweep
+// has run: the layers between the pads (a fold past the skin's distal edge
+// has left the pinch; the contact model gives it no cell).
+int layers_on_skin_at(const StackGeometry& st, double swept) {
+  if (st.t0.empty()) return 0;
+  const StackCover c = cover_at(st, swept);
+  return *std::max_element(c.layers_at.begin(), c.layers_at.end());
 }
 
 }  // namespace
@@ -328,8 +339,15 @@ SensorInstance make_sensor_instance(int instance) {
 
 }  // namespace sim
 
+bool EpisodeGeometry::between_pads(std::size_t layer, std::size_t reading) const {
+  return fold_mm(layer, reading) <= cell_y(kCells - 1);
+}
+
 EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& rng) {
   check_spec(spec);
+  // The camera's extra draws (the stack below the finger) come from a copy,
+  // so that the skin's readings are those of the stream as it always was.
+  Rng side = rng;
   const Cloth& cl = cfg.cloth(spec.cloth);
   const SensorInstance si = make_sensor_instance(spec.sensor_instance);
   const int L = spec.layers_pinched;
@@ -360,16 +378,26 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
     st.fold_start_y.push_back(kFoldBaseMm + spec.edge_depth_mm + stagger);
     st.retreat_mm.push_back(retreat);
   }
-  const StackCover swept_cover = cover_at(st, 1.0);
-  const int layers_on_skin = L == 0 ? 0 : *std::max_element(swept_cover.layers_at.begin(), swept_cover.layers_at.end());
+  const int layers_on_skin = layers_on_skin_at(st, 1.0);
+  // The stack the tips close on. Without a timed sweep the upper tip has
+  // pushed a retreating fold out during the close, so a layer swept past the
+  // skin is not pinched at all: contact comes when the gap reaches the layers
+  // left, and the closing mode, creep and pull are theirs. With a timed sweep
+  // the tips meet every layer and the fold leaves during the grasp.
+  const bool timed_sweep = spec.sweep_tau_s > 0;
+  const int Lc = layers_on_skin_at(st, timed_sweep ? 0.0 : 1.0);
+  double contact_mm = 0;
+  for (int l = 0; l < L; ++l)
+    if (st.fold_start_y[std::size_t(l)] + (timed_sweep ? 0.0 : st.retreat_mm[std::size_t(l)]) <= cell_y(kCells - 1))
+      contact_mm += st.t0[std::size_t(l)];
 
   // ---- the pinch: force limit, contact centre, tilt --------------------------
   const double force_limit = kSqueezeForceN * spec.squeeze_scale;
   const double cx = rng.normal(0.0, kContactJitterMm);
   const double cy = kHeightShiftPerMm * spec.approach_height_mm + rng.normal(0.0, kContactJitterMm);
   const double tilt = kTiltRadPerMm * spec.approach_height_mm;
-  const double creep_tau = cl.creep_tau_s * (1.0 + 0.3 * std::max(0, L - 1));
-  const StageGrid grid(L > 0 ? cl.creep : 0.0, creep_tau, spec.sweep_tau_s);
+  const double creep_tau = cl.creep_tau_s * (1.0 + 0.3 * std::max(0, Lc - 1));
+  const StageGrid grid(Lc > 0 ? cl.creep : 0.0, creep_tau, spec.sweep_tau_s);
   const ContactTables tab = solve_contact(cl, st, force_limit, skin_t, cx, cy, tilt, grid);
   const int J = grid.n;
   // The compliant close: the finger is commanded kGripOverlapMm past the
@@ -394,7 +422,7 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
 
   // ---- timeline ---------------------------------------------------------------
   const double t_close = spec.approach_s;
-  const double t_contact = t_close + std::max(0.0, kGapOpenMm - st.total_mm) / kCloseSpeedMmS;
+  const double t_contact = t_close + std::max(0.0, kGapOpenMm - contact_mm) / kCloseSpeedMmS;
   const double t_grasp = t_contact + kSettleS;
   const double t_release = t_grasp + spec.grasp_s;
   const double t_end = t_release + spec.release_s;
@@ -407,14 +435,46 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
   out.shear_n.resize(n);
   out.squeeze_force_n = f_eq[0];
   out.layers_on_skin = layers_on_skin;
+  // What the final lift carries: the layers still between the pads when the grasp ends.
+  out.layers_held = layers_on_skin_at(st, timed_sweep ? 1.0 - std::exp(-(t_release - t_contact) / spec.sweep_tau_s) : 1.0);
   out.grasp_begin = std::size_t(std::ceil(t_grasp * spec.rate_hz));
   out.grasp_end = std::min(n, out.grasp_begin + std::size_t(std::llround(spec.grasp_s * spec.rate_hz)));
 
   // Closing mode: softer, thicker stacks lower the natural frequency and add damping.
-  const double omega = 2 * kPi * kNaturalHz / std::sqrt(1.0 + 0.6 * L);
-  const double zeta = kBaseDamping + cl.damping * L;
-  const double mu_s = L > 0 ? cl.friction : 1.0;
-  const double k_t = cl.shear_stiffness_n_mm / (1.0 + 0.5 * std::max(0, L - 1));  // N/mm
+  const double omega = 2 * kPi * kNaturalHz / std::sqrt(1.0 + 0.6 * Lc);
+  const double zeta = kBaseDamping + cl.damping * Lc;
+  const double mu_s = Lc > 0 ? cl.friction : 1.0;
+  const double k_t = cl.shear_stiffness_n_mm / (1.0 + 0.5 * std::max(0, Lc - 1));  // N/mm
+
+  // ---- what a camera sees (EpisodeGeometry) ---------------------------------------
+  EpisodeGeometry& geo = out.geometry;
+  geo.gap_mm.resize(n);
+  geo.swept.resize(n);
+  geo.pull_mm.resize(n);
+  geo.layer_mm = st.t0;
+  geo.fold_start_mm = st.fold_start_y;
+  geo.fold_retreat_mm = st.retreat_mm;
+  geo.min_layer_mm = cl.min_thickness_mm;
+  geo.skin_thickness_mm = skin_t;
+  geo.pad_u_mm = cy;
+  geo.pad_tilt = tilt;
+  geo.approach_height_mm = spec.approach_height_mm;
+  geo.edge_depth_mm = spec.edge_depth_mm;
+  geo.t_close = t_close;
+  geo.t_contact = t_contact;
+  geo.t_grasp = t_grasp;
+  geo.t_release = t_release;
+  {
+    // The rest of the stack: same cloth, same loft, its folds at the stack's edge.
+    Rng below(derive_seed(side.next(), 0xB310Bull));
+    const int M = (spec.stack_layers > 0 ? spec.stack_layers : L + 3) - L;
+    for (int m = 0; m < M; ++m) {
+      geo.below_mm.push_back(std::max(cl.min_thickness_mm + 0.2,
+                                      cl.layer_thickness_mm * loft * (1.0 + cl.thickness_cv * below.normal())));
+      geo.below_fold_mm.push_back(kFoldBaseMm + spec.edge_depth_mm + cl.edge_stagger_mm * below.uniform(0.0, 1.5));
+    }
+  }
+  double t_open = -1, gap_open = 0;  // when the released tips start to part, and from what gap
 
   // ---- readout nuisances of this episode ---------------------------------------
   const double temp_k = 0.6 * std::sin(2 * kPi * spec.session_time_s / 900.0 + double(spec.session_seed % 628) * 0.01) +
@@ -466,6 +526,38 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
     const double f_target = f_eq[std::size_t(fj0)] + (stage - fj0) * (f_eq[std::size_t(fj0) + 1] - f_eq[std::size_t(fj0)]);
     const double F = std::max(0.0, x) * f_target;
     out.force_n[i] = float(F);
+    {
+      // Tip gap: the close at constant speed, then the solved gap at this
+      // force and stage (the contact tables), then the opening.
+      double gap;
+      if (t < t_contact) {
+        gap = std::max(contact_mm, kGapOpenMm - kCloseSpeedMmS * std::max(0.0, t - t_close));
+      } else {
+        const double fk = std::min(F / tab.force_step, double(kForceLevels - 1) - 1e-9);
+        const int k0 = int(fk), j0 = std::min(int(stage), J - 1), j1 = std::min(j0 + 1, J - 1);
+        const double a = fk - k0, bj = stage - int(stage);
+        gap = (1 - a) * ((1 - bj) * tab.gap[std::size_t(k0 * J + j0)] + bj * tab.gap[std::size_t(k0 * J + j1)]) +
+              a * ((1 - bj) * tab.gap[std::size_t((k0 + 1) * J + j0)] + bj * tab.gap[std::size_t((k0 + 1) * J + j1)]);
+        if (released) {
+          if (t_open < 0) t_open = t, gap_open = gap;
+          gap = std::min(kGapOpenMm, gap_open + kCloseSpeedMmS * (t - t_open));
+        }
+      }
+      geo.gap_mm[i] = float(gap);
+      // The sweep: untimed, the upper tip pushes the folds out as it closes
+      // from the full stack down to the stack it pinches; timed, after contact.
+      double sw;
+      if (timed_sweep) sw = t < t_contact ? 0.0 : 1.0 - std::exp(-(t - t_contact) / spec.sweep_tau_s);
+      else if (t >= t_contact) sw = 1.0;
+      else if (st.total_mm - contact_mm > 1e-9) sw = std::clamp((st.total_mm - gap) / (st.total_mm - contact_mm), 0.0, 1.0);
+      else sw = 0.0;
+      geo.swept[i] = float(sw);
+      // The lift: the gripper rises at lift_mm_s from kPullDelayS into the
+      // grasp until the release, whatever it holds (the camera sees the
+      // gripper move in every class, not only where the skin feels a pull).
+      const double t_pull = t_grasp + kPullDelayS;
+      geo.pull_mm[i] = float(spec.lift_mm_s * std::clamp(t - t_pull, 0.0, std::max(0.0, t_release - t_pull)));
+    }
 
     // Tangential load on the skin: static part from the asymmetric pinch, the
     // bare tips' rub, and (cloth) the pull: the pinched layers are dragged
@@ -475,7 +567,7 @@ EpisodeSignal simulate_grasp(const SimConfig& cfg, const GraspSpec& spec, Rng& r
     // its friction limit mu F being far higher).
     double Qy = kShearPerMmHeight * spec.approach_height_mm * F;
     double Qx = 0.03 * cx * F;
-    if (L == 0) {
+    if (Lc == 0) {  // bare tips
       Qy += kBareShear * F;
     } else if (F > 0) {
       if (t > t_grasp + kPullDelayS && t < t_release) drive += spec.lift_mm_s * dt;

@@ -3,6 +3,8 @@
 // The physics of one grasp is in sim_physics.cpp.
 #include "datasets/simulator.hpp"
 
+#include "datasets/camera.hpp"
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -71,12 +73,30 @@ SimConfig load_sim_config(const std::string& path) {
         {"texture_amplitude", &c.texture_amplitude, 0, 0.5},
         {"edge_stagger_mm", &c.edge_stagger_mm, 0, 5},
         {"damping", &c.damping, 0, 5},
+        {"texture_contrast", &c.texture_contrast, 0, 1},
+        {"pattern_period_mm", &c.pattern_period_mm, 0.5, 200},
+        {"sheen", &c.sheen, 0, 1},
     };
     for (auto it = e.begin(); it != e.end(); ++it) {
       if (it.key() == "name") continue;
       if (it.key() == "description") {
         if (!it->is_string()) throw Error(at + ": \"description\" must be a string");
         c.description = it->get<std::string>();
+        continue;
+      }
+      if (it.key() == "texture") {
+        const char* kinds[] = {"terry", "weave", "print"};
+        if (!it->is_string() || std::find(std::begin(kinds), std::end(kinds), it->get<std::string>()) == std::end(kinds))
+          throw Error(at + ": \"texture\" must be one of \"terry\", \"weave\", \"print\", got " + it->dump());
+        c.texture = it->get<std::string>();
+        continue;
+      }
+      if (it.key() == "colour_rgb" || it.key() == "pattern_rgb") {
+        auto& dst = it.key() == "colour_rgb" ? c.colour_rgb : c.pattern_rgb;
+        bool ok = it->is_array() && it->size() == 3;
+        for (std::size_t k = 0; ok && k < 3; ++k) ok = (*it)[k].is_number() && (*it)[k].get<double>() >= 0 && (*it)[k].get<double>() <= 255;
+        if (!ok) throw Error(at + ": \"" + it.key() + "\" must be [red, green, blue] with each in [0, 255], got " + it->dump());
+        for (std::size_t k = 0; k < 3; ++k) dst[k] = (*it)[k].get<double>();
         continue;
       }
       const Field* fd = nullptr;
@@ -125,6 +145,10 @@ GraspSpec plan_episode(const SimOptions& opt, uint64_t episode, int layers) {
   g.sweep_tau_s = opt.sweep_tau_s;
   g.session_time_s = double(episode) * 15.0;  // one grasp + reset every ~15 s
   g.session_seed = derive_seed(opt.seed, 0xD41F7ull);
+  // Drawn last, so every draw above is what it always was: 2 to 4 layers
+  // below the lower finger whatever the class, so that the stack's height in
+  // a camera frame says nothing of the label.
+  g.stack_layers = layers + 2 + int(r.below(3));
   return g;
 }
 
@@ -145,6 +169,7 @@ void check_options(const SimOptions& opt) {
   if (!(opt.sweep_tau_s >= 0 && opt.sweep_tau_s <= 10))
     throw UsageError("--sweep-tau must be in [0, 10] s, got " + nlohmann::json(opt.sweep_tau_s).dump());
   if (opt.threads < 0) throw UsageError("--threads must be >= 0");
+  if (opt.camera) check_camera_options(opt.camera_options, opt.rate_hz);
 }
 
 // Class (index into opt.layers) of episode e for --readings: a smooth
@@ -167,10 +192,15 @@ std::vector<int> weighted_sequence(const SimOptions& opt, std::size_t n) {
   return seq;
 }
 
+// The camera's stream of episode e (its nuisances and noise).
+uint64_t camera_seed(const SimOptions& opt, std::size_t e) { return derive_seed(derive_seed(opt.seed, e), 2); }
+
 void run_parallel(const SimConfig& cfg, const std::vector<GraspSpec>& specs, const SimOptions& opt,
-                  std::size_t first, std::vector<EpisodeSignal>& out, Progress* bar) {
+                  std::size_t first, std::vector<EpisodeSignal>& out, std::vector<RenderedFrames>* frames,
+                  Progress* bar) {
   const std::size_t E = specs.size();
   out.resize(E);
+  if (frames) frames->resize(E);
   std::atomic<std::size_t> next{first};
   std::exception_ptr err;
   std::mutex err_mu;
@@ -179,6 +209,12 @@ void run_parallel(const SimConfig& cfg, const std::vector<GraspSpec>& specs, con
       try {
         Rng rng(derive_seed(derive_seed(opt.seed, e), 1));
         out[e] = simulate_grasp(cfg, specs[e], rng);
+        if (frames) {
+          CameraOptions cam = opt.camera_options;
+          cam.keep_images = false;  // a dataset stores the encoded files
+          (*frames)[e] = render_grasp_frames(cfg, specs[e], out[e], out[e].grasp_begin, out[e].grasp_end, cam,
+                                             camera_seed(opt, e));
+        }
       } catch (...) {
         std::lock_guard lk(err_mu);
         if (!err) err = std::current_exception();
@@ -220,10 +256,12 @@ Dataset simulate_dataset(const SimConfig& cfg, const SimOptions& opt) {
   std::vector<GraspSpec> specs;
   for (std::size_t e = 0; e < cls.size(); ++e) specs.push_back(plan_episode(opt, e, opt.layers[std::size_t(cls[e])]));
   std::vector<EpisodeSignal> sig;
+  std::vector<RenderedFrames> frames;
+  std::vector<RenderedFrames>* fr = opt.camera ? &frames : nullptr;
   {
     std::unique_ptr<Progress> bar;
-    if (opt.progress) bar = std::make_unique<Progress>("simulate", specs.size(), "episodes");
-    run_parallel(cfg, specs, opt, 0, sig, bar.get());
+    if (opt.progress) bar = std::make_unique<Progress>(opt.camera ? "simulate + camera" : "simulate", specs.size(), "episodes");
+    run_parallel(cfg, specs, opt, 0, sig, fr, bar.get());
   }
   if (opt.readings > 0) {
     auto total = [&] {
@@ -235,7 +273,7 @@ Dataset simulate_dataset(const SimConfig& cfg, const SimOptions& opt) {
       const std::size_t first = specs.size(), more = std::max<std::size_t>(8, first / 20);
       cls = weighted_sequence(opt, first + more);
       for (std::size_t e = first; e < cls.size(); ++e) specs.push_back(plan_episode(opt, e, opt.layers[std::size_t(cls[e])]));
-      run_parallel(cfg, specs, opt, first, sig, nullptr);
+      run_parallel(cfg, specs, opt, first, sig, fr, nullptr);
     }
     // Keep the shortest prefix reaching the requested count.
     long long s = 0;
@@ -244,10 +282,25 @@ Dataset simulate_dataset(const SimConfig& cfg, const SimOptions& opt) {
     sig.resize(keep);
     specs.resize(keep);
     cls.resize(keep);
+    if (fr) frames.resize(keep);
   }
 
+  // Labels follow what a final lift would carry (EpisodeSignal::layers_held):
+  // a grasp whose top layer was swept out of the pinch holds one layer
+  // fewer. The classes are those asked for, in that order, then any held
+  // count they lack (ascending).
+  std::vector<int> class_layers = opt.layers;
+  {
+    std::set<int> extra;
+    for (const auto& x : sig)
+      if (std::find(class_layers.begin(), class_layers.end(), x.layers_held) == class_layers.end()) extra.insert(x.layers_held);
+    class_layers.insert(class_layers.end(), extra.begin(), extra.end());
+  }
+  for (std::size_t e = 0; e < sig.size(); ++e)
+    cls[e] = int(std::find(class_layers.begin(), class_layers.end(), sig[e].layers_held) - class_layers.begin());
+
   Dataset ds;
-  for (int l : opt.layers) ds.classes.push_back(class_name(l));
+  for (int l : class_layers) ds.classes.push_back(class_name(l));
   for (int k = 0; k < kSimChips; ++k)
     for (const char* a : {"x", "y", "z"}) {
       std::string name = "m";  // built by appends: GCC 12 false -Wrestrict on "literal" + string&&
@@ -267,7 +320,8 @@ Dataset simulate_dataset(const SimConfig& cfg, const SimOptions& opt) {
   ds.reading_labels.reserve(total);
   MetaColumn m_cloth{"cloth", false, {}, {}}, m_layers{"layers", true, {}, {}}, m_h{"approach_height_mm", true, {}, {}},
       m_edge{"edge_depth_mm", true, {}, {}}, m_f{"squeeze_force_n", true, {}, {}},
-      m_skin{"layers_on_skin", true, {}, {}}, m_inst{"sensor_instance", true, {}, {}}, m_seed{"seed", true, {}, {}};
+      m_skin{"layers_on_skin", true, {}, {}}, m_held{"layers_held", true, {}, {}}, m_below{"stack_layers", true, {}, {}},
+      m_inst{"sensor_instance", true, {}, {}}, m_seed{"seed", true, {}, {}};
   std::vector<int32_t> rl;
   for (std::size_t e = 0; e < sig.size(); ++e) {
     const auto& s = sig[e];
@@ -280,12 +334,50 @@ Dataset simulate_dataset(const SimConfig& cfg, const SimOptions& opt) {
     m_edge.numbers.push_back(specs[e].edge_depth_mm);
     m_f.numbers.push_back(s.squeeze_force_n);
     m_skin.numbers.push_back(s.layers_on_skin);
+    m_held.numbers.push_back(s.layers_held);
+    m_below.numbers.push_back(specs[e].stack_layers);
     m_inst.numbers.push_back(specs[e].sensor_instance);
     m_seed.numbers.push_back(double(opt.seed));
   }
-  ds.episode_meta = {m_cloth, m_layers, m_h, m_edge, m_f, m_skin, m_inst, m_seed};
+  ds.episode_meta = {m_cloth, m_layers, m_h, m_edge, m_f, m_skin, m_held, m_below, m_inst, m_seed};
+  if (fr) {
+    Frames& F = ds.frames;
+    const CameraOptions& cam = opt.camera_options;
+    F.width = cam.width;
+    F.height = cam.height();
+    F.fps = cam.frame_rate(opt.rate_hz);
+    F.sensor_x = cam.sensor_x();
+    F.sensor_y = cam.sensor_y();
+    F.crop = cam.crop();
+    std::size_t bytes = 0, count = 0;
+    for (const auto& f : frames) {
+      count += f.size();
+      for (const auto& b : f.encoded) bytes += b.size();
+    }
+    F.encoded.reserve(bytes);
+    F.byte_offsets.reserve(count + 1);
+    F.byte_offsets.push_back(0);
+    F.episode_offsets.push_back(0);
+    for (std::size_t e = 0; e < frames.size(); ++e) {
+      for (std::size_t f = 0; f < frames[e].size(); ++f) {
+        F.encoded.insert(F.encoded.end(), frames[e].encoded[f].begin(), frames[e].encoded[f].end());
+        F.byte_offsets.push_back(int64_t(F.encoded.size()));
+        F.reading.push_back(ds.episode_offsets[e] + int64_t(frames[e].reading[f]));
+        F.timestamps.push_back(frames[e].timestamps[f]);
+      }
+      F.episode_offsets.push_back(int64_t(F.reading.size()));
+    }
+  }
   ds.validate("simulate");
   return ds;
+}
+
+std::size_t count_relabelled(const Dataset& ds) {
+  const MetaColumn *planned = ds.meta("layers"), *held = ds.meta("layers_held");
+  if (!ds.is_simulated() || !planned || !held || !planned->is_numeric || !held->is_numeric) return 0;
+  std::size_t n = 0;
+  for (std::size_t e = 0; e < planned->numbers.size() && e < held->numbers.size(); ++e) n += planned->numbers[e] != held->numbers[e];
+  return n;
 }
 
 }  // namespace plies

@@ -30,6 +30,10 @@ void Dataset::add_episode(const float* rows, std::size_t n, int32_t label, const
   if (row_labels) reading_labels.insert(reading_labels.end(), row_labels, row_labels + n);
 }
 
+namespace {
+void validate_frames(const Dataset& ds, const std::string& where);
+}
+
 void Dataset::validate(const std::string& where) const {
   const std::size_t C = num_channels(), K = num_classes(), E = num_episodes();
   if (C == 0) throw Error(where + ": no channels");
@@ -78,7 +82,70 @@ void Dataset::validate(const std::string& where) const {
       throw Error(where + ": metadata column '" + m.name + "' has " + std::to_string(n) + " entries, expected " +
                   std::to_string(E));
   }
+  validate_frames(*this, where);
 }
+
+namespace {
+
+// The frames' part of validate(): sizes agree, offsets start at 0 and grow,
+// every frame tied to a reading of its own episode, in time order. Whether
+// the bytes decode is datasets/'s to check (frames.hpp): src/ has no codec.
+void validate_frames(const Dataset& ds, const std::string& where) {
+  const Frames& fr = ds.frames;
+  const bool any = !fr.reading.empty() || !fr.encoded.empty() || !fr.byte_offsets.empty() ||
+                   !fr.episode_offsets.empty() || !fr.timestamps.empty();
+  if (!any) return;
+  const std::string at = where + ": frames: ";
+  const std::size_t F = fr.reading.size(), E = ds.num_episodes();
+  const auto& episode_offsets = ds.episode_offsets;
+  if (fr.width <= 0 || fr.height <= 0 || fr.width > 16384 || fr.height > 16384)
+    throw Error(at + "size " + std::to_string(fr.width) + " x " + std::to_string(fr.height) +
+                ", expected 1..16384 pixels each way");
+  if (!(fr.fps >= 0) || !std::isfinite(fr.fps)) throw Error(at + "fps must be a finite number >= 0 (0: unknown)");
+  if (!std::isfinite(fr.sensor_x) || !std::isfinite(fr.sensor_y))
+    throw Error(at + "sensor_x and sensor_y must be finite pixel coordinates");
+  if (fr.crop < 0) throw Error(at + "crop must be >= 0 pixels (0: the whole frame), got " + std::to_string(fr.crop));
+  if (fr.timestamps.size() != F)
+    throw Error(at + "timestamps have " + std::to_string(fr.timestamps.size()) + " entries, expected one per frame (" +
+                std::to_string(F) + ")");
+  if (fr.byte_offsets.size() != F + 1)
+    throw Error(at + "byte_offsets have " + std::to_string(fr.byte_offsets.size()) + " entries, expected frames + 1 = " +
+                std::to_string(F + 1));
+  if (fr.byte_offsets.front() != 0) throw Error(at + "byte_offsets[0] must be 0");
+  for (std::size_t f = 0; f < F; ++f)
+    if (fr.byte_offsets[f + 1] <= fr.byte_offsets[f])
+      throw Error(at + "frame " + std::to_string(f) + " has no bytes or byte_offsets are not increasing");
+  if (fr.byte_offsets.back() != int64_t(fr.encoded.size()))
+    throw Error(at + "byte_offsets end at " + std::to_string(fr.byte_offsets.back()) + " but encoded holds " +
+                std::to_string(fr.encoded.size()) + " bytes");
+  if (fr.episode_offsets.size() != E + 1)
+    throw Error(at + "episode_offsets have " + std::to_string(fr.episode_offsets.size()) +
+                " entries, expected episodes + 1 = " + std::to_string(E + 1));
+  if (fr.episode_offsets.front() != 0) throw Error(at + "episode_offsets[0] must be 0");
+  if (fr.episode_offsets.back() != int64_t(F))
+    throw Error(at + "episode_offsets end at " + std::to_string(fr.episode_offsets.back()) + ", expected the " +
+                std::to_string(F) + " frames");
+  for (std::size_t e = 0; e < E; ++e)
+    if (fr.episode_offsets[e + 1] < fr.episode_offsets[e])
+      throw Error(at + "episode_offsets decrease at episode " + std::to_string(e));
+  for (std::size_t e = 0; e < E; ++e) {
+    const int64_t a = fr.episode_offsets[e], b = fr.episode_offsets[e + 1];
+    for (int64_t f = a; f < b; ++f) {
+      const int64_t r = fr.reading[std::size_t(f)];
+      if (r < episode_offsets[e] || r >= episode_offsets[e + 1])
+        throw Error(at + "frame " + std::to_string(f) + " of episode " + std::to_string(e) + " is tied to reading " +
+                    std::to_string(r) + ", outside the episode's readings " + std::to_string(episode_offsets[e]) + ".." +
+                    std::to_string(episode_offsets[e + 1] - 1));
+      const double t = fr.timestamps[std::size_t(f)];
+      if (!std::isfinite(t)) throw Error(at + "frame " + std::to_string(f) + " has a time stamp that is not finite");
+      if (f > a && (t < fr.timestamps[std::size_t(f - 1)] || r < fr.reading[std::size_t(f - 1)]))
+        throw Error(at + "frame " + std::to_string(f) + " of episode " + std::to_string(e) +
+                    " goes back in time or to an earlier reading than the frame before it");
+    }
+  }
+}
+
+}  // namespace
 
 ClassCounts count_classes(const Dataset& ds) {
   ClassCounts c;

@@ -30,6 +30,33 @@ struct MetaColumn {
 // release). Classifiers train and test on readings with a label >= 0.
 inline constexpr int32_t kUnlabelled = -1;
 
+// Camera frames beside the readings (optional; docs/dataset-format.md,
+// "/frames"). Frames are kept as the image files a webcam or a folder gives
+// (JPEG or PNG bytes), so an import stores them untouched and a simulated
+// camera's compression is part of what it shows; datasets/ decodes them
+// (OpenCV), src/ never does. Each frame belongs to one reading: the last
+// reading at or before the frame's time, and it takes that reading's label.
+// Letters: F frames.
+struct Frames {
+  int width = 0, height = 0;           // pixels of every decoded frame (3 channels)
+  double fps = 0.0;                    // nominal frame rate
+  // Where the sensor sits in the frame (pixels): the centre of the
+  // reference recipe's crop (360 x 360 at 640 x 480).
+  double sensor_x = 0.0, sensor_y = 0.0;
+  int crop = 0;                        // side of that crop in pixels (0: the whole frame)
+  std::vector<uint8_t> encoded;        // every frame's file bytes, concatenated
+  std::vector<int64_t> byte_offsets;   // [F+1] frame f is encoded[byte_offsets[f] .. byte_offsets[f+1])
+  std::vector<int64_t> episode_offsets;// [E+1] episode e owns frames episode_offsets[e] .. [e+1]-1 (may be empty)
+  std::vector<int64_t> reading;        // [F] global row (into Dataset::readings) of the frame's reading
+  std::vector<double> timestamps;      // [F] seconds since the episode's start
+
+  bool empty() const { return reading.empty(); }
+  std::size_t size() const { return reading.size(); }
+  std::size_t episode_frames(std::size_t e) const {
+    return std::size_t(episode_offsets[e + 1] - episode_offsets[e]);
+  }
+};
+
 struct Dataset {
   std::vector<std::string> classes;   // [K] class names, index = class id
   std::vector<std::string> channels;  // [C] channel names
@@ -45,6 +72,7 @@ struct Dataset {
   std::vector<int32_t> reading_labels;   // [N] class id or kUnlabelled
   std::vector<int64_t> groups;           // [E] CV group id; absent = one group per episode
   std::vector<MetaColumn> episode_meta;  // per-episode columns
+  Frames frames;                         // camera frames; empty when the data has no camera
 
   std::size_t num_channels() const { return channels.size(); }
   std::size_t num_classes() const { return classes.size(); }

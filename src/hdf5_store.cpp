@@ -108,9 +108,9 @@ class Writer {
   }
 
   template <class T>
-  void scalar_attr(const char* name, hid_t type, T value) {
+  void scalar_attr(const char* name, hid_t type, T value, hid_t on = -1) {
     Handle space(H5Screate(H5S_SCALAR), H5Sclose);
-    Handle a(H5Acreate2(file_, name, type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+    Handle a(H5Acreate2(on >= 0 ? on : file_, name, type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
     if (!a.ok() || H5Awrite(a, type, &value) < 0) fail(name);
   }
 
@@ -244,9 +244,15 @@ class Reader {
   bool has_attr(const char* name) const { return H5Aexists(file_, name) > 0; }
 
   template <class T>
-  T scalar_attr(const char* name, hid_t mem_type) {
-    Handle a(H5Aopen(file_, name, H5P_DEFAULT), H5Aclose);
-    if (!a.ok()) throw Error(path_ + ": missing attribute '" + name + "' (is this a plies dataset?)");
+  T scalar_attr(const char* name, hid_t mem_type, hid_t on = -1, const char* on_name = nullptr) {
+    Handle a(H5Aopen(on >= 0 ? on : file_, name, H5P_DEFAULT), H5Aclose);
+    if (!a.ok())
+      throw Error(path_ + ": missing attribute '" + (on_name ? std::string(on_name) + "/" : std::string()) + name +
+                  "' (is this a plies dataset?)");
+    Handle space(H5Aget_space(a), H5Sclose);
+    if (H5Sget_simple_extent_npoints(space) != 1)
+      throw Error(path_ + ": attribute '" + (on_name ? std::string(on_name) + "/" : std::string()) + name +
+                  "' must hold one value");
     T v{};
     if (H5Aread(a, mem_type, &v) < 0) throw Error(path_ + ": cannot read attribute '" + name + "'");
     return v;
@@ -287,6 +293,25 @@ void write_dataset(const Dataset& ds, const std::string& path) {
         else
           w.strings(g, m.name.c_str(), m.texts, false);
       }
+    }
+    if (!ds.frames.empty()) {
+      // Camera frames (docs/dataset-format.md, "/frames"): the image files
+      // as they came, concatenated, with offsets; old readers skip the group.
+      const Frames& fr = ds.frames;
+      Handle g(H5Gcreate2(file, "frames", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+      if (!g.ok()) w.fail("frames");
+      const hsize_t F = fr.size();
+      w.array(g, "encoded", H5T_NATIVE_UINT8, fr.encoded.data(), {hsize_t(fr.encoded.size())});
+      w.array(g, "byte_offsets", H5T_NATIVE_INT64, fr.byte_offsets.data(), {F + 1});
+      w.array(g, "episode_offsets", H5T_NATIVE_INT64, fr.episode_offsets.data(), {E + 1});
+      w.array(g, "reading", H5T_NATIVE_INT64, fr.reading.data(), {F});
+      w.array(g, "timestamps", H5T_NATIVE_DOUBLE, fr.timestamps.data(), {F});
+      w.scalar_attr("width", H5T_NATIVE_INT, fr.width, g);
+      w.scalar_attr("height", H5T_NATIVE_INT, fr.height, g);
+      w.scalar_attr("fps", H5T_NATIVE_DOUBLE, fr.fps, g);
+      w.scalar_attr("sensor_x", H5T_NATIVE_DOUBLE, fr.sensor_x, g);
+      w.scalar_attr("sensor_y", H5T_NATIVE_DOUBLE, fr.sensor_y, g);
+      w.scalar_attr("crop", H5T_NATIVE_INT, fr.crop, g);
     }
     w.strings(file, "classes", ds.classes, true);
     w.strings(file, "channels", ds.channels, true);
@@ -351,6 +376,22 @@ Dataset read_dataset(const std::string& path) {
       }
       ds.episode_meta.push_back(std::move(m));
     }
+  }
+  if (r.has("frames")) {
+    Handle g(H5Gopen2(file, "frames", H5P_DEFAULT), H5Gclose);
+    if (!g.ok()) throw Error(path + ": '/frames' is not a group (damaged file?)");
+    Frames& fr = ds.frames;
+    fr.encoded = r.array<uint8_t>("frames/encoded", H5T_NATIVE_UINT8, 1);
+    fr.byte_offsets = r.array<int64_t>("frames/byte_offsets", H5T_NATIVE_INT64, 1);
+    fr.episode_offsets = r.array<int64_t>("frames/episode_offsets", H5T_NATIVE_INT64, 1);
+    fr.reading = r.array<int64_t>("frames/reading", H5T_NATIVE_INT64, 1);
+    fr.timestamps = r.array<double>("frames/timestamps", H5T_NATIVE_DOUBLE, 1);
+    fr.width = r.scalar_attr<int>("width", H5T_NATIVE_INT, g, "frames");
+    fr.height = r.scalar_attr<int>("height", H5T_NATIVE_INT, g, "frames");
+    fr.fps = r.scalar_attr<double>("fps", H5T_NATIVE_DOUBLE, g, "frames");
+    fr.sensor_x = r.scalar_attr<double>("sensor_x", H5T_NATIVE_DOUBLE, g, "frames");
+    fr.sensor_y = r.scalar_attr<double>("sensor_y", H5T_NATIVE_DOUBLE, g, "frames");
+    fr.crop = r.scalar_attr<int>("crop", H5T_NATIVE_INT, g, "frames");
   }
   ds.validate(path);
   return ds;

@@ -5,6 +5,9 @@ plies_add_test(test_cli_classical SOURCES test_cli_classical.cpp DEPS nlohmann_j
 add_dependencies(test_cli_classical plies)
 plies_add_test(test_cli_sweep SOURCES test_cli_sweep.cpp DEPS nlohmann_json::nlohmann_json)
 add_dependencies(test_cli_sweep plies)
+# The simulated webcam and camera frames (issue 17): simulate --camera, h5py, plot frames, import --frames.
+plies_add_test(test_cli_camera SOURCES test_cli_camera.cpp DEPS plies::datasets plies::core opencv_core opencv_imgcodecs)
+add_dependencies(test_cli_camera plies)
 plies_add_test(test_cli_sensor SOURCES test_cli_sensor.cpp DEPS plies::sensor plies::core nlohmann_json::nlohmann_json)
 add_dependencies(test_cli_sensor plies)
 # Issue 20: the bad-input table of docs/robustness.md, from the real binary's messages.

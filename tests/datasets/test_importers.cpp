@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "datasets/frames.hpp"
 #include "datasets/importers.hpp"
 #include "src/error.hpp"
 
@@ -224,4 +225,33 @@ TEST(ImportReskin, BadInputsNameTheirPlace) {
     write(root / "1cloth" / "ep1" / "reskin_data_cmd.csv", reskin_row(-3));
     expect_error([&] { import_reskin_dir(root.string()); }, {"reskin_data_cmd.csv:1", "label"});
   }
+}
+
+// Frames beside a ReSkin tree mirror its layout: FRAMES/<class>/<episode>/.
+TEST(ImportReskin, FramesFolderMirrorsTheEpisodeFolders) {
+  const auto root = reskin_tree("reskin_frames");
+  const auto frames = fresh_dir("reskin_frames_img");
+  plies::Image im;
+  im.width = 16;
+  im.height = 12;
+  im.bgr.assign(16 * 12 * 3, 128);
+  for (const char* cls : {"0cloth", "1cloth"})
+    for (const char* ep : {"ep0", "ep1"}) {
+      fs::create_directories(frames / cls / ep);
+      for (const char* name : {"frame_0.png", "frame_1.png"}) write_png(im, (frames / cls / ep / name).string());
+    }
+  ReskinDirOptions o;
+  o.frames.dir = frames.string();
+  o.frames.fps = 400;  // frame k at k / 400 s: reading k
+  const Dataset ds = import_reskin_dir(root.string(), o);
+  ASSERT_EQ(ds.frames.size(), 8u);
+  EXPECT_EQ(ds.frames.width, 16);
+  EXPECT_EQ(ds.frames.crop, 9);  // 3/4 of the height
+  for (std::size_t e = 0; e < 4; ++e) {
+    EXPECT_EQ(ds.frames.episode_frames(e), 2u);
+    EXPECT_EQ(ds.frames.reading[2 * e], ds.episode_offsets[e]);
+    EXPECT_EQ(ds.frames.reading[2 * e + 1], ds.episode_offsets[e] + 1);
+  }
+  fs::remove_all(frames / "1cloth" / "ep1");
+  expect_error([&] { import_reskin_dir(root.string(), o); }, {"1cloth/ep1", "no frames folder for episode 1cloth/ep1"});
 }

@@ -219,20 +219,30 @@ TEST(SimPhysics, TimedSweepShowsTheFoldLeavingDuringTheGrasp) {
   const EpisodeSignal at_contact = simulate_grasp(config(), g, r0);
   g.sweep_tau_s = 0.15;
   const EpisodeSignal timed = simulate_grasp(config(), g, r1);
-  // Same draws: identical before contact, and the same ground truth.
-  ASSERT_EQ(timed.size(), at_contact.size());
+  // Same draws: identical before contact, and the same ground truth. Swept
+  // by contact, the layer was never pinched: the tips closed on two layers
+  // and met them later (a thinner stack), so the untimed episode is longer.
   EXPECT_EQ(timed.layers_on_skin, at_contact.layers_on_skin);
+  EXPECT_EQ(timed.layers_held, at_contact.layers_held);
+  EXPECT_EQ(at_contact.layers_held, at_contact.layers_on_skin);
+  EXPECT_GT(at_contact.geometry.t_contact, timed.geometry.t_contact);
+  EXPECT_EQ(at_contact.size() - at_contact.grasp_begin, timed.size() - timed.grasp_begin);
   for (std::size_t i = 0; i < 200 * kSimChannels; ++i) ASSERT_EQ(timed.readings[i], at_contact.readings[i]) << i;
   // The distal chip (1, +y) still feels the third layer at grasp onset, and
-  // by the grasp's end the two agree (the sweep is done).
+  // by the grasp's end the two nearly agree (the sweep is done; what is left
+  // is the creep and pull of a stack that was three layers at contact).
+  // Readings are compared grasp-aligned.
+  const std::size_t shift = at_contact.grasp_begin - timed.grasp_begin;
   auto gap = [&](std::size_t b, std::size_t e) {
-    const auto a = chip_mean(timed, b, e, 1), c = chip_mean(at_contact, b, e, 1);
+    const auto a = chip_mean(timed, b, e, 1), c = chip_mean(at_contact, b + shift, e + shift, 1);
     return std::hypot(a[0] - c[0], a[1] - c[1], a[2] - c[2]);
   };
   const double early = gap(timed.grasp_begin, timed.grasp_begin + 20);
   const double late = gap(timed.grasp_end - 50, timed.grasp_end);
+  std::printf("distal chip, timed vs untimed sweep: %.1f uT over the first 20 grasp readings, %.1f uT over the last 50\n",
+              early, late);
   EXPECT_GT(early, 20.0);
-  EXPECT_LT(late, 0.2 * early);
+  EXPECT_LT(late, 0.3 * early);  // seed 1: 96.7 and 17.7 uT
   // Out of range: a usage error.
   g.sweep_tau_s = -0.1;
   Rng r2(seed);
@@ -252,7 +262,15 @@ TEST(SimDataset, DefaultMatchesTheReferenceScaleAndLabelsEverything) {
   EXPECT_EQ(ds.channels.back(), "m4_z");
   EXPECT_TRUE(ds.is_simulated());
   const auto counts = count_classes(ds);
-  EXPECT_EQ(counts.episodes, (std::vector<std::size_t>{20, 12, 11, 11}));
+  // Planned: 20 / 12 / 11 / 11 (the `layers` column). Labelled: what a lift
+  // would carry, so the 3-layer grasps whose top layer was swept past the
+  // skin count as 2 layers (seed 1: 4 of 11).
+  std::array<std::size_t, 4> planned{};
+  for (double l : ds.meta("layers")->numbers) ++planned[std::size_t(l)];
+  EXPECT_EQ(planned, (std::array<std::size_t, 4>{20, 12, 11, 11}));
+  const std::size_t relabelled = count_relabelled(ds);
+  EXPECT_EQ(relabelled, 4u);
+  EXPECT_EQ(counts.episodes, (std::vector<std::size_t>{20, 12, 11 + relabelled, 11 - relabelled}));
   std::size_t labelled = 0;
   for (auto n : counts.readings) labelled += n;
   EXPECT_NEAR(double(labelled), 18838.0, 600.0);  // REFERENCE.md: 18,838 readings
@@ -273,22 +291,29 @@ TEST(SimDataset, DefaultMatchesTheReferenceScaleAndLabelsEverything) {
     EXPECT_EQ(ds.timestamps[b], 0.0);
   }
   for (const char* m : {"cloth", "layers", "approach_height_mm", "edge_depth_mm", "squeeze_force_n",
-                        "layers_on_skin", "sensor_instance", "seed"})
+                        "layers_on_skin", "layers_held", "stack_layers", "sensor_instance", "seed"})
     ASSERT_NE(ds.meta(m), nullptr) << m;
   for (double h : ds.meta("approach_height_mm")->numbers) EXPECT_LE(std::abs(h), 2.0);
   // What the skin can feel: never more than is pinched, every layer of a
   // thin stack, and some 3-layer grasps whose top layer was swept past it.
   const auto& pinched = ds.meta("layers")->numbers;
   const auto& felt = ds.meta("layers_on_skin")->numbers;
+  const auto& held = ds.meta("layers_held")->numbers;
+  const auto& stack = ds.meta("stack_layers")->numbers;
   int swept = 0;
   for (std::size_t e = 0; e < pinched.size(); ++e) {
     EXPECT_LE(felt[e], pinched[e]);
+    EXPECT_EQ(held[e], felt[e]);  // no timed sweep: held = on the skin
     if (pinched[e] <= 1) {
       EXPECT_EQ(felt[e], pinched[e]);
     }
     swept += pinched[e] == 3 && felt[e] < 3;
+    // The label is what is held; 2 to 4 layers lie below the finger.
+    EXPECT_EQ(ds.classes[std::size_t(ds.labels[e])], std::to_string(int(held[e])) + (held[e] == 1 ? " layer" : " layers"));
+    EXPECT_GE(stack[e] - pinched[e], 2.0);
+    EXPECT_LE(stack[e] - pinched[e], 4.0);
   }
-  EXPECT_GT(swept, 0);
+  EXPECT_EQ(swept, int(relabelled));
 }
 
 TEST(SimDataset, LayerSubsetAndReadingCount) {
@@ -302,6 +327,21 @@ TEST(SimDataset, LayerSubsetAndReadingCount) {
   EXPECT_LT(ds.num_readings(), 30000u + 2500u);  // the shortest prefix reaching it
   const auto* layers = ds.meta("layers");
   for (std::size_t e = 0; e < ds.num_episodes(); ++e) EXPECT_EQ(layers->numbers[e], ds.labels[e] == 0 ? 2.0 : 0.0);
+}
+
+// A held count that --layers did not ask for gets a class after the asked ones.
+TEST(SimDataset, HeldCountsOutsideTheRequestedLayersGetAClassAfterThem) {
+  SimOptions o = small_options(1);
+  o.layers = {3};
+  o.episodes_per_class = 8;
+  const Dataset ds = simulate_dataset(config(), o);
+  ASSERT_GT(count_relabelled(ds), 0u);
+  EXPECT_EQ(ds.classes, (std::vector<std::string>{"3 layers", "2 layers"}));
+  const auto& held = ds.meta("layers_held")->numbers;
+  for (std::size_t e = 0; e < ds.num_episodes(); ++e) {
+    EXPECT_EQ(ds.labels[e], held[e] == 3 ? 0 : 1);
+    EXPECT_EQ(ds.meta("layers")->numbers[e], 3.0);
+  }
 }
 
 TEST(SimDataset, BadOptionsAreUsageErrors) {

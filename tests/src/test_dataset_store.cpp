@@ -3,6 +3,7 @@
 #include <hdf5.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -277,5 +278,109 @@ TEST(Store, DatasetClaimingMoreThanTheFileHoldsIsRefused) {
     EXPECT_NE(std::string(e.what()).find(path + ": 'readings' claims 16492674416640 values, more than the file's"),
               std::string::npos)
         << e.what();
+  }
+}
+
+// ---- camera frames (/frames) ---------------------------------------------------
+
+namespace {
+
+// small_dataset with two frames per episode: fake "files" (src/ has no codec;
+// the store keeps bytes, datasets/frames.hpp decodes them).
+Dataset with_frames() {
+  Dataset ds = small_dataset(3, 2);
+  Frames& fr = ds.frames;
+  fr.width = 64;
+  fr.height = 48;
+  fr.fps = 53.3;
+  fr.sensor_x = 32;
+  fr.sensor_y = 24;
+  fr.crop = 36;
+  fr.byte_offsets = {0};
+  fr.episode_offsets = {0};
+  for (std::size_t e = 0; e < ds.num_episodes(); ++e) {
+    if (e != 2)  // an episode without frames is allowed
+      for (int k = 0; k < 2; ++k) {
+        for (int b = 0; b < 5 + k + int(e); ++b) fr.encoded.push_back(uint8_t(17 * e + 3 * k + b));
+        fr.byte_offsets.push_back(int64_t(fr.encoded.size()));
+        fr.reading.push_back(ds.episode_offsets[e] + k);
+        fr.timestamps.push_back(0.0025 * k);
+      }
+    fr.episode_offsets.push_back(int64_t(fr.reading.size()));
+  }
+  return ds;
+}
+
+}  // namespace
+
+TEST(StoreFrames, RoundTripKeepsEveryByteAndAttribute) {
+  const Dataset ds = with_frames();
+  const auto path = (temp_dir() / "frames.h5").string();
+  write_dataset(ds, path);
+  const Dataset back = read_dataset(path);
+  const Frames &a = ds.frames, &b = back.frames;
+  EXPECT_EQ(b.encoded, a.encoded);
+  EXPECT_EQ(b.byte_offsets, a.byte_offsets);
+  EXPECT_EQ(b.episode_offsets, a.episode_offsets);
+  EXPECT_EQ(b.reading, a.reading);
+  EXPECT_EQ(b.timestamps, a.timestamps);
+  EXPECT_EQ(b.width, 64);
+  EXPECT_EQ(b.height, 48);
+  EXPECT_EQ(b.fps, 53.3);
+  EXPECT_EQ(b.sensor_x, 32.0);
+  EXPECT_EQ(b.sensor_y, 24.0);
+  EXPECT_EQ(b.crop, 36);
+  EXPECT_EQ(b.episode_frames(2), 0u);
+  // A file without frames reads as before: no frames.
+  write_dataset(small_dataset(3, 2), path);
+  EXPECT_TRUE(read_dataset(path).frames.empty());
+}
+
+TEST(StoreFrames, ValidateNamesTheFileAndTheFault) {
+  struct Case {
+    const char* what;
+    void (*spoil)(Frames&);
+    const char* needle;
+  };
+  const Case cases[] = {
+      {"no size", [](Frames& f) { f.width = 0; }, "frames: size 0 x 48"},
+      {"nan fps", [](Frames& f) { f.fps = std::nan(""); }, "fps"},
+      {"negative crop", [](Frames& f) { f.crop = -2; }, "crop"},
+      {"timestamps short", [](Frames& f) { f.timestamps.pop_back(); }, "timestamps have 7 entries, expected one per frame (8)"},
+      {"byte offsets short", [](Frames& f) { f.byte_offsets.pop_back(); }, "byte_offsets have 8 entries"},
+      {"byte offsets not growing", [](Frames& f) { f.byte_offsets[3] = f.byte_offsets[2]; }, "frame 2 has no bytes"},
+      {"bytes missing", [](Frames& f) { f.encoded.pop_back(); }, "but encoded holds"},
+      {"episode offsets short", [](Frames& f) { f.episode_offsets.pop_back(); }, "episode_offsets have 5 entries, expected episodes + 1 = 6"},
+      {"episode offsets decrease", [](Frames& f) { f.episode_offsets[1] = 3, f.episode_offsets[2] = 2; }, "decrease at episode 1"},
+      {"reading in another episode", [](Frames& f) { f.reading[0] = 4; }, "frame 0 of episode 0 is tied to reading 4, outside the episode's readings 0..2"},
+      {"back in time", [](Frames& f) { f.timestamps[1] = -1; }, "frame 1 of episode 0 goes back in time"},
+      {"time not finite", [](Frames& f) { f.timestamps[0] = std::nan(""); }, "not finite"},
+  };
+  for (const auto& c : cases) {
+    Dataset ds = with_frames();
+    c.spoil(ds.frames);
+    try {
+      ds.validate("data.h5");
+      ADD_FAILURE() << c.what << ": accepted";
+    } catch (const Error& e) {
+      const std::string m = e.what();
+      EXPECT_EQ(m.rfind("data.h5: frames: ", 0), 0u) << c.what << ": " << m;
+      EXPECT_NE(m.find(c.needle), std::string::npos) << c.what << ": " << m;
+    }
+  }
+  // A damaged /frames in a file is refused naming the file, and nothing is half read.
+  const auto path = (temp_dir() / "bad_frames.h5").string();
+  write_dataset(with_frames(), path);
+  {
+    const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    ASSERT_GE(H5Ldelete(f, "frames/reading", H5P_DEFAULT), 0);
+    H5Fclose(f);
+  }
+  try {
+    read_dataset(path);
+    FAIL() << "read a /frames without 'reading'";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(path + ": missing dataset 'frames/reading'"), std::string::npos) << e.what();
   }
 }
