@@ -25,3 +25,7 @@ plies_target_defaults(bench_soak)
 target_link_libraries(bench_soak PRIVATE plies::infer plies::models plies::datasets plies::core CLI11::CLI11)
 target_compile_definitions(bench_soak PRIVATE PLIES_DATA_DIR="${PLIES_DATA_DIR}")
 set_target_properties(bench_soak PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
+# The image baseline (issue 17): ResNet-18 training and inference vs PyTorch for Python
+# (bench/resnet_peer.py); it simulates a camera set with the CLI for the recipe's epoch.
+plies_add_bench(bench_resnet SOURCES bench_resnet.cpp DEPS plies::train_deep)
+add_dependencies(bench_resnet plies)

@@ -13,6 +13,7 @@
 #include "src/plot.hpp"
 #include "train/cv.hpp"
 #include "train/fold.hpp"
+#include "train/image_trainer.hpp"
 
 namespace plies::cli {
 
@@ -27,7 +28,10 @@ void add_cv(CLI::App& app) {
       "  plies cv --model knn:k=10,weights=distance data.h5 --folds 100 --scheme paper\n"
       "  plies cv --model knn data.h5 --scheme group-kfold --folds 5 --group-column cloth --json cv.json\n"
       "  plies cv --model knn:k=10,weights=distance data.h5 --report reports/knn\n"
-      "  plies cv --model cnn-lstm:conv=4,hidden=256,rnn=2 data.h5 --scheme stratified-group-kfold --folds 5");
+      "  plies cv --model cnn-lstm:conv=4,hidden=256,rnn=2 data.h5 --scheme stratified-group-kfold --folds 5\n"
+      "  plies cv --model resnet18:input=56 camera.h5 --folds 3 --epochs 6\n"
+      "resnet18 (the image baseline) scores camera frames (the first level) and episodes on the same episode-grouped\n"
+      "splits as the tactile models: same --seed and --scheme, same test episodes (docs/image-baseline.md).");
   auto data = std::make_shared<std::string>();
   auto opt = std::make_shared<CvOptions>();
   auto scheme = std::make_shared<std::string>("paper");
@@ -37,7 +41,8 @@ void add_cv(CLI::App& app) {
   auto deep = std::make_shared<DeepTrainOptions>();
   sub->add_option("--model", opt->spec,
                   "Model SPEC: knn[:k=5,weights=uniform|distance,algorithm=auto|brute|tree], svm, logreg, forest,\n"
-                  "mlp, cnn, lstm, bilstm, gru, cnn-lstm, cnn-gru (docs/deep-models.md)")
+                  "mlp, cnn, lstm, bilstm, gru, cnn-lstm, cnn-gru (docs/deep-models.md),\n"
+                  "resnet18[:input=224,epochs=30,batch=64,lr=0.001,weights=FILE] (camera frames; docs/image-baseline.md)")
       ->required();
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
   sub->add_option("--folds", *folds, "Folds (paper: random splits); default 100 for paper, 5 otherwise")
@@ -54,6 +59,8 @@ void add_cv(CLI::App& app) {
   sub->add_option("--report", *report, "Write report.md, cv.json and confusion heatmaps (PNG) into DIR")->check(non_empty_path());
   add_rule_option(sub, opt->rule);
   add_deep_train_options(sub, *deep, false);
+  auto weights = std::make_shared<std::string>();
+  add_image_train_options(sub, *weights);
   sub->callback([=] {
     std::vector<NamedPath> outputs = {{"--json", *json}};
     if (!report->empty()) {
@@ -61,13 +68,29 @@ void add_cv(CLI::App& app) {
       for (const char* f : {"report.md", "cv.json", "confusion.png", "confusion_episode.png"})
         outputs.push_back({"--report", (std::filesystem::path(*report) / f).string()});
     }
-    check_outputs_spare_inputs(outputs, {*data});
+    check_outputs_spare_inputs(outputs, {*data, *weights});
     opt->split.scheme = parse_split_scheme(*scheme);
     opt->split.folds = *folds ? *folds : (opt->split.scheme == SplitScheme::Paper ? 100 : 5);
     check_model_spec(opt->spec);
     if (opt->threads < 0) throw UsageError("--threads must be >= 0");
+    const ModelSpec ms = ModelSpec::parse(opt->spec);
+    if (!weights->empty() && !is_image_model(ms.name))
+      throw UsageError("--weights is for resnet18 (torchvision weights); " + ms.name + " has none to load");
+    const bool image = is_image_model(ms.name);
+    const auto io = std::make_shared<ImageTrainOptions>(image ? image_train_options(sub, ms, *deep, *weights)
+                                                              : ImageTrainOptions{});
     const Dataset ds = read_dataset(*data);
-    if (is_deep_spec(opt->spec)) {
+    if (image) {
+      require_frames(ds, *data);
+      opt->sample = "frame";
+      io->progress = opt->progress;
+      const int threads = opt->threads;
+      const std::string spec = opt->spec;
+      const EpisodeRule rule = opt->rule;
+      opt->fold_fn = [&ds, spec, threads, io, rule](const Split& s, uint64_t seed) {
+        return run_fold(ds, spec, s, seed, threads, DeepTrainOptions{}, rule, io.get()).eval;
+      };
+    } else if (is_deep_spec(opt->spec)) {
       deep->progress = opt->progress;
       const int threads = opt->threads;
       const std::string spec = opt->spec;
@@ -92,12 +115,12 @@ void add_cv(CLI::App& app) {
       const std::size_t K = ds.num_classes();
       const std::string tag = r.simulated ? " [SIMULATED]" : "";
       plot::write_heatmap(*report + "/confusion.png", matrix_rows(r.confusion, K), ds.classes, ds.classes,
-                          r.options.spec + ": readings, mean of " + std::to_string(r.folds.size()) + " folds" + tag);
+                          r.options.spec + ": " + r.options.sample + "s, mean of " + std::to_string(r.folds.size()) + " folds" + tag);
       plot::write_heatmap(*report + "/confusion_episode.png", matrix_rows(r.episode_confusion, K), ds.classes,
                           ds.classes, r.options.spec + ": episodes (" + episode_rule_name(r.options.rule) + ")" + tag);
       write_text_atomic(*report + "/cv.json", j.dump(2) + "\n");
       write_text_atomic(*report + "/report.md",
-                 md + "\n![reading-level confusion](confusion.png)\n\n![episode-level confusion](confusion_episode.png)\n");
+                 md + "\n![" + r.options.sample + "-level confusion](confusion.png)\n\n![episode-level confusion](confusion_episode.png)\n");
       std::printf("\nreport: %s/report.md\n", report->c_str());
     }
   });

@@ -11,6 +11,7 @@
 #include "src/splits.hpp"
 #include "train/cv.hpp"
 #include "train/deep_eval.hpp"
+#include "train/image_trainer.hpp"
 
 namespace plies::cli {
 
@@ -21,7 +22,9 @@ void add_evaluate(CLI::App& app) {
       "reading and episode level (episodes decided by --rule; every rule is in --json), normalised confusion\n"
       "matrix, per-class accuracy.\n"
       "Example:\n"
-      "  plies evaluate knn.plies test.h5 --json eval.json");
+      "  plies evaluate knn.plies test.h5 --json eval.json\n"
+      "A resnet18 (image) model scores the dataset's camera frames: frame level first, then episodes decided over\n"
+      "their labelled frames.");
   auto model = std::make_shared<std::string>();
   auto data = std::make_shared<std::string>();
   auto json = std::make_shared<std::string>();
@@ -34,14 +37,24 @@ void add_evaluate(CLI::App& app) {
     check_outputs_spare_inputs({{"--json", *json}}, {*model, *data});
     const ModelFile mf = read_model_file(*model);
     const Dataset ds = read_dataset(*data);
-    const auto sizes = labelled_sizes(ds);
+    const bool image = mf.kind == kImageModelKind;
+    if (image) require_frames(ds, *data);
+    // The samples scored: labelled readings, or labelled frames for an image model.
+    const auto sizes = image ? labelled_frame_counts(ds) : labelled_sizes(ds);
+    const std::string unit = image ? "frame" : "reading";
     if (std::accumulate(sizes.begin(), sizes.end(), std::size_t(0)) == 0)
-      throw Error(*data + ": no labelled readings to evaluate on");
+      throw Error(*data + ": no labelled " + unit + "s to evaluate on");
     std::vector<std::size_t> all(ds.num_episodes());
     for (std::size_t e = 0; e < all.size(); ++e) all[e] = e;
     Evaluation ev;
-    std::string spec;
-    if (mf.kind == "deep") {  // streamed from each grasp's onset, as the engine does
+    std::string spec, weights_source;
+    if (image) {
+      const ImageModel m = image_model_from_file(mf);
+      check_image_model_matches(m, ds, *model, *data);
+      ev = evaluate_image(m, ds, all, *rule, *data);
+      spec = m.spec;
+      weights_source = m.weights_source;
+    } else if (mf.kind == "deep") {  // streamed from each grasp's onset, as the engine does
       const DeepModel m = deep_model_from_file(mf);
       check_deep_model_matches(m, ds, *model, *data);
       ev = evaluate_deep(m, ds, all, *rule);
@@ -55,10 +68,11 @@ void add_evaluate(CLI::App& app) {
     const std::size_t K = ds.num_classes();
     const std::vector<std::size_t> unscored = unlabelled_episodes(sizes);
     std::printf("# %s on %s%s\n\n", spec.c_str(), data->c_str(), ds.is_simulated() ? "  [SIMULATED DATA]" : "");
-    std::printf("balanced accuracy %.3f (readings, %lld), %.3f (episodes, %s, %lld)\n",
-                ev.reading.balanced_accuracy(), static_cast<long long>(ev.reading.total()),
+    if (image) std::printf("weights: %s\n", weights_source.c_str());
+    std::printf("balanced accuracy %.3f (%ss, %lld), %.3f (episodes, %s, %lld)\n", ev.reading.balanced_accuracy(),
+                unit.c_str(), static_cast<long long>(ev.reading.total()),
                 ev.episode.balanced_accuracy(), episode_rule_name(ev.rule), static_cast<long long>(ev.episode.total()));
-    std::printf("accuracy %.3f (readings), %.3f (episodes, %s)\n", ev.reading.accuracy(), ev.episode.accuracy(),
+    std::printf("accuracy %.3f (%ss), %.3f (episodes, %s)\n", ev.reading.accuracy(), unit.c_str(), ev.episode.accuracy(),
                 episode_rule_name(ev.rule));
     std::printf("episodes by rule (balanced accuracy / accuracy):");
     for (EpisodeRule r : kAllEpisodeRules)
@@ -66,12 +80,12 @@ void add_evaluate(CLI::App& app) {
                   ev.episode_by_rule[std::size_t(r)].accuracy());
     std::printf("\n");
     if (!unscored.empty()) {
-      std::printf("not scored: %zu of %zu episodes have no labelled reading: %s\n", unscored.size(),
-                  ds.num_episodes(), episode_list(unscored).c_str());
+      std::printf("not scored: %zu of %zu episodes have no labelled %s: %s\n", unscored.size(), ds.num_episodes(),
+                  unit.c_str(), episode_list(unscored).c_str());
     }
     std::printf("\n");
     std::printf("%s\n", confusion_markdown(ev.reading.normalised(), ds.classes).c_str());
-    std::printf("| class | readings correct / total | accuracy |\n|---|---|---|\n");
+    std::printf("| class | %ss correct / total | accuracy |\n|---|---|---|\n", unit.c_str());
     const auto rec = ev.reading.recall();
     for (std::size_t k = 0; k < K; ++k)
       std::printf("| %s | %lld / %lld | %.3f |\n", ds.classes[k].c_str(), static_cast<long long>(ev.reading.at(k, k)),
@@ -83,6 +97,8 @@ void add_evaluate(CLI::App& app) {
       j["data"] = *data;
       j["simulated"] = ds.is_simulated();
       j["classes"] = ds.classes;
+      j["sample"] = unit;  // what "reading" (the first level) scores
+      if (image) j["weights_source"] = weights_source;
       auto level = [&](const ConfusionMatrix& c) {
         nlohmann::json l;
         l["balanced_accuracy"] = c.balanced_accuracy();

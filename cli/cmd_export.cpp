@@ -7,6 +7,7 @@
 #include "infer/model_file.hpp"
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
+#include "train/image_trainer.hpp"
 #include "train/torchscript_export.hpp"
 
 namespace plies::cli {
@@ -17,7 +18,10 @@ void add_export(CLI::App& app) {
       "Export a trained model.\n"
       "  torchscript: a self-contained .pt for torch.jit.load (Python) / torch::jit::load (C++): forward(window)\n"
       "               gives per-step logits, init_state() + step(reading, state) stream one reading at a time;\n"
-      "               the scaler and class names are inside (deep models).\n"
+      "               the scaler and class names are inside (deep models). resnet18: forward(x) takes float32\n"
+      "               [B, 3, input, input] RGB normalised with ImageNet's mean/std (m.mean, m.std) and gives logits\n"
+      "               [B, K]; preprocess(crop) makes x from uint8 [B, input, input, 3] BGR crops;\n"
+      "               torchvision_state_dict() gives torchvision's names (docs/image-baseline.md).\n"
       "  native:      the engine's file (safetensors layout, readable without LibTorch), checked and rewritten.\n"
       "Example: plies export model.plies --format torchscript -o model.pt");
   auto model = std::make_shared<std::string>();
@@ -32,14 +36,19 @@ void add_export(CLI::App& app) {
     check_outputs_spare_inputs({{"-o", *out}}, {*model});
     const ModelFile f = read_model_file(*model);
     if (*format == "torchscript") {
-      if (f.kind != "deep")
-        throw UsageError("TorchScript export is for deep models; " + *model + " holds a " + f.kind +
-                         " model (use --format native)");
-      export_torchscript(deep_model_from_file(f), *out);
+      if (f.kind == kImageModelKind) {
+        export_torchscript(image_model_from_file(f), *out);
+      } else {
+        if (f.kind != "deep")
+          throw UsageError("TorchScript export is for deep and resnet18 models; " + *model + " holds a " + f.kind +
+                           " model (use --format native)");
+        export_torchscript(deep_model_from_file(f), *out);
+      }
     } else {
       // The checks evaluate and the engine make, so export never writes a
       // file they would refuse.
       if (f.kind == "deep") (void)deep_model_from_file(f);
+      else if (f.kind == kImageModelKind) (void)image_model_from_file(f);
       else (void)classical_model_from_file(f);
       write_model_file(f, *out);
     }

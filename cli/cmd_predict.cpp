@@ -12,6 +12,7 @@
 #include "src/splits.hpp"
 #include "train/cv.hpp"
 #include "train/deep_eval.hpp"
+#include "train/image_trainer.hpp"
 
 namespace plies::cli {
 
@@ -22,14 +23,15 @@ namespace {
 // predicted reading of an episode without labels.
 class EpisodeDecisions {
  public:
-  EpisodeDecisions(const std::string& path, const Dataset& ds, EpisodeRule rule)
+  // `unit`: what the votes are over ("readings", or "frames" for an image model).
+  EpisodeDecisions(const std::string& path, const Dataset& ds, EpisodeRule rule, const char* unit = "readings")
       : path_(path), ds_(ds), rule_(rule), sizes_(path.empty() ? std::vector<std::size_t>() : labelled_sizes(ds)),
         vote_(std::max<std::size_t>(1, longest(ds)), std::max<std::size_t>(1, ds.num_classes())) {
     if (path_.empty()) return;
     out_ = std::make_unique<AtomicOutput>(path_);
     f_ = std::fopen(out_->temp_path().c_str(), "w");
     if (!f_) throw Error(path_ + ": cannot write");
-    std::fprintf(f_, "episode,label,decided,decided_name,rule,readings_voted\n");
+    std::fprintf(f_, "episode,label,decided,decided_name,rule,%s_voted\n", unit);
   }
   ~EpisodeDecisions() {
     if (f_) std::fclose(f_);
@@ -128,6 +130,60 @@ static void predict_deep_csv(const ModelFile& file, const std::string& model, co
   std::printf("wrote %s: %zu readings\n", out.c_str(), ds.num_readings());
 }
 
+// Image models: one row per camera frame, episode by episode; the frame's
+// reading (its row within the episode) and time tie it to the readings.
+static void predict_image_csv(const ModelFile& file, const std::string& model, const std::string& data,
+                              const std::string& out, const std::string& episodes_out, EpisodeRule rule) {
+  const ImageModel m = image_model_from_file(file);
+  const Dataset ds = read_dataset(data);
+  check_image_model_matches(m, ds, model, data);
+  const Frames& fr = ds.frames;
+  const std::size_t K = ds.num_classes();
+  const ImageGeometry g = image_geometry(fr, m.input);  // the data's sensor position
+  ImagePredictor pred(m, 0);
+  EpisodeDecisions decisions(episodes_out, ds, rule, "frames");
+  AtomicOutput ao(out);
+  std::FILE* f = std::fopen(ao.temp_path().c_str(), "w");
+  if (!f) throw Error(out + ": cannot write");
+  std::fprintf(f, "episode,frame,reading,time,predicted");
+  for (const auto& c : m.classes) std::fprintf(f, ",p_%s", c.c_str());
+  std::fprintf(f, "\n");
+  constexpr int64_t kBatch = 32;  // frames per forward pass
+  std::vector<Image> batch;
+  std::vector<float> proba;
+  Progress bar("predict", fr.size(), "frames");
+  for (std::size_t e = 0; e < ds.num_episodes(); ++e) {
+    decisions.begin(e);
+    for (int64_t b = fr.episode_offsets[e]; b < fr.episode_offsets[e + 1]; b += kBatch) {
+      const int64_t n = std::min(kBatch, fr.episode_offsets[e + 1] - b);
+      batch.clear();
+      for (int64_t i = b; i < b + n; ++i) batch.push_back(dataset_frame(ds, std::size_t(i), data));
+      proba.resize(std::size_t(n) * K);
+      pred.predict_proba(batch.data(), std::size_t(n), g.sensor_x, g.sensor_y, proba.data());
+      for (int64_t i = b; i < b + n; ++i) {
+        const float* p = proba.data() + std::size_t(i - b) * K;
+        const int cls = int(std::max_element(p, p + K) - p);
+        const auto row = std::size_t(fr.reading[std::size_t(i)]);
+        decisions.add(e, row, cls, p);
+        std::fprintf(f, "%zu,%lld,%lld,%.6f,%d", e, static_cast<long long>(i - fr.episode_offsets[e]),
+                     static_cast<long long>(int64_t(row) - ds.episode_offsets[e]),
+                     fr.timestamps.empty() ? 0.0 : fr.timestamps[std::size_t(i)], cls);
+        for (std::size_t k = 0; k < K; ++k) std::fprintf(f, ",%.6g", double(p[k]));
+        std::fputc('\n', f);
+      }
+      bar.advance(std::size_t(n));
+    }
+    decisions.end(e);
+  }
+  bar.finish();
+  const bool ok = std::fflush(f) == 0 && !std::ferror(f);
+  std::fclose(f);
+  if (!ok) throw Error(out + ": write failed");
+  ao.commit();
+  decisions.commit();
+  std::printf("wrote %s: %zu frames%s\n", out.c_str(), fr.size(), ds.is_simulated() ? "  [SIMULATED DATA]" : "");
+}
+
 void add_predict(CLI::App& app) {
   auto* sub = app.add_subcommand(
       "predict",
@@ -139,7 +195,11 @@ void add_predict(CLI::App& app) {
       "every predicted reading of an episode without labels.\n"
       "Example:\n"
       "  plies predict knn.plies data.h5 -o predictions.csv\n"
-      "  plies predict cnn_lstm.plies data.h5 -o readings.csv --episodes episodes.csv --rule log-proba");
+      "  plies predict cnn_lstm.plies data.h5 -o readings.csv --episodes episodes.csv --rule log-proba\n"
+      "A resnet18 (image) model predicts every camera frame instead: one row per frame, episode, frame (within the\n"
+      "episode), reading (the frame's reading within the episode), time, predicted class, probabilities; --episodes\n"
+      "decides over each episode's labelled frames.\n"
+      "  plies predict resnet18.plies camera.h5 -o frames.csv --episodes episodes.csv");
   auto model = std::make_shared<std::string>();
   auto data = std::make_shared<std::string>();
   auto out = std::make_shared<std::string>();
@@ -154,6 +214,7 @@ void add_predict(CLI::App& app) {
     check_outputs_spare_inputs({{"-o", *out}, {"--episodes", *episodes}}, {*model, *data});
     const ModelFile mf = read_model_file(*model);  // read once; the kind picks the path
     if (mf.kind == "deep") return predict_deep_csv(mf, *model, *data, *out, *episodes, *rule);
+    if (mf.kind == kImageModelKind) return predict_image_csv(mf, *model, *data, *out, *episodes, *rule);
     const ClassicalModel m = classical_model_from_file(mf);
     const Dataset ds = read_dataset(*data);
     if (ds.num_readings() == 0) throw Error(*data + ": holds no readings to predict");

@@ -9,6 +9,8 @@
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
+#include "models/spec.hpp"
+#include "train/image_trainer.hpp"
 #include "train/sweep.hpp"
 
 namespace plies::cli {
@@ -27,7 +29,9 @@ void add_sweep(CLI::App& app) {
       "  plies sweep --preset models recordings.h5 -o sweeps/models      # which model for these recordings?\n"
       "  plies sweep --preset table3.5 --quick data.h5 -o sweeps/depth\n"
       "  plies sweep docs/sweeps/table3.4-3x10.json data.h5 -o sweeps/table3.4\n"
-      "  mpirun -np 8 --hostfile hosts plies sweep docs/sweeps/table3.4-3x10.json /nfs/data.h5 -o /nfs/sweep");
+      "  mpirun -np 8 --hostfile hosts plies sweep docs/sweeps/table3.4-3x10.json /nfs/data.h5 -o /nfs/sweep\n"
+      "Image cells (resnet18, on camera frames) train by their SPEC: resnet18:input=56,epochs=6,weights=FILE;\n"
+      "--epochs sets theirs too. Their reading-level scores are frame-level (rows say \"sample\": \"frame\").");
   auto config = std::make_shared<std::string>();
   auto data = std::make_shared<std::string>();
   auto preset = std::make_shared<std::string>();
@@ -70,7 +74,17 @@ void add_sweep(CLI::App& app) {
                                {cfg_path, data_path});
     SweepConfig c = preset->empty() ? SweepConfig::from_file(cfg_path) : SweepConfig::preset(*preset, *quick);
     if (*folds) c.split.folds = *folds;
-    if (*epochs) c.train.epochs = *epochs;
+    if (*epochs) {
+      c.train.epochs = *epochs;
+      // Image cells carry their training in the SPEC (part of each job's resume key).
+      for (auto& cell : c.cells) {
+        ModelSpec ms = ModelSpec::parse(cell.spec);
+        if (!is_image_model(ms.name)) continue;
+        ms.params["epochs"] = std::to_string(*epochs);
+        if (cell.label == cell.spec) cell.label = ms.str();
+        cell.spec = ms.str();
+      }
+    }
     if (opt->threads_per_job < 1) throw UsageError("--threads-per-job must be at least 1");
     if (*dry) {
       std::filesystem::create_directories(opt->out_dir);

@@ -13,6 +13,7 @@
 #include "train/cv.hpp"
 #include "train/deep_eval.hpp"
 #include "train/fold.hpp"
+#include "train/image_trainer.hpp"
 
 namespace plies::cli {
 
@@ -25,7 +26,10 @@ void add_train(CLI::App& app) {
       "  plies train --model knn:k=10,weights=distance data.h5 -o knn.plies\n"
       "  plies train --model knn data.h5 --train-frac 1 -o knn_all.plies\n"
       "  plies train --model cnn-lstm:conv=4,hidden=256,rnn=2 data.h5 -o cnn_lstm.plies --epochs 30 \\\n"
-      "      --checkpoint cnn_lstm.ckpt --resume --metrics cnn_lstm.jsonl");
+      "      --checkpoint cnn_lstm.ckpt --resume --metrics cnn_lstm.jsonl\n"
+      "  plies train --model resnet18 camera.h5 -o resnet18.plies --weights resnet18_imagenet.pt\n"
+      "resnet18 trains on the camera frames of the same episodes (plies simulate --camera): the reference recipe,\n"
+      "frame- and episode-level accuracy held out (docs/image-baseline.md).");
   auto spec = std::make_shared<std::string>();
   auto data = std::make_shared<std::string>();
   auto out = std::make_shared<std::string>();
@@ -43,17 +47,46 @@ void add_train(CLI::App& app) {
                   "Threads for fitting; default 1 for classical models, all cores (intra-op) for deep models")
       ->check(whole_number(0));
   add_deep_train_options(sub, *deep, true);
+  auto weights = std::make_shared<std::string>();
+  add_image_train_options(sub, *weights);
   sub->callback([=] {
     check_outputs_spare_inputs({{"-o", *out}, {"--metrics", deep->metrics_log}, {"--checkpoint", deep->checkpoint}},
-                               {*data});
+                               {*data, *weights});
     const ModelSpec ms = ModelSpec::parse(*spec);
     check_model_spec(*spec);
     if (!(*frac > 0.0 && *frac <= 1.0)) throw UsageError("--train-frac must be in (0, 1]");
+    if (!weights->empty() && !is_image_model(ms.name))
+      throw UsageError("--weights is for resnet18 (torchvision weights); " + ms.name + " has none to load");
+    // Usage errors before the data is read.
+    const ImageTrainOptions image = is_image_model(ms.name) ? image_train_options(sub, ms, *deep, *weights)
+                                                            : ImageTrainOptions{};
     const Dataset ds = read_dataset(*data);
+    if (is_image_model(ms.name)) require_frames(ds, *data);
     const auto sizes = labelled_sizes(ds);
     if (const auto unlabelled = unlabelled_episodes(sizes); !unlabelled.empty())
       std::fprintf(stderr, "train: %s\n", left_out_message(unlabelled, ds.num_episodes(), "no labelled reading").c_str());
     const Split split = train_split(ds, sizes, *frac, *seed);
+    if (is_image_model(ms.name)) {
+      ImageTrainOptions o = image;
+      o.seed = *seed;
+      o.threads = sub->count("--threads") ? *threads : 0;
+      const ImageModel m = train_image_model(ds, split.train, o);
+      std::printf("trained resnet18 (%d x %d input) on %zu episodes (%lld frames): %d epochs, best validation balanced "
+                  "accuracy %.3f (epoch %d); weights %s%s\n",
+                  m.input, m.input, split.train.size(), m.training.value("train_frames", 0LL),
+                  m.training.value("epochs_run", 0), m.training.value("best_val_bacc", -1.0),
+                  m.training.value("best_epoch", 0), m.weights_source.c_str(),
+                  ds.is_simulated() ? "  [SIMULATED DATA]" : "");
+      if (!split.test.empty()) {
+        const Evaluation ev = evaluate_image(m, ds, split.test, kDefaultEpisodeRule, *data, o.threads);
+        std::printf("held out %zu episodes: balanced accuracy %.3f (frames, %lld), %.3f (episodes, %s)\n",
+                    split.test.size(), ev.reading.balanced_accuracy(), static_cast<long long>(ev.reading.total()),
+                    ev.episode.balanced_accuracy(), episode_rule_name(ev.rule));
+      }
+      save_image_model(m, *out);
+      std::printf("wrote %s\n", out->c_str());
+      return;
+    }
     if (is_deep_model(ms.name)) {
       DeepTrainOptions o = *deep;
       o.seed = *seed;

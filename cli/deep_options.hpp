@@ -3,7 +3,10 @@
 
 #include <CLI/CLI.hpp>
 
+#include "models/spec.hpp"
+#include "src/error.hpp"
 #include "train/deep_trainer.hpp"
+#include "train/image_trainer.hpp"
 
 namespace plies::cli {
 
@@ -11,10 +14,10 @@ namespace plies::cli {
 // --clip, --weight-decay, --aug-offset/gain/noise, --no-balance under a "Deep models" group; with
 // `checkpointing`, also --checkpoint, --resume and --metrics.
 inline void add_deep_train_options(CLI::App* sub, DeepTrainOptions& o, bool checkpointing) {
-  const std::string g = "Deep models (mlp, cnn, lstm, bilstm, gru, cnn-lstm, cnn-gru)";
-  sub->add_option("--epochs", o.epochs, "Maximum epochs")->capture_default_str()->group(g);
-  sub->add_option("--batch", o.batch, "Windows per batch")->capture_default_str()->group(g);
-  sub->add_option("--lr", o.lr, "Adam learning rate (cosine-annealed to lr/20)")->capture_default_str()->group(g);
+  const std::string g = "Deep models (mlp, cnn, lstm, bilstm, gru, cnn-lstm, cnn-gru; resnet18 where noted)";
+  sub->add_option("--epochs", o.epochs, "Maximum epochs (resnet18: 30, every one run unless --patience is given)")->capture_default_str()->group(g);
+  sub->add_option("--batch", o.batch, "Windows per batch (resnet18: images, default 64)")->capture_default_str()->group(g);
+  sub->add_option("--lr", o.lr, "Adam learning rate (cosine-annealed to lr/20; resnet18: constant, default 1e-3)")->capture_default_str()->group(g);
   sub->add_option("--window", o.window,
                   "Readings per training window; default: the longest episode's labelled readings, at most 128.\n"
                   "An episode no longer than the window trains whole and from every --stride readings on, down to\n"
@@ -26,7 +29,7 @@ inline void add_deep_train_options(CLI::App* sub, DeepTrainOptions& o, bool chec
   sub->add_option("--burn-in", o.burn_in,
                   "Unscored readings at the start of each window that begins after its segment's onset")
       ->capture_default_str()->group(g);
-  sub->add_option("--patience", o.patience, "Epochs without a better validation score before stopping")
+  sub->add_option("--patience", o.patience, "Epochs without a better validation score before stopping (resnet18: default 0 = never)")
       ->capture_default_str()->group(g);
   sub->add_option("--val-frac", o.val_frac, "Share of each class's training episodes held out for early stopping")
       ->capture_default_str()->group(g);
@@ -46,6 +49,44 @@ inline void add_deep_train_options(CLI::App* sub, DeepTrainOptions& o, bool chec
   sub->add_option("--checkpoint", o.checkpoint, "Checkpoint FILE after every epoch")->check(non_empty_path())->group(g);
   sub->add_flag("--resume", o.resume, "Continue from --checkpoint if it exists")->group(g);
   sub->add_option("--metrics", o.metrics_log, "Write one JSON line per epoch to FILE")->check(non_empty_path())->group(g);
+}
+
+// Adds --weights FILE under an "Image model (resnet18)" group.
+inline void add_image_train_options(CLI::App* sub, std::string& weights) {
+  sub->add_option("--weights", weights,
+                  "resnet18: start from torchvision ResNet-18 weights in FILE: a state dict saved by Python\n"
+                  "(torch.save(model.state_dict(), FILE)) or a TorchScript file. A head of another size (ImageNet's\n"
+                  "1000 classes) loads all but fc, which is re-initialised. Default: train from scratch (no weights\n"
+                  "are downloaded); the model file and the report say which")
+      ->check(CLI::ExistingFile)
+      ->group("Image model (resnet18, on camera frames)");
+}
+
+// The options of a resnet18 run: the reference recipe (Adam 1e-3, batch 64,
+// 30 epochs, no early stopping), then the SPEC's parameters, then the deep
+// flags that apply to it where given (--epochs, --batch, --lr, --patience,
+// --val-frac, --checkpoint, --resume, --metrics) and --weights. A deep flag
+// that does not apply (--window, --aug-noise, ...) is a usage error, never
+// silently ignored.
+inline ImageTrainOptions image_train_options(const CLI::App* sub, const ModelSpec& spec, const DeepTrainOptions& d,
+                                             const std::string& weights) {
+  for (const char* flag : {"--window", "--stride", "--burn-in", "--clip", "--weight-decay", "--aug-offset",
+                           "--aug-gain", "--aug-noise", "--no-balance"})
+    if (sub->get_option_no_throw(flag) && sub->count(flag))
+      throw UsageError(std::string(flag) + " does not apply to resnet18 (an image model; docs/image-baseline.md)");
+  ImageTrainOptions o = image_options_from_spec(spec);
+  const auto given = [sub](const char* flag) { return sub->get_option_no_throw(flag) && sub->count(flag) > 0; };
+  if (given("--epochs")) o.epochs = d.epochs;
+  if (given("--batch")) o.batch = d.batch;
+  if (given("--lr")) o.lr = d.lr;
+  if (given("--patience")) o.patience = d.patience;
+  if (given("--val-frac")) o.val_frac = d.val_frac;
+  o.checkpoint = d.checkpoint;
+  o.resume = d.resume;
+  o.metrics_log = d.metrics_log;
+  if (!weights.empty()) o.weights = weights;
+  check_image_train_options(o);
+  return o;
 }
 
 }  // namespace plies::cli

@@ -117,6 +117,10 @@ std::shared_ptr<const EngineModel> EngineModel::from_file(const ModelFile& f, En
     m->path = f.path;
     return m;
   }
+  if (f.kind == "resnet18")  // the image baseline: frames, not readings
+    throw Error(where + ": a resnet18 (image) model: the tactile engine streams readings; use plies evaluate or "
+                        "plies predict on a dataset with camera frames, or an image policy (plies trials --method "
+                        "feedback-image --image-model FILE), which run it on frames");
   if (!is_classical_kind(f.kind))
     throw Error(where + ": a " + f.kind + " model, expected a deep or classical (knn, svm, logreg, forest) model");
   auto m = std::make_shared<EngineModel>();

@@ -8,3 +8,8 @@ target_link_libraries(plies_models PRIVATE svm Eigen3::Eigen)  # libsvm (Debian 
 plies_add_library(deep_net
   SOURCES deep_spec.cpp deep_net.cpp
   PUBLIC_DEPS plies::models plies::infer torch)
+# torchvision's ResNet-18 (the image baseline) and the reader of PyTorch
+# weight files (state dicts, TorchScript): LibTorch in resnet18.cpp only.
+plies_add_library(resnet18
+  SOURCES resnet18.cpp
+  PUBLIC_DEPS plies::core torch)

@@ -14,6 +14,7 @@ PACKAGES=(
   libopenmpi-dev openmpi-bin
   libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-h5py python3-numpy python3-sklearn python3-torch   # peers for parity tests and benchmarks
+  python3-torchvision                      # ResNet-18 parity (tests/models) and the image benchmark
   pybind11-dev python3-dev python3-pytest   # the Python module (python/, `import plies`) and its pytest suite
   ros-core libroscpp-dev libstd-msgs-dev python3-rospy python3-std-msgs   # the ROS 1 node (ros/) and its roscore + rospy test
   clang-22 libclang-rt-22-dev              # RealtimeSanitizer over the engine (scripts/sanitize.sh realtime)

@@ -147,6 +147,15 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
   const std::size_t K = ds.num_classes();
   const auto groups = episode_groups(ds, opt.group_column);
   const auto sizes = labelled_sizes(ds);
+  // The samples the folds count: labelled readings, or labelled frames for the image model.
+  std::vector<std::size_t> samples = sizes;
+  if (opt.sample == "frame") {
+    samples.assign(ds.num_episodes(), 0);
+    if (!ds.frames.empty())
+      for (std::size_t e = 0; e < ds.num_episodes(); ++e)
+        for (int64_t f = ds.frames.episode_offsets[e]; f < ds.frames.episode_offsets[e + 1]; ++f)
+          samples[e] += ds.reading_label(std::size_t(ds.frames.reading[std::size_t(f)]), e) >= 0;
+  }
   std::vector<Split> splits;
   try {
     splits = make_splits(ds.labels, groups, sizes, ds.classes, opt.split);
@@ -204,8 +213,8 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
         fold.test_episodes = s.test.size();
         fold.test_episode_ids = s.test;
         fold.episodes = ev.episodes;
-        for (std::size_t e : s.train) fold.train_readings += sizes[e];
-        for (std::size_t e : s.test) fold.test_readings += sizes[e];
+        for (std::size_t e : s.train) fold.train_readings += samples[e];
+        for (std::size_t e : s.test) fold.test_readings += samples[e];
         fold.balanced_accuracy = ev.reading.balanced_accuracy();
         fold.episode_balanced_accuracy = ev.episode.balanced_accuracy();
         for (std::size_t k = 0; k < kEpisodeRules; ++k)
@@ -285,6 +294,7 @@ nlohmann::json cv_json(const CvResult& r) {
   j["seed"] = r.options.split.seed;
   j["group_column"] = r.options.group_column.empty() ? "episode" : r.options.group_column;
   j["classes"] = r.classes;
+  j["sample"] = r.options.sample;  // what "reading" (the first level) and train/test_readings count
   j["threads"] = r.threads;
   j["elapsed_seconds"] = r.elapsed_seconds;
   j["episodes_not_scored"] = r.unscored;
@@ -397,7 +407,8 @@ std::string cv_markdown(const CvResult& r) {
          episode_list(r.unscored) + ").\n\n";
   }
   s += "| level | balanced accuracy (mean +- std over folds) | accuracy |\n|---|---|---|\n";
-  std::snprintf(buf, sizeof buf, "| reading | %.3f +- %.3f | %.3f +- %.3f |\n", r.balanced_accuracy.mean,
+  const std::string& unit = r.options.sample;  // "reading" or "frame"
+  std::snprintf(buf, sizeof buf, "| %s | %.3f +- %.3f | %.3f +- %.3f |\n", unit.c_str(), r.balanced_accuracy.mean,
                 r.balanced_accuracy.std, r.accuracy.mean, r.accuracy.std);
   s += buf;
   for (EpisodeRule rule : kAllEpisodeRules) {
@@ -407,11 +418,11 @@ std::string cv_markdown(const CvResult& r) {
     s += buf;
   }
   s += "\n";
-  s += "## Average normalised confusion matrix, readings\n\n" + confusion_markdown(r.confusion, r.classes) + "\n";
+  s += "## Average normalised confusion matrix, " + unit + "s\n\n" + confusion_markdown(r.confusion, r.classes) + "\n";
   s += std::string("## Average normalised confusion matrix, episodes (") + episode_rule_name(r.options.rule) +
        ")\n\n" + confusion_markdown(r.episode_confusion, r.classes) +
        "\n";
-  s += "## Per class (pooled over folds)\n\n| class | readings correct / total | accuracy | episodes correct / "
+  s += "## Per class (pooled over folds)\n\n| class | " + unit + "s correct / total | accuracy | episodes correct / "
        "total | accuracy |\n|---|---|---|---|---|\n";
   for (std::size_t k = 0; k < K; ++k) {
     const auto rs = r.pooled.support(k), es = r.episode_pooled.support(k);

@@ -89,6 +89,10 @@ struct CvOptions {
   // deep models: train/fold.hpp sets it); empty = the classical `spec`. Such
   // folds run one at a time, each using `threads` inside.
   std::function<Evaluation(const Split& split, uint64_t seed)> fold_fn;
+  // What the first level scores: "reading", or "frame" for the image model
+  // (resnet18: its fold_fn predicts camera frames). Reports name it, and
+  // the folds' train/test sample counts count labelled frames.
+  std::string sample = "reading";
 };
 
 struct CvFold {

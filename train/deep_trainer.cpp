@@ -16,9 +16,12 @@
 #include "src/metrics.hpp"
 #include "src/progress.hpp"
 #include "src/rng.hpp"
+#include "train/trainer_detail.hpp"
 
 namespace plies {
 namespace {
+
+using detail::Progressed;
 
 namespace F = torch::nn::functional;
 using Clock = std::chrono::steady_clock;
@@ -90,25 +93,6 @@ std::vector<SegmentData> prepare(const Dataset& ds, const std::vector<Segment>& 
   return out;
 }
 
-// Stratified, episode-grouped validation split of the training episodes.
-void split_validation(const Dataset& ds, const std::vector<std::size_t>& episodes, double frac, uint64_t seed,
-                      std::vector<std::size_t>& fit, std::vector<std::size_t>& val) {
-  std::vector<std::vector<std::size_t>> by_class(ds.num_classes());
-  for (auto e : episodes) by_class[std::size_t(ds.labels[e])].push_back(e);
-  Rng rng(derive_seed(seed, 0x7661));
-  for (auto& eps : by_class) {
-    shuffle(eps.begin(), eps.end(), rng);
-    // Keep at least 2 episodes of a class for fitting; validate on the rest of the share.
-    std::size_t nv = eps.size() >= 3 ? std::size_t(std::lround(frac * double(eps.size()))) : 0;
-    nv = std::min(nv, eps.size() >= 2 ? eps.size() - 2 : 0);
-    if (frac > 0 && nv == 0 && eps.size() >= 4) nv = 1;
-    val.insert(val.end(), eps.begin(), eps.begin() + long(nv));
-    fit.insert(fit.end(), eps.begin() + long(nv), eps.end());
-  }
-  std::sort(fit.begin(), fit.end());
-  std::sort(val.begin(), val.end());
-}
-
 double balanced_accuracy_of(TactileNet& net, const DeepArch& a, const std::vector<SegmentData>& segs) {
   ConfusionMatrix cm(std::size_t(a.classes));
   for (const auto& s : segs) {
@@ -137,23 +121,40 @@ void augment_window(float* x, std::size_t T, std::size_t C, const DeepTrainOptio
   }
 }
 
+}  // namespace
+
+// ---- shared with train/image_trainer.cpp (train/trainer_detail.hpp)
+
+namespace detail {
+
+// Stratified, episode-grouped validation split of the training episodes.
+void split_validation(const Dataset& ds, const std::vector<std::size_t>& episodes, double frac, uint64_t seed,
+                      std::vector<std::size_t>& fit, std::vector<std::size_t>& val) {
+  std::vector<std::vector<std::size_t>> by_class(ds.num_classes());
+  for (auto e : episodes) by_class[std::size_t(ds.labels[e])].push_back(e);
+  Rng rng(derive_seed(seed, 0x7661));
+  for (auto& eps : by_class) {
+    shuffle(eps.begin(), eps.end(), rng);
+    // Keep at least 2 episodes of a class for fitting; validate on the rest of the share.
+    std::size_t nv = eps.size() >= 3 ? std::size_t(std::lround(frac * double(eps.size()))) : 0;
+    nv = std::min(nv, eps.size() >= 2 ? eps.size() - 2 : 0);
+    if (frac > 0 && nv == 0 && eps.size() >= 4) nv = 1;
+    val.insert(val.end(), eps.begin(), eps.begin() + long(nv));
+    fit.insert(fit.end(), eps.begin() + long(nv), eps.end());
+  }
+  std::sort(fit.begin(), fit.end());
+  std::sort(val.begin(), val.end());
+}
+
 // ---- checkpoints: model, optimizer, best weights and progress, atomically.
 
-struct Progressed {
-  int epoch = 0;  // epochs completed
-  double best = -1.0;
-  int best_epoch = -1;
-  int since_best = 0;
-  nlohmann::json history = nlohmann::json::array();
-};
-
-void save_checkpoint(const std::string& path, TactileNet& net, torch::optim::Adam& opt, TactileNet& best,
+void save_checkpoint(const std::string& path, torch::nn::Module& net, torch::optim::Adam& opt, torch::nn::Module& best,
                      const Progressed& p, const nlohmann::json& identity) {
   torch::serialize::OutputArchive ar;
   torch::serialize::OutputArchive model, optim, best_ar;
-  net->save(model);
+  net.save(model);
   opt.save(optim);
-  best->save(best_ar);
+  best.save(best_ar);
   ar.write("model", model);
   ar.write("optim", optim);
   ar.write("best", best_ar);
@@ -193,7 +194,7 @@ void cut_metrics_log(const std::string& path, int epochs) {
   if (keep < text.size()) std::filesystem::resize_file(path, keep, ec);
 }
 
-bool load_checkpoint(const std::string& path, TactileNet& net, torch::optim::Adam& opt, TactileNet& best,
+bool load_checkpoint(const std::string& path, torch::nn::Module& net, torch::optim::Adam& opt, torch::nn::Module& best,
                      Progressed& p, const nlohmann::json& identity) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) return false;
@@ -222,9 +223,9 @@ bool load_checkpoint(const std::string& path, TactileNet& net, torch::optim::Ada
     ar.read("model", model);
     ar.read("optim", optim);
     ar.read("best", best_ar);
-    net->load(model);
+    net.load(model);
     opt.load(optim);
-    best->load(best_ar);
+    best.load(best_ar);
   } catch (const Error&) {
     throw;
   } catch (const std::exception& e) {
@@ -240,7 +241,7 @@ bool load_checkpoint(const std::string& path, TactileNet& net, torch::optim::Ada
   return true;
 }
 
-}  // namespace
+}  // namespace detail
 
 int set_torch_threads(int threads) {
   const int n = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
@@ -312,7 +313,7 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
                 std::to_string(K));
 
   std::vector<std::size_t> fit_eps, val_eps;
-  split_validation(ds, train_episodes, opt.val_frac, opt.seed, fit_eps, val_eps);
+  detail::split_validation(ds, train_episodes, opt.val_frac, opt.seed, fit_eps, val_eps);
   const auto fit_segs = labelled_segments(ds, fit_eps);
   if (fit_segs.empty()) throw Error("no labelled readings in the training episodes");
   const Scaler scaler = fit_scaler(ds, fit_segs);
@@ -371,11 +372,11 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
     auto bp = best->named_parameters();
     for (auto& p : net->named_parameters()) bp[p.key()].copy_(p.value());
   }
-  if (opt.resume && !opt.checkpoint.empty()) load_checkpoint(opt.checkpoint, net, adam, best, prog, identity);
+  if (opt.resume && !opt.checkpoint.empty()) detail::load_checkpoint(opt.checkpoint, *net, adam, *best, prog, identity);
 
   std::ofstream log;
   if (!opt.metrics_log.empty()) {
-    if (prog.epoch > 0) cut_metrics_log(opt.metrics_log, prog.epoch);
+    if (prog.epoch > 0) detail::cut_metrics_log(opt.metrics_log, prog.epoch);
     log.open(opt.metrics_log, prog.epoch > 0 ? std::ios::app : std::ios::trunc);
     if (!log) throw Error(opt.metrics_log + ": cannot open the metrics log for writing");
   }
@@ -465,7 +466,7 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
     std::snprintf(suffix, sizeof suffix, "epoch %d/%d loss %.3f acc %.3f val %.3f %.0f rd/s", prog.epoch,
                   opt.epochs, train_loss, train_acc, val_bacc, rps);
     bar.set_suffix(suffix);
-    if (!opt.checkpoint.empty()) save_checkpoint(opt.checkpoint, net, adam, best, prog, identity);
+    if (!opt.checkpoint.empty()) detail::save_checkpoint(opt.checkpoint, *net, adam, *best, prog, identity);
   }
   bar.finish();
 

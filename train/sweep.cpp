@@ -378,6 +378,7 @@ nlohmann::json run_sweep_job(const Dataset& ds, const SweepConfig& c, const Swee
     for (EpisodeRule rule : kAllEpisodeRules)
       row["episode_bacc_by_rule"][episode_rule_name(rule)] = r.eval.episode_by_rule[std::size_t(rule)].balanced_accuracy();
     row["accuracy"] = cm.accuracy();
+    if (is_image_spec(cell.spec)) row["sample"] = "frame";  // reading_bacc scores camera frames here
     row["confusion"] = cm.counts;
     row["episode_confusion"] = r.eval.episode.counts;
     row["episodes"] = episode_outcomes_json(r.eval.episodes);
@@ -572,7 +573,13 @@ std::string sweep_markdown(const SweepConfig& c, const std::vector<nlohmann::jso
   if (any_deep)
     s << "; deep cells: at most " << c.train.epochs << " epochs, window "
       << (c.train.window > 0 ? std::to_string(c.train.window) : std::string("from the episodes"));
-  s << ". Balanced accuracy, mean +- std over folds and seeds.\n\n";
+  s << ". Balanced accuracy, mean +- std over folds and seeds.";
+  for (const auto& cell : c.cells)
+    if (is_image_spec(cell.spec)) {
+      s << " Image cells (resnet18) score camera frames at the reading level, on the same test episodes.";
+      break;
+    }
+  s << "\n\n";
   s << "| model | reading-level | episode-level (" << episode_rule_name(c.rule) << ") | jobs | reference" << (c.reference_note.empty() ? "" : " (" + c.reference_note + ")") << " |\n|---|---|---|---|---|\n";
   char buf[256];
   for (std::size_t k = 0; k < c.cells.size(); ++k) {
@@ -706,6 +713,11 @@ std::string sweep_train_command(const SweepConfig& c, std::size_t k, const std::
 }
 
 void check_sweep_against_data(const SweepConfig& c, const Dataset& ds) {
+  // An image cell (resnet18) needs frames: said once, before any job runs.
+  for (const auto& cell : c.cells)
+    if (is_image_spec(cell.spec) && ds.frames.empty())
+      throw Error("cell '" + cell.label + "' is an image model: the data has no camera frames (plies simulate "
+                  "--camera, or import --frames)");
   if (c.episode_groups.empty() || ds.meta(c.episode_groups)) return;
   std::string names;
   for (const auto& m : ds.episode_meta) names += (names.empty() ? "" : ", ") + m.name;

@@ -7,6 +7,7 @@
 
 #include <sstream>
 
+#include "models/resnet18.hpp"
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
 
@@ -134,7 +135,91 @@ def forward(self, window: Tensor) -> Tensor:
     return y
 )TS";
 
+// ResNet-18 as TorchScript functions over flat parameters (eval mode).
+std::string resnet_source() {
+  std::ostringstream s;
+  const auto bn = [&s](const std::string& x, const std::string& p) {
+    const std::string q = ident(p);
+    s << "    " << x << " = torch.batch_norm(" << x << ", self." << q << "_weight, self." << q << "_bias, self." << q
+      << "_running_mean, self." << q << "_running_var, False, 0.1, 1e-05, False)\n";
+  };
+  s << "def forward(self, x: Tensor) -> Tensor:\n";
+  s << "    x = torch.conv2d(x, self.conv1_weight, None, [2, 2], [3, 3])\n";
+  bn("x", "bn1");
+  s << "    x = torch.max_pool2d(torch.relu(x), [3, 3], [2, 2], [1, 1])\n";
+  for (int l = 1; l <= 4; ++l)
+    for (int b = 0; b < 2; ++b) {
+      const std::string p = "layer" + std::to_string(l) + "." + std::to_string(b), q = ident(p);
+      const int stride = (l > 1 && b == 0) ? 2 : 1;
+      s << "    y = torch.conv2d(x, self." << q << "_conv1_weight, None, [" << stride << ", " << stride << "], [1, 1])\n";
+      bn("y", p + ".bn1");
+      s << "    y = torch.relu(y)\n";
+      s << "    y = torch.conv2d(y, self." << q << "_conv2_weight, None, [1, 1], [1, 1])\n";
+      bn("y", p + ".bn2");
+      if (l > 1 && b == 0) {
+        s << "    z = torch.conv2d(x, self." << q << "_downsample_0_weight, None, [2, 2], [0, 0])\n";
+        bn("z", p + ".downsample.1");
+        s << "    x = torch.relu(y + z)\n";
+      } else {
+        s << "    x = torch.relu(y + x)\n";
+      }
+    }
+  s << "    x = torch.flatten(torch.adaptive_avg_pool2d(x, [1, 1]), 1)\n";
+  s << "    return torch.addmm(self.fc_bias, x, self.fc_weight.t())\n";
+  return s.str();
+}
+
+const char* kPreprocessSource = R"TS(
+def preprocess(self, crop: Tensor) -> Tensor:
+    x = crop.flip([3]).permute([0, 3, 1, 2]).float() / 255.0
+    return (x - self.mean.reshape([1, 3, 1, 1])) / self.std.reshape([1, 3, 1, 1])
+)TS";
+
 }  // namespace
+
+void export_torchscript(const ImageModel& m, const std::string& path) {
+  torch::jit::Module mod("plies_resnet18");
+  const auto shapes = resnet18_tensor_shapes(int64_t(m.classes.size()));
+  std::ostringstream sd;
+  sd << "def torchvision_state_dict(self) -> Dict[str, Tensor]:\n    d: Dict[str, Tensor] = {}\n";
+  for (const auto& [name, shape] : shapes) {
+    const auto it = m.weights.find(name);
+    if (it == m.weights.end()) throw Error("TorchScript export of resnet18: weight '" + name + "' is missing");
+    auto t = torch::from_blob(const_cast<float*>(it->second.data()), shape, torch::kFloat32).clone();
+    if (name.find("running_") != std::string::npos) mod.register_buffer(ident(name), t);
+    else mod.register_parameter(ident(name), t, false);
+    sd << "    d[\"" << name << "\"] = self." << ident(name) << "\n";
+    // torchvision's state dict also holds each batch norm's counter (unused in eval).
+    if (name.size() > 13 && name.compare(name.size() - 13, 13, ".running_mean") == 0)
+      sd << "    d[\"" << name.substr(0, name.size() - 13) << ".num_batches_tracked\"] = torch.tensor(0)\n";
+  }
+  sd << "    return d\n";
+  mod.register_buffer("mean", torch::tensor(std::vector<float>(m.mean.begin(), m.mean.end())));
+  mod.register_buffer("std", torch::tensor(std::vector<float>(m.std.begin(), m.std.end())));
+  c10::List<std::string> classes(m.classes);
+  mod.register_attribute("classes", c10::ListType::create(c10::StringType::get()), classes);
+  mod.register_attribute("arch", c10::StringType::get(), std::string("resnet18"));
+  mod.register_attribute("spec", c10::StringType::get(), m.spec);
+  mod.register_attribute("weights_source", c10::StringType::get(), m.weights_source);
+  for (const auto& [key, v] : {std::pair{"input", m.input}, std::pair{"resize", m.resize}, std::pair{"crop", m.crop},
+                               std::pair{"frame_width", m.frame_width}, std::pair{"frame_height", m.frame_height}})
+    mod.register_attribute(key, c10::IntType::get(), int64_t(v));
+  mod.register_attribute("sensor_x", c10::FloatType::get(), m.sensor_x);
+  mod.register_attribute("sensor_y", c10::FloatType::get(), m.sensor_y);
+  try {
+    mod.define(resnet_source());
+    mod.define(kPreprocessSource);
+    mod.define(sd.str());
+  } catch (const std::exception& e) {
+    std::string what = e.what();
+    what = what.substr(what.find_first_not_of('\n'));
+    throw Error("TorchScript export of resnet18 failed to compile: " + what.substr(0, what.find('\n')));
+  }
+  mod.eval();
+  AtomicOutput out(path);
+  mod.save(out.temp_path());
+  out.commit();
+}
 
 void export_torchscript(const DeepModel& m, const std::string& path) {
   std::string cls = "plies_" + m.arch.name();  // a Python class name: no "-"

@@ -16,10 +16,27 @@
 #include <string>
 
 #include "infer/deep_model.hpp"
+#include "train/image_trainer.hpp"
 
 namespace plies {
 
 // Writes `path` atomically. Throws plies::Error.
 void export_torchscript(const DeepModel& m, const std::string& path);
+
+// The image model (ResNet-18), self-contained the same way:
+//
+//   m = torch.jit.load("resnet18.pt")
+//   logits = m.forward(x)          # x: float32 [B, 3, m.input, m.input], RGB on [0, 1] normalised
+//                                  #    with m.mean / m.std (torchvision's ToTensor + Normalize) -> [B, K]
+//   x = m.preprocess(crop)         # crop: uint8 [B, m.input, m.input, 3] BGR (OpenCV's order) -> x
+//   sd = m.torchvision_state_dict()   # torchvision names, for
+//                                     # torchvision.models.resnet18(num_classes=K).load_state_dict(sd)
+//   m.classes, m.input, m.resize, m.crop, m.sensor_x, m.sensor_y, m.frame_width, m.frame_height,
+//   m.weights_source
+//
+// forward() is the network alone (eval mode: batch norm's running
+// statistics); the crop around the sensor and its resize are the caller's
+// (docs/image-baseline.md gives them in OpenCV).
+void export_torchscript(const ImageModel& m, const std::string& path);
 
 }  // namespace plies
