@@ -60,6 +60,7 @@ add_subdirectory(train)
 add_subdirectory(infer)
 add_subdirectory(policy)
 add_subdirectory(sensor)   # the ReSkin serial reader, board emulator, recorder
+add_subdirectory(reproduce)  # plies reproduce's pipeline: every table of the reference work
 add_subdirectory(cli)
 if(PLIES_BUILD_PYTHON)
   add_subdirectory(python)

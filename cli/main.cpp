@@ -4,7 +4,8 @@
 // Two binaries come from this file. LibTorch's static initialisers take 0.5-4 s
 // on every start, so `plies` itself links no LibTorch: it runs the commands
 // that never train or export a deep model (import, info, simulate, plot, run,
-// trials) and hands every other command, unchanged, to `plies-torch` beside it
+// trials of the tactile methods) and hands every other command, unchanged
+// (trials with --image-model included), to `plies-torch` beside it
 // (PLIES_CLI_WITH_TORCH=1: every command). A user only ever types `plies`.
 #include <unistd.h>
 
@@ -24,8 +25,15 @@ namespace {
 
 #if !PLIES_CLI_WITH_TORCH
 // The subcommands this binary runs itself; anything else goes to plies-torch.
-bool runs_without_torch(std::string_view arg) {
-  for (std::string_view c : {"import", "info", "simulate", "plot", "run", "trials", "emulate", "record", "--version"})
+// `trials` with an image model runs the ResNet-18 (LibTorch): plies-torch too.
+bool runs_without_torch(int argc, char** argv) {
+  const std::string_view arg = argv[1];
+  if (arg == "trials") {
+    for (int i = 2; i < argc; ++i)
+      if (std::string_view(argv[i]).rfind("--image-model", 0) == 0) return false;
+    return true;
+  }
+  for (std::string_view c : {"import", "info", "simulate", "plot", "run", "emulate", "record", "--version"})
     if (arg == c) return true;
   return false;
 }
@@ -41,6 +49,13 @@ int hand_off_to_torch_build(char** argv) {
   }
   std::string path(self, std::size_t(n));
   path = path.substr(0, path.rfind('/') + 1) + "plies-torch";
+  // LibTorch's OpenMP workers spin while they wait for work by default. On
+  // a 2-core machine with anything else running (another job, the policy
+  // loop's renderer) the spin took 56 % of a ResNet-18 epoch's cycles: 58 s
+  // an epoch at 56 x 56 against 24 s with passive waiting (docs/image-baseline.md).
+  // libgomp reads this once, when it loads, so it is set here, before the
+  // exec; a user's own setting wins.
+  setenv("OMP_WAIT_POLICY", "PASSIVE", 0);
   execv(path.c_str(), argv);
   // A copy of plies outside its build folder: the plies-torch that was built with it.
   if (errno == ENOENT && path != PLIES_TORCH_BUILT_AT) {
@@ -57,7 +72,7 @@ int hand_off_to_torch_build(char** argv) {
 
 int main(int argc, char** argv) {
 #if !PLIES_CLI_WITH_TORCH
-  if (argc < 2 || !runs_without_torch(argv[1])) return hand_off_to_torch_build(argv);
+  if (argc < 2 || !runs_without_torch(argc, argv)) return hand_off_to_torch_build(argv);
 #endif
   CLI::App app{
       "plies: learn what a robot's fingertip feels.\n"

@@ -1,9 +1,11 @@
 #include "policy/controller.hpp"
 
-#include <atomic>
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cctype>
+#include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <set>
 
@@ -65,6 +67,10 @@ Evidence run_attempt(Gripper& g, double height_mm, const TrialWorldParams& wp, E
         &stop, rec.spin_ns);
     rec.stats.merge(st);
   }
+  return evidence_of(vote, layers_of_class);
+}
+
+Evidence evidence_of(const Vote& vote, const std::vector<int>& layers_of_class) {
   int max_layer = 0;
   for (int l : layers_of_class) max_layer = std::max(max_layer, l);
   Evidence ev;
@@ -79,6 +85,43 @@ Evidence run_attempt(Gripper& g, double height_mm, const TrialWorldParams& wp, E
   return ev;
 }
 
+Evidence run_image_attempt(SimGripper& g, double height_mm, const TrialWorldParams& wp, FrameClassifier& clf,
+                           const CameraOptions& cam, Vote& vote, const std::vector<int>& layers_of_class,
+                           FrameStats& stats) {
+  using Clock = std::chrono::steady_clock;
+  const std::size_t K = layers_of_class.size();
+  if (vote.classes() != K)
+    throw Error(clf.name() + ": the vote has " + std::to_string(vote.classes()) + " classes, the classifier " +
+                std::to_string(K));
+  g.move_to_start();
+  g.lower(kStartHeightMm - height_mm);
+  g.slide(wp.d_slide_mm);
+  g.lift(wp.d_lift_mm);
+  g.close();
+  vote.reset();  // the classifier's verdict starts at the close, like the engine's
+  const auto t0 = Clock::now();
+  const RenderedFrames fr = g.frames_of_hold(cam);
+  const auto t1 = Clock::now();
+  std::vector<float> proba(fr.images.size() * K);
+  if (!fr.images.empty()) clf.predict_proba(fr.images.data(), fr.images.size(), cam.sensor_x(), cam.sensor_y(), proba.data());
+  const auto t2 = Clock::now();
+  for (std::size_t f = 0; f < fr.images.size(); ++f) {
+    const float* p = &proba[f * K];
+    std::size_t best = 0;
+    for (std::size_t k = 0; k < K; ++k) {
+      if (!std::isfinite(p[k]))
+        throw Error(clf.name() + ": a non-finite probability for frame " + std::to_string(f) + " of a hold");
+      if (p[k] > p[best]) best = k;  // first max: ties to the smallest class, as the engine's argmax
+    }
+    vote.add(int(best), p);
+  }
+  stats.frames += fr.images.size();
+  stats.attempts += 1;
+  stats.render_ns += std::chrono::duration_cast<std::chrono::nanoseconds>(t1 - t0).count();
+  stats.classify_ns += std::chrono::duration_cast<std::chrono::nanoseconds>(t2 - t1).count();
+  return evidence_of(vote, layers_of_class);
+}
+
 const char* outcome_name(Outcome o) {
   switch (o) {
     case Outcome::Success: return "success";
@@ -88,14 +131,14 @@ const char* outcome_name(Outcome o) {
   return "?";
 }
 
-void classify_outcome(TrialResult& r, bool uses_tactile) {
+void classify_outcome(TrialResult& r, bool uses_classifier) {
   const int T = int(r.attempts.size());
   auto s = [](int k) { return std::to_string(k) + (k == 1 ? " layer" : " layers"); };
   if (r.accepted && T > 0) {
     const AttemptRecord& last = r.attempts.back();
     if (last.pinched != r.target) {
-      r.outcome = uses_tactile ? Outcome::PredictionFailure : Outcome::GraspFailure;
-      r.why = uses_tactile ? "ended at attempt " + std::to_string(T) + ": the classifier said " + s(last.vote) +
+      r.outcome = uses_classifier ? Outcome::PredictionFailure : Outcome::GraspFailure;
+      r.why = uses_classifier ? "ended at attempt " + std::to_string(T) + ": the classifier said " + s(last.vote) +
                                  ", the tips held " + s(last.pinched)
                            : "the one grasp held " + s(last.pinched);
     } else if (r.held_after_lift != r.target) {
@@ -110,7 +153,7 @@ void classify_outcome(TrialResult& r, bool uses_tactile) {
   }
   int held_target = 0;
   for (const auto& a : r.attempts) held_target += a.pinched == r.target;
-  if (held_target > 0 && uses_tactile) {
+  if (held_target > 0 && uses_classifier) {
     r.outcome = Outcome::PredictionFailure;
     r.why = "reached T = " + std::to_string(T) + ": " + std::to_string(held_target) + " attempt" +
             (held_target == 1 ? "" : "s") + " held " + s(r.target) + " but the classifier disagreed";
@@ -123,13 +166,21 @@ void classify_outcome(TrialResult& r, bool uses_tactile) {
 TrialResult run_trial(Policy& pol, SimGripper& world, const TrialWorldParams& wp, Engine& eng, Vote& vote,
                       const std::vector<int>& layers_of_class, int target, const TrialOptions& opt, Rng& policy_rng,
                       LoopRecorder& rec) {
+  const AttemptFn attempt = [&](SimGripper& w, double h) {
+    return run_attempt(w, h, wp, eng, vote, layers_of_class, rec);
+  };
+  return run_trial(pol, world, attempt, target, opt, policy_rng);
+}
+
+TrialResult run_trial(Policy& pol, SimGripper& world, const AttemptFn& attempt, int target, const TrialOptions& opt,
+                      Rng& policy_rng) {
   if (opt.max_attempts < 1) throw UsageError("--max-attempts must be >= 1");
   TrialResult r;
   r.target = target;
   pol.begin(target, policy_rng);
   for (int a = 0; a < opt.max_attempts; ++a) {
     const double h = pol.next_height_mm();
-    const Evidence ev = run_attempt(world, h, wp, eng, vote, layers_of_class, rec);
+    const Evidence ev = attempt(world, h);
     AttemptRecord rec_a;
     rec_a.height_mm = h;
     rec_a.actual_mm = world.tip_height_mm();
@@ -146,7 +197,7 @@ TrialResult run_trial(Policy& pol, SimGripper& world, const TrialWorldParams& wp
     }
     world.open();
   }
-  classify_outcome(r, pol.uses_tactile());
+  classify_outcome(r, pol.uses_classifier());
   return r;
 }
 

@@ -2,6 +2,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <exception>
 #include <mutex>
@@ -31,6 +32,13 @@ PolicyParams policy_params_for(const SimConfig& cfg, const TrialWorldParams& wp)
 
 CellResult run_cell(const CellSpec& spec, std::shared_ptr<const EngineModel> model, const SimConfig& cfg,
                     const TrialWorldParams& wp, const PolicyParams& pp) {
+  CellSensors sensors;
+  sensors.tactile = std::move(model);
+  return run_cell(spec, sensors, cfg, wp, pp);
+}
+
+CellResult run_cell(const CellSpec& spec, const CellSensors& sensors, const SimConfig& cfg, const TrialWorldParams& wp,
+                    const PolicyParams& pp) {
   if (spec.trials < 1) throw UsageError("--trials must be >= 1");
   if (spec.layers < 1 || spec.layers >= wp.stack_layers)
     throw UsageError("--layers must be 1.." + std::to_string(wp.stack_layers - 1) + " (the stack has " +
@@ -40,21 +48,41 @@ CellResult run_cell(const CellSpec& spec, std::shared_ptr<const EngineModel> mod
     throw UsageError("--spin-us: must be >= 0 and below the period");
   check_params(wp);
   cfg.cloth(spec.cloth);
-  const bool uses_tactile = make_policy(spec.method, pp)->uses_tactile();  // unknown method: UsageError before any work
-  const std::vector<int> layers_of_class = class_layers(model->classes, model->path);
-  if (model->channels.size() != std::size_t(kSimChannels))
-    throw Error(model->path + ": the model expects " + std::to_string(model->channels.size()) +
-                " channels, the simulated ReSkin gives " + std::to_string(kSimChannels));
+  const Sense sense = make_policy(spec.method, pp)->sense();  // unknown method: UsageError before any work
+  const bool images = sense == Sense::Image;
+  if (images && !sensors.image)
+    throw UsageError("--method " + spec.method +
+                     " reads the webcam: it needs an image classifier (plies trials --image-model FILE, a resnet18 "
+                     "model from plies train --model resnet18 on data simulated with --camera)");
+  if (images && spec.realtime)
+    throw UsageError("--realtime paces the tactile readings at 400 Hz; " + spec.method +
+                     " classifies the webcam's frames and runs in simulation time (leave out --realtime)");
+  if (!images && !sensors.tactile && sense != Sense::None)
+    throw UsageError("--method " + spec.method + " reads the ReSkin: it needs a tactile model (--model FILE)");
+  if (images) check_camera_options(sensors.camera, wp.rate_hz);
+  std::vector<int> layers_of_class;
+  if (sensors.tactile) {
+    layers_of_class = class_layers(sensors.tactile->classes, sensors.tactile->path);
+    if (sensors.tactile->channels.size() != std::size_t(kSimChannels))
+      throw Error(sensors.tactile->path + ": the model expects " + std::to_string(sensors.tactile->channels.size()) +
+                  " channels, the simulated ReSkin gives " + std::to_string(kSimChannels));
+  }
 
   CellResult res;
   res.spec = spec;
-  res.uses_tactile = uses_tactile;
+  res.sense = sense;
+  res.uses_classifier = sense != Sense::None;
   res.loop.realtime = spec.realtime;
   res.trials.resize(std::size_t(spec.trials));
+  if (images) res.camera_width = sensors.camera.width;
   const auto t0 = std::chrono::steady_clock::now();
   unsigned T = spec.realtime ? 1u
                              : (spec.threads > 0 ? unsigned(spec.threads) : std::max(1u, std::thread::hardware_concurrency()));
   T = std::min<unsigned>(T, unsigned(spec.trials));
+  // Frames of one hold: the vote holds them all (a hold of hold_s at the
+  // camera's rate, with room for the phase and rounding).
+  const std::size_t frames_per_hold =
+      std::size_t(std::ceil(wp.hold_s * sensors.camera.frame_rate(wp.rate_hz))) + 2;
   std::unique_ptr<Progress> bar;
   if (spec.progress)
     bar = std::make_unique<Progress>(spec.method + " " + spec.cloth + " " + std::to_string(spec.layers) + "L",
@@ -63,19 +91,49 @@ CellResult run_cell(const CellSpec& spec, std::shared_ptr<const EngineModel> mod
   std::exception_ptr err;
   std::mutex mu;
   std::vector<LoopRecorder> recs(T);
+  std::vector<FrameStats> fstats(T);
+  std::vector<std::string> clf_names(T);
   auto work = [&](unsigned w) {
     try {
-      Engine eng(model);
-      Vote vote(std::size_t(spec.trial.vote), eng.classes());
       auto pol = make_policy(spec.method, pp);
+      std::unique_ptr<Engine> eng;
+      std::unique_ptr<Vote> vote;
+      std::unique_ptr<FrameClassifier> clf;
+      std::vector<int> image_layers;
+      AttemptFn attempt;
       recs[w].realtime = spec.realtime;
       recs[w].spin_ns = int64_t(spec.spin_us * 1e3);
+      if (images) {
+        clf = sensors.image();
+        if (!clf) throw Error("the image classifier factory made no classifier");
+        clf_names[w] = clf->name();
+        image_layers = class_layers(clf->classes(), clf->name());
+        vote = std::make_unique<Vote>(frames_per_hold, image_layers.size());
+        attempt = [&](SimGripper& world, double h) {
+          return run_image_attempt(world, h, wp, *clf, sensors.camera, *vote, image_layers, fstats[w]);
+        };
+      } else if (sensors.tactile) {
+        eng = std::make_unique<Engine>(sensors.tactile);
+        vote = std::make_unique<Vote>(std::size_t(spec.trial.vote), eng->classes());
+        attempt = [&](SimGripper& world, double h) {
+          return run_attempt(world, h, wp, *eng, *vote, layers_of_class, recs[w]);
+        };
+      } else {
+        // Open loop without a model: the motions and the close, no classifier.
+        attempt = [&](SimGripper& world, double h) {
+          world.move_to_start();
+          world.lower(kStartHeightMm - h);
+          world.slide(wp.d_slide_mm);
+          world.lift(wp.d_lift_mm);
+          world.close();
+          return Evidence{};
+        };
+      }
       for (int i; (i = next.fetch_add(1)) < spec.trials;) {
         const uint64_t ws = trial_world_seed(spec.seed, spec.cloth, spec.layers, i);
         SimGripper world(cfg, wp, spec.cloth, ws);
         Rng prng(derive_seed(ws, fnv1a(spec.method)));
-        res.trials[std::size_t(i)] =
-            run_trial(*pol, world, wp, eng, vote, layers_of_class, spec.layers, spec.trial, prng, recs[w]);
+        res.trials[std::size_t(i)] = run_trial(*pol, world, attempt, spec.layers, spec.trial, prng);
         if (bar) bar->advance();
       }
     } catch (...) {
@@ -91,6 +149,8 @@ CellResult run_cell(const CellSpec& spec, std::shared_ptr<const EngineModel> mod
   if (err) std::rethrow_exception(err);
   if (bar) bar->finish();
   for (const auto& r : recs) res.loop.stats.merge(r.stats);
+  for (const auto& f : fstats) res.frames.merge(f);
+  res.image_classifier = clf_names[0];
 
   std::vector<double> attempts;
   for (const auto& t : res.trials) {
@@ -110,7 +170,7 @@ CellResult run_cell(const CellSpec& spec, std::shared_ptr<const EngineModel> mod
 }
 
 std::string cell_markdown_row(const CellResult& r, const std::string& more_columns) {
-  const bool tactile = r.uses_tactile;
+  const bool tactile = r.uses_classifier;
   const int n = r.spec.trials;
   char buf[512];
   std::string pred = tactile ? std::to_string(r.prediction_failures) + "/" + std::to_string(n) : "-";
@@ -137,8 +197,16 @@ std::string cell_json(const CellResult& r, bool with_trials) {
                       {"grasp_failures", r.grasp_failures},
                       {"attempts_mean", r.attempts_mean},
                       {"attempts_std", r.attempts_std},
+                      {"sense", sense_name(r.sense)},
                       {"wall_s", r.wall_s},
                       {"data", "simulated"}};
+  if (r.sense == Sense::Image)
+    j["image"] = {{"classifier", r.image_classifier},
+                  {"camera_width", r.camera_width},
+                  {"frames", r.frames.frames},
+                  {"attempts", r.frames.attempts},
+                  {"classify_ms_per_frame", r.frames.classify_ms_per_frame()},
+                  {"render_ms_per_frame", r.frames.render_ms_per_frame()}};
   if (r.spec.realtime) {
     const auto& s = r.loop.stats;
     j["realtime"] = {{"readings", s.ticks},

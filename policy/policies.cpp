@@ -18,7 +18,7 @@ class FixedOpenLoop final : public Policy {
  public:
   explicit FixedOpenLoop(const PolicyParams& p) : p_(p) {}
   std::string name() const override { return "fixed-open-loop"; }
-  bool uses_tactile() const override { return false; }
+  Sense sense() const override { return Sense::None; }
   void begin(int target, Rng&) override { h_ = tuned(p_, target); }
   double next_height_mm() override { return h_; }
   Decision observe(double, const Evidence&, int, int) override { return Decision::Accept; }
@@ -28,10 +28,12 @@ class FixedOpenLoop final : public Policy {
   double h_ = 0;
 };
 
-class RandomTactile final : public Policy {
+// random-tactile and random-image: random heights until the classifier says the target.
+class RandomUntilAgreed final : public Policy {
  public:
-  explicit RandomTactile(const PolicyParams& p) : p_(p) {}
-  std::string name() const override { return "random-tactile"; }
+  RandomUntilAgreed(const PolicyParams& p, Sense sense) : p_(p), sense_(sense) {}
+  std::string name() const override { return sense_ == Sense::Image ? "random-image" : "random-tactile"; }
+  Sense sense() const override { return sense_; }
   void begin(int target, Rng& rng) override {
     target_ = target;
     rng_ = &rng;
@@ -45,14 +47,17 @@ class RandomTactile final : public Policy {
 
  private:
   PolicyParams p_;
+  Sense sense_;
   int target_ = 1;
   Rng* rng_ = nullptr;
 };
 
-class FeedbackTactile final : public Policy {
+// feedback-tactile and feedback-image: step up or down by what the classifier says.
+class Feedback final : public Policy {
  public:
-  explicit FeedbackTactile(const PolicyParams& p) : p_(p) {}
-  std::string name() const override { return "feedback-tactile"; }
+  Feedback(const PolicyParams& p, Sense sense) : p_(p), sense_(sense) {}
+  std::string name() const override { return sense_ == Sense::Image ? "feedback-image" : "feedback-tactile"; }
+  Sense sense() const override { return sense_; }
   void begin(int target, Rng&) override {
     target_ = target;
     h_ = p_.d1_mm + p_.start_above_mm;
@@ -67,6 +72,7 @@ class FeedbackTactile final : public Policy {
 
  private:
   PolicyParams p_;
+  Sense sense_;
   int target_ = 1;
   double h_ = 0;
 };
@@ -92,6 +98,7 @@ class BeliefTactile final : public Policy {
     q_.resize(std::size_t(p.stack_layers) + 1);
   }
   std::string name() const override { return "belief-tactile"; }
+  Sense sense() const override { return Sense::Tactile; }
   void begin(int target, Rng&) override {
     target_ = std::min(target, p_.stack_layers);
     double total = 0;
@@ -179,11 +186,22 @@ class BeliefTactile final : public Policy {
 
 }  // namespace
 
+const char* sense_name(Sense s) {
+  switch (s) {
+    case Sense::None: return "none";
+    case Sense::Tactile: return "tactile";
+    case Sense::Image: return "image";
+  }
+  return "?";
+}
+
 const std::vector<std::string>& policy_names() {
-  static const std::vector<std::string> names = {"fixed-open-loop", "random-tactile", "feedback-tactile",
-                                                 "belief-tactile"};
+  static const std::vector<std::string> names = {"fixed-open-loop", "random-image",     "random-tactile",
+                                                 "feedback-image",  "feedback-tactile", "belief-tactile"};
   return names;
 }
+
+Sense policy_sense(const std::string& name) { return make_policy(name, PolicyParams{})->sense(); }
 
 void check_policy_params(const PolicyParams& p) {
   auto bad = [](const std::string& what) { throw UsageError("policy: " + what); };
@@ -258,8 +276,10 @@ std::unique_ptr<Policy> make_policy(const std::string& name, const PolicyParams&
       p.stack_layers < 1 || p.stack_layers > 8)
     throw UsageError("policy parameters out of range (steps and sd must be > 0, 1..8 stack layers)");
   if (name == "fixed-open-loop") return std::make_unique<FixedOpenLoop>(p);
-  if (name == "random-tactile") return std::make_unique<RandomTactile>(p);
-  if (name == "feedback-tactile") return std::make_unique<FeedbackTactile>(p);
+  if (name == "random-tactile") return std::make_unique<RandomUntilAgreed>(p, Sense::Tactile);
+  if (name == "random-image") return std::make_unique<RandomUntilAgreed>(p, Sense::Image);
+  if (name == "feedback-tactile") return std::make_unique<Feedback>(p, Sense::Tactile);
+  if (name == "feedback-image") return std::make_unique<Feedback>(p, Sense::Image);
   if (name == "belief-tactile") return std::make_unique<BeliefTactile>(p);
   std::string known;
   for (const auto& n : policy_names()) known += (known.empty() ? "" : ", ") + n;

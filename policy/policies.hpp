@@ -1,7 +1,8 @@
 // The grasp policies, small classes behind one interface. A policy sees
-// only what a robot would: the height it asked for and the tactile
-// classifier's verdict on the attempt (the vote's mode and mean
-// probability over its ~160 predictions). It never sees the trial world.
+// only what a robot would: the height it asked for and a classifier's
+// verdict on the attempt (the vote's mode and mean probability over the
+// hold's predictions: ~160 tactile readings, or the webcam's ~21 frames).
+// It never sees the trial world.
 //
 //   auto pol = plies::policy::make_policy("feedback-tactile", params);
 //   pol->begin(/*target=*/2, rng);
@@ -10,15 +11,20 @@
 //
 // Methods (REFERENCE.md, "Grasp policy"; the reference work's parameters):
 //   fixed-open-loop   the hand-tuned height d_k, one attempt, no feedback
-//   random-tactile    uniform heights in [d2 - 2 mm, d1 + 2 mm] until the
-//                     classifier's mode says the target
-//   feedback-tactile  start at d1 + 2 mm; mode too many layers: raise 2 mm,
-//                     too few: lower 2 mm; accept when the mode says the target
+//   random-image      uniform heights in [d2 - 2 mm, d1 + 2 mm] until the
+//                     image classifier's mode over the hold's frames says the target
+//   random-tactile    the same, the tactile classifier deciding
+//   feedback-image    start at d1 + 2 mm; mode too many layers: raise 2 mm,
+//                     too few: lower 2 mm; accept when the mode says the
+//                     target; the image classifier deciding
+//   feedback-tactile  the same, the tactile classifier deciding
 //   belief-tactile    (beyond the reference) a belief over the stack's layer
 //                     thickness, height offset and how the classifier reads
 //                     this cloth, updated with the mean probabilities of
 //                     every attempt; grasps where the target is most likely
 //                     and accepts on posterior confidence
+// An image method and its tactile twin are one class: the same decisions
+// from the same kind of evidence, only the sense differs (Policy::sense).
 #pragma once
 
 #include <memory>
@@ -28,6 +34,11 @@
 #include "src/rng.hpp"
 
 namespace plies::policy {
+
+// What the policy reads: nothing (open loop), the ReSkin through the
+// engine, or the webcam through a frame classifier (frame_classifier.hpp).
+enum class Sense { None, Tactile, Image };
+const char* sense_name(Sense s);
 
 // What the classifier said about one attempt, indexed by layers pinched
 // (class "k layers" -> index k).
@@ -41,9 +52,9 @@ enum class Decision { Accept, Retry };
 
 struct PolicyParams {
   double d1_mm = 12.0, d2_mm = 8.0;  // hand-tuned heights for 1 and 2 layers (tuned_height_mm)
-  double step_mm = 2.0;              // feedback-tactile's step
-  double start_above_mm = 2.0;       // feedback-tactile starts at d1 + this
-  double random_margin_mm = 2.0;     // random-tactile's range [d2 - m, d1 + m]
+  double step_mm = 2.0;              // feedback-*'s step
+  double start_above_mm = 2.0;       // feedback-* starts at d1 + this
+  double random_margin_mm = 2.0;     // random-*'s range [d2 - m, d1 + m]
   // belief-tactile
   int stack_layers = 4;                         // known: the same number of folded cloths every trial
   double thickness_lo_mm = 2.5, thickness_hi_mm = 6.5, thickness_step_mm = 0.1;  // hypotheses of the layer thickness
@@ -72,9 +83,10 @@ class Policy {
  public:
   virtual ~Policy() = default;
   virtual std::string name() const = 0;
-  // Whether it reads the tactile classifier (fixed-open-loop does not; its
-  // failures are all grasp failures, the reference's "-").
-  virtual bool uses_tactile() const { return true; }
+  // What it reads. Sense::None (fixed-open-loop): no classifier ends its
+  // trials, so its failures are all grasp failures (the reference's "-").
+  virtual Sense sense() const = 0;
+  bool uses_classifier() const { return sense() != Sense::None; }
   // A new trial for `target` layers; `rng` is the policy's own stream.
   virtual void begin(int target, Rng& rng) = 0;
   // The height (mm above the table) of the next attempt.
@@ -90,8 +102,10 @@ void check_policy_params(const PolicyParams& p);
 // (docs/policy.md lists them); `p` changes only if all are valid.
 void apply_policy_overrides(PolicyParams& p, const std::string& overrides);
 
-// The methods' names, in table order.
+// The methods' names, in the reference's table order (belief-tactile last).
 const std::vector<std::string>& policy_names();
+// What the method of that name reads; plies::UsageError for an unknown name.
+Sense policy_sense(const std::string& name);
 // plies::UsageError for an unknown name (listing the known ones).
 std::unique_ptr<Policy> make_policy(const std::string& name, const PolicyParams& p);
 

@@ -1,6 +1,6 @@
 // The reference work's physical results (thesis Tables 3.2 and 3.3, 10
-// trials per cell), to print beside plies' simulated cells. Image-based
-// methods are listed for completeness; plies has no image policy yet.
+// trials per cell), to print beside plies' simulated cells: the five
+// reference methods, the image ones included (random-image, feedback-image).
 #pragma once
 
 #include <string>
@@ -9,7 +9,7 @@ namespace plies::policy {
 
 struct ReferenceCell {
   const char* cloth;   // plies cloth name
-  const char* method;  // plies method name (or the reference's image methods)
+  const char* method;  // plies method name
   int layers;
   int successes, prediction_failures, grasp_failures;  // out of 10; prediction -1 = "-" (no classifier)
   double attempts_mean, attempts_std;                  // std -1: "1 (fixed)"

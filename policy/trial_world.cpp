@@ -120,7 +120,7 @@ void SimGripper::slide(double) {
     const double lost = std::min(0.8 * half, p_.squeeze_mm * (k - 1) * std::sqrt(soft));
     if (std::abs(actual_mm_ - b.center()) > half - lost) k += actual_mm_ > b.center() ? -1 : 1;
   }
-  pinched_ = k;
+  pinched_ = slid_band_ = k;
   slid_ = true;
 }
 
@@ -146,7 +146,12 @@ void SimGripper::close() {
   g.sweep_tau_s = p_.sweep_tau_s;
   g.session_time_s = double(attempts_) * p_.attempt_s;
   g.session_seed = derive_seed(seed_, 0x5E55ull);
+  g.stack_layers = p_.stack_layers;  // the rest lies below the lower finger (only the camera sees it)
   grasp_ = simulate_grasp(cfg_, g, r);
+  spec_ = g;
+  // What a lift would carry: a top layer swept past the skin's distal edge
+  // has left the pinch (the simulator's rule for labels and frames too).
+  if (slid_) pinched_ = std::min(pinched_, grasp_.layers_held);
   cursor_ = grasp_.grasp_begin;
   closed_ = true;
   ++attempts_;
@@ -159,6 +164,14 @@ bool SimGripper::next_reading(float* reading) {
   return true;
 }
 
+RenderedFrames SimGripper::frames_of_hold(const CameraOptions& cam) const {
+  if (attempts_ == 0) throw Error("trial world: frames_of_hold() before any close()");
+  CameraOptions c = cam;
+  c.keep_images = true;  // the classifier takes decoded frames (decoded from the JPEG the webcam sends)
+  return render_grasp_frames(cfg_, spec_, grasp_, grasp_.grasp_begin, grasp_.grasp_end, c,
+                             derive_seed(seed_, 0xCA3E000000ull + uint64_t(attempts_ - 1)));
+}
+
 void SimGripper::open() {
   closed_ = slid_ = false;
   pinched_ = 0;
@@ -169,7 +182,9 @@ void SimGripper::final_lift(double) {
   if (!closed_ || pinched_ == 0) return;
   Rng r(derive_seed(seed_, 0x5119ull));
   const double mu = cloth_->friction / kRefFriction;
-  const double m = marginality(stack_.bands[std::size_t(pinched_)], actual_mm_);
+  // How near the edge of the band it slid into the tip went in (the pinch
+  // may hold fewer: a swept top layer).
+  const double m = marginality(stack_.bands[std::size_t(slid_band_)], actual_mm_);
   const double p = std::min(0.9, p_.slip * pinched_ / (mu * mu) * (1.0 + m));
   if (r.uniform() < p) {
     slipped_ = true;

@@ -8,6 +8,7 @@
 //   world.move_to_start(); world.lower(kStartHeightMm - 14.0); world.slide(params.d_slide_mm);
 //   world.lift(params.d_lift_mm); world.close();
 //   while (world.next_reading(r)) engine.push(r, p);
+//   RenderedFrames fr = world.frames_of_hold(cam);   // the webcam's frames of that hold (image policies)
 //   world.pinched();   // the truth (the human watching), never seen by a policy
 #pragma once
 
@@ -15,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "datasets/camera.hpp"
 #include "datasets/simulator.hpp"
 #include "policy/gripper.hpp"
 #include "policy/stack_model.hpp"
@@ -77,11 +79,25 @@ class SimGripper final : public Gripper {
   void open() override;
   void final_lift(double mm) override;
 
+  // The webcam's frames of the hold since the last close() (the readings
+  // next_reading gives), rendered from the same grasp the readings were
+  // simulated for, at the camera's rate, seeded per trial and attempt (the
+  // same trial and attempt give the same frames). plies::Error before any
+  // close(); plies::UsageError for bad camera options.
+  RenderedFrames frames_of_hold(const CameraOptions& cam) const;
+
   // The truth, for scoring trials (what the human sees).
   const Stack& stack() const { return stack_; }
-  int pinched() const { return pinched_; }           // layers between the tips now
+  // Layers between the tips now. After close(): what a lift would carry, the
+  // simulator's layers_held (a top layer the squeeze swept past the skin's
+  // distal edge is no longer between the pads), the rule the data's labels
+  // and frames follow; before it, what the slide pinched.
+  int pinched() const { return pinched_; }
   double tip_height_mm() const { return actual_mm_; }  // where the tip actually went in
   bool slipped() const { return slipped_; }          // the final lift lost layers
+  // The last close()'s grasp as the simulator saw it (tests, debugging).
+  const GraspSpec& grasp_spec() const { return spec_; }
+  const EpisodeSignal& grasp_signal() const { return grasp_; }
   const std::string& cloth() const { return cloth_->name; }
 
  private:
@@ -92,9 +108,10 @@ class SimGripper final : public Gripper {
   Rng rng_;
   Stack stack_;
   double height_mm_ = kStartHeightMm, actual_mm_ = 0;
-  int pinched_ = 0, attempts_ = 0;
+  int pinched_ = 0, slid_band_ = 0, attempts_ = 0;
   bool slid_ = false, closed_ = false, slipped_ = false;
-  EpisodeSignal grasp_;
+  GraspSpec spec_;       // of the last close()
+  EpisodeSignal grasp_;  // its readings and geometry
   std::size_t cursor_ = 0;
 };
 

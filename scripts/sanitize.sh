@@ -5,7 +5,7 @@
 #             allocation-counting one (it replaces malloc itself)
 #   thread    TSan (gcc): the threaded parts: the simulator's threads, parallel
 #             forest/SVM/kNN/CV fits, shared engine weights, the serial reader,
-#             emulator and recorder threads, the policy experiments, sweep workers
+#             emulator and recorder threads, the policy experiments (tactile and image), sweep workers
 #   realtime  RTSan (Debian's clang-22): the engine tests for every model kind,
 #             with push, reset and the vote helper marked [[clang::nonblocking]]
 # Each job has its own build folder (build-asan, build-tsan, build-rtsan) and
@@ -54,7 +54,7 @@ run_job() {
       dir=build-tsan
       cmake -S . -B $dir "${common[@]}" -DPLIES_SANITIZE=thread >/dev/null
       cmake --build $dir --parallel "$(nproc)" --target \
-        test_simulator test_forest test_svm test_knn test_cv test_engine test_sensor test_policy test_sweep
+        test_simulator test_forest test_svm test_knn test_cv test_engine test_sensor test_policy test_image_policy test_sweep
       # The scikit-learn parity cases check numbers and take 25 min under TSan
       # (the main build and the ASan job run them); the threaded paths they take
       # are run by Knn.BatchEqualsSingle, ForestFit.SameForestForAnyThreadCount

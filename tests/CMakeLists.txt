@@ -6,6 +6,7 @@ add_subdirectory(infer)
 add_subdirectory(train)
 add_subdirectory(cli)
 add_subdirectory(policy)
+add_subdirectory(reproduce)
 if(PLIES_SANITIZE STREQUAL "")
   add_subdirectory(install)  # cmake --install + find_package(plies) + pkg-config, from a separate project
 endif()

@@ -861,7 +861,9 @@ TEST(CliKill, ReproduceKilledNeverPublishesAMixedFolder) {
   // Run 1: seed 1, 1 trial per cell; run 2: seed 2, 2 trials.
   const auto reproduce = [&](int run) {
     return std::vector<std::string>{"reproduce", "--quick", "--skip-sweeps", "--trials", std::to_string(run),
-                                    "--threads", "2", "-q", "--seed", std::to_string(run), "-o", out.string()};
+                                    "--threads", "2", "-q", "--seed", std::to_string(run),
+                                    // The smallest camera and one epoch: the image step's cost, not its quality.
+                                    "--camera-width", "32", "--image-epochs", "1", "-o", out.string()};
   };
   // What tells the runs apart, file by file (under DIR, .work left out).
   struct Snapshot {

@@ -1,6 +1,7 @@
 // The grasp-policy module: the capture geometry, each policy's decisions on
 // scripted classifier outputs, the reference work's failure taxonomy, the
-// trial world, determinism by seed, the realtime loop and `plies trials`.
+// trial world, determinism by seed, the realtime loop and `plies trials`
+// (`plies reproduce`: tests/reproduce).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -75,7 +76,7 @@ TEST(Policies, FixedOpenLoopGraspsOnceAtTheTunedHeight) {
   const PolicyParams p = gray_params();
   auto pol = make_policy("fixed-open-loop", p);
   Rng rng(1);
-  EXPECT_FALSE(pol->uses_tactile());
+  EXPECT_FALSE(pol->uses_classifier());
   pol->begin(1, rng);
   EXPECT_DOUBLE_EQ(pol->next_height_mm(), p.d1_mm);
   EXPECT_EQ(pol->observe(p.d1_mm, confident(3), 0, 10), Decision::Accept);  // no feedback: whatever it "feels"
@@ -156,7 +157,7 @@ TEST(Policies, BeliefTactileMovesAwayFromWhatItFeltAndAcceptsOnConfidence) {
 }
 
 TEST(Policies, UnknownMethodIsAUsageError) {
-  EXPECT_THROW(make_policy("random-image", PolicyParams{}), UsageError);
+  EXPECT_THROW(make_policy("random-camera", PolicyParams{}), UsageError);
   PolicyParams bad;
   bad.step_mm = 0;
   EXPECT_THROW(make_policy("feedback-tactile", bad), UsageError);
@@ -397,9 +398,13 @@ TEST_F(TrialCells, PliesTrialsPrintsTheRowAndWritesJson) {
   EXPECT_EQ(j["data"], "simulated");
   EXPECT_EQ(int(j["successes"]) + int(j["prediction_failures"]) + int(j["grasp_failures"]), 8);
 
-  const auto bad_method = run(plies::test::plies_bin() + " trials --method random-image --layers 1 --model " + *path_);
+  const auto bad_method = run(plies::test::plies_bin() + " trials --method random-camera --layers 1 --model " + *path_);
   EXPECT_EQ(bad_method.exit_code, 2) << bad_method.output;
-  EXPECT_NE(bad_method.output.find("unknown method 'random-image'"), std::string::npos);
+  EXPECT_NE(bad_method.output.find("unknown method 'random-camera'"), std::string::npos);
+  // An image method without an image model: exit 2 naming the option, in the plies binary (no LibTorch).
+  const auto no_image = run(plies::test::plies_bin() + " trials --method feedback-image --layers 1 --model " + *path_);
+  EXPECT_EQ(no_image.exit_code, 2) << no_image.output;
+  EXPECT_NE(no_image.output.find("give --image-model"), std::string::npos) << no_image.output;
   const auto bad_world = run(plies::test::plies_bin() + " trials --method feedback-tactile --layers 1 --model " +
                              *path_ + " --world slipp=0.1");
   EXPECT_EQ(bad_world.exit_code, 2);
@@ -427,47 +432,6 @@ TEST_F(TrialCells, PliesTrialsPrintsTheRowAndWritesJson) {
                             (dir / "absent.plies").string() + " --json " + missing_json);
   EXPECT_EQ(no_model.exit_code, 1) << no_model.output;
   EXPECT_FALSE(std::filesystem::exists(missing_json));
-}
-
-}  // namespace
-}  // namespace plies::policy
-
-namespace plies::policy {
-namespace {
-
-TEST(PliesReproduce, SmallRunWritesTheReportAndLeavesNoStaging) {
-  using plies::test::run;
-  const auto dir = plies::test::fresh_dir("reproduce");
-  const std::string out = (dir / "r").string();
-  const auto r = run(plies::test::plies_bin() + " reproduce --quick --skip-sweeps --trials 4 -q -o " + out);
-  ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(r.output.find("[6/6] report"), std::string::npos) << r.output;
-  for (const char* f : {"report.md", "trials.json", "summary.json", "models/knn.plies", "data/gray_towel.h5",
-                        "data/white_towel.h5", "data/patterned_cloth.h5", "figures/confusion.png",
-                        "figures/success_1layer.png", "figures/success_2layer.png", "table3.1/cv.json"})
-    EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(out) / f)) << f;
-  EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(out) / ".work"));
-  std::ifstream rep(std::filesystem::path(out) / "report.md");
-  const std::string md((std::istreambuf_iterator<char>(rep)), std::istreambuf_iterator<char>());
-  EXPECT_NE(md.find("SIMULATED"), std::string::npos);
-  EXPECT_NE(md.find("Table 3.1"), std::string::npos);
-  EXPECT_NE(md.find("### Table 3.3: 2 layers"), std::string::npos);
-  EXPECT_NE(md.find("| patterned_cloth | belief-tactile | "), std::string::npos);
-  EXPECT_NE(md.find("Skipped"), std::string::npos);  // the sweeps, and it says so
-  std::ifstream tj(std::filesystem::path(out) / "trials.json");
-  const auto j = nlohmann::json::parse(tj);
-  EXPECT_EQ(j["cells"].size(), 2u * 3u * policy_names().size());
-  EXPECT_EQ(j["cells"][0]["trials"], 4);
-
-  // Bad use: exit 2 with the reason, nothing written.
-  const std::string file = (dir / "a_file").string();
-  std::ofstream(file) << "x";
-  const auto bad = run(plies::test::plies_bin() + " reproduce --quick -o " + file);
-  EXPECT_EQ(bad.exit_code, 2) << bad.output;
-  EXPECT_NE(bad.output.find("not a folder"), std::string::npos) << bad.output;
-  const auto zero = run(plies::test::plies_bin() + " reproduce --trials 0 -o " + (dir / "z").string());
-  EXPECT_EQ(zero.exit_code, 2);
-  EXPECT_FALSE(std::filesystem::exists(dir / "z"));
 }
 
 }  // namespace
