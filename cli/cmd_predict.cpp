@@ -79,6 +79,16 @@ class EpisodeDecisions {
 
 }  // namespace
 
+// Closes the per-reading (or per-frame) CSV `f` written through `ao`, then
+// commits it and the episode decisions: both files appear, or neither.
+static void commit_predictions(std::FILE* f, AtomicOutput& ao, EpisodeDecisions& decisions, const std::string& out) {
+  const bool ok = std::fflush(f) == 0 && !std::ferror(f);
+  std::fclose(f);
+  if (!ok) throw Error(out + ": write failed");
+  ao.commit();
+  decisions.commit();
+}
+
 // Deep models: one sequence per episode from its grasp onset to its end.
 static void predict_deep_csv(const ModelFile& file, const std::string& model, const std::string& data,
                              const std::string& out, const std::string& episodes_out, EpisodeRule rule) {
@@ -122,11 +132,7 @@ static void predict_deep_csv(const ModelFile& file, const std::string& model, co
     bar.advance(n);
   }
   bar.finish();
-  const bool ok = std::fflush(f) == 0 && !std::ferror(f);
-  std::fclose(f);
-  if (!ok) throw Error(out + ": write failed");
-  ao.commit();
-  decisions.commit();
+  commit_predictions(f, ao, decisions, out);
   std::printf("wrote %s: %zu readings\n", out.c_str(), ds.num_readings());
 }
 
@@ -176,11 +182,7 @@ static void predict_image_csv(const ModelFile& file, const std::string& model, c
     decisions.end(e);
   }
   bar.finish();
-  const bool ok = std::fflush(f) == 0 && !std::ferror(f);
-  std::fclose(f);
-  if (!ok) throw Error(out + ": write failed");
-  ao.commit();
-  decisions.commit();
+  commit_predictions(f, ao, decisions, out);
   std::printf("wrote %s: %zu frames%s\n", out.c_str(), fr.size(), ds.is_simulated() ? "  [SIMULATED DATA]" : "");
 }
 
@@ -243,11 +245,7 @@ void add_predict(CLI::App& app) {
       bar.advance(ds.episode_length(e));
     }
     bar.finish();
-    const bool ok = std::fflush(f) == 0 && !std::ferror(f);
-    std::fclose(f);
-    if (!ok) throw Error(*out + ": write failed");
-    ao.commit();
-    decisions.commit();
+    commit_predictions(f, ao, decisions, *out);
     std::printf("wrote %s: %zu readings\n", out->c_str(), ds.num_readings());
   });
 }
