@@ -8,6 +8,12 @@
 
 namespace plies::cli {
 
+static std::size_t episodes_with_frames(const Dataset& ds) {
+  std::size_t n = 0;
+  for (std::size_t e = 0; e < ds.num_episodes(); ++e) n += ds.frames.episode_frames(e) > 0;
+  return n;
+}
+
 static nlohmann::json info_json(const Dataset& ds, const std::string& path) {
   const auto counts = count_classes(ds);
   const auto stats = channel_stats(ds);
@@ -32,6 +38,13 @@ static nlohmann::json info_json(const Dataset& ds, const std::string& path) {
   j["has_timestamps"] = !ds.timestamps.empty();
   j["has_reading_labels"] = !ds.reading_labels.empty();
   j["has_groups"] = !ds.groups.empty();
+  j["frames"] = nullptr;
+  if (const Frames& f = ds.frames; !f.empty())
+    j["frames"] = {{"count", f.size()},         {"episodes", episodes_with_frames(ds)},
+                   {"width", f.width},          {"height", f.height},
+                   {"fps", f.fps},              {"crop", f.crop},
+                   {"sensor_x", f.sensor_x},    {"sensor_y", f.sensor_y},
+                   {"encoded_bytes", f.encoded.size()}};
   return j;
 }
 
@@ -55,11 +68,19 @@ static void print_text(const Dataset& ds, const std::string& path) {
   for (const auto& m : ds.episode_meta) std::printf("%s (%s)  ", m.name.c_str(), m.is_numeric ? "number" : "text");
   std::printf("\n  per-reading: timestamps %s, labels %s; CV groups %s\n", ds.timestamps.empty() ? "no" : "yes",
               ds.reading_labels.empty() ? "no" : "yes", ds.groups.empty() ? "episodes" : "stored");
+  const Frames& f = ds.frames;
+  if (f.empty()) {
+    std::printf("  camera     (no frames)\n");
+    return;
+  }
+  std::printf("  camera     %zu frames in %zu episodes, %d x %d at %g fps, crop %d around (%g, %g), %.1f MB encoded\n",
+              f.size(), episodes_with_frames(ds), f.width, f.height, f.fps, f.crop, f.sensor_x, f.sensor_y,
+              double(f.encoded.size()) / 1e6);
 }
 
 void add_info(CLI::App& app) {
   auto* sub = app.add_subcommand("info", "Print what a dataset holds: episodes and labelled readings per class, all "
-                                         "readings, channels, rate, per-channel mean and std, metadata columns.\n"
+                                         "readings, channels, rate, per-channel mean and std, metadata columns, camera frames.\n"
                                          "Examples:\n"
                                          "  plies info gray.h5\n"
                                          "  plies info gray.h5 --json > gray.json");

@@ -6,8 +6,11 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <utility>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+
+#include <nlohmann/json.hpp>
 
 #include "datasets/frames.hpp"
 #include "src/hdf5_store.hpp"
@@ -81,6 +84,19 @@ TEST(CliCamera, SimulateStoresFramesThatH5pyReads) {
   const plies::Dataset ds = plies::read_dataset(out.string());
   ASSERT_FALSE(ds.frames.empty());
   EXPECT_NE(ds.source.find("--camera --camera-width 64"), std::string::npos) << ds.source;
+  // plies info names the frames, as text and as JSON.
+  const auto info = run(plies_bin() + " info " + out.string());
+  ASSERT_EQ(info.exit_code, 0) << info.output;
+  const std::string want = "camera     " + std::to_string(ds.frames.size()) + " frames in ";
+  EXPECT_NE(info.output.find(want), std::string::npos) << info.output;
+  EXPECT_NE(info.output.find("64 x 48 at 53.3333 fps, crop 36 around (32, 24)"), std::string::npos) << info.output;
+  const auto js = run(plies_bin() + " info --json " + out.string());
+  ASSERT_EQ(js.exit_code, 0) << js.output;
+  const auto j = nlohmann::json::parse(js.output);
+  EXPECT_EQ(j["frames"]["count"], ds.frames.size());
+  EXPECT_EQ(j["frames"]["width"], 64);
+  EXPECT_EQ(j["frames"]["crop"], 36);
+  EXPECT_EQ(j["frames"]["encoded_bytes"], ds.frames.encoded.size());
   const auto script = dir / "check.py";
   // The schema of docs/dataset-format.md, "/frames", read without plies. The
   // frames' own sizes come from each JPEG's SOF header.
@@ -199,9 +215,12 @@ TEST(CliCamera, ImportCsvTakesAFolderOfFramesPerEpisode) {
 
 TEST(CliCamera, ImportRefusesBadFramesWithOneLineAndNoOutput) {
   struct Case {
+    // A constructor, not an aggregate: most cases leave code and extra out.
+    Case(std::string w, std::string n, void (*s)(const ImportFixture&), int c = 1, std::string e = {})
+        : what(std::move(w)), needle(std::move(n)), spoil(s), code(c), extra(std::move(e)) {}
     std::string what, needle;
     void (*spoil)(const ImportFixture&);
-    int code = 1;
+    int code;
     std::string extra;
   };
   const std::vector<Case> cases = {

@@ -33,6 +33,7 @@ TEST(Cli, ImportSlipThenInfoReportsTheRecordings) {
   EXPECT_NE(r.output.find("episodes   137"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("readings   41100"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("channels   30"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("camera     (no frames)"), std::string::npos) << r.output;
 
   r = run(plies_bin() + " info --json " + out.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -45,6 +46,7 @@ TEST(Cli, ImportSlipThenInfoReportsTheRecordings) {
   EXPECT_EQ(j["classes"][1]["episodes"], 103);
   EXPECT_EQ(j["simulated"], false);
   EXPECT_EQ(j["channel_stats"].size(), 30u);
+  EXPECT_TRUE(j["frames"].is_null());
 }
 
 // The file is plain HDF5: h5py (Debian's python3-h5py) reads it without plies.
