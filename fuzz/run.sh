@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Builds and runs a libFuzzer target (fuzz/README in docs/robustness.md).
-#   fuzz/run.sh TARGET SECONDS [RUNS]     TARGET: model_file hdf5 csv spec sweep packet
+#   fuzz/run.sh TARGET SECONDS [RUNS]     TARGET: model_file hdf5 csv spec sweep packet torch_weights
 #   fuzz/run.sh all SECONDS [RUNS]        each in turn
 # Stops after SECONDS or RUNS executions, whichever comes first. The seed
 # corpus (fuzz/corpus/TARGET) is read, never written: new inputs go to
@@ -9,7 +9,7 @@
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 BUILD=${PLIES_FUZZ_BUILD:-$ROOT/build-fuzz}
-TARGETS=(model_file hdf5 csv spec sweep packet)
+TARGETS=(model_file hdf5 csv spec sweep packet torch_weights)
 [ $# -ge 2 ] || { echo "usage: fuzz/run.sh TARGET|all SECONDS [RUNS]  (targets: ${TARGETS[*]})" >&2; exit 2; }
 what=$1 secs=$2 runs=${3:--1}
 if [ "$what" = all ]; then list=("${TARGETS[@]}"); else list=("$what"); fi
@@ -36,6 +36,11 @@ for t in "${list[@]}"; do
   extra=()
   [ "$t" = hdf5 ] && extra=(-fork=1 -ignore_crashes=1 -detect_leaks=0)
   [ "$t" = hdf5 ] && export ASAN_OPTIONS=${ASAN_OPTIONS:-allocator_may_return_null=1}
+  # LibTorch's zip reader leaks on its own error path (fuzz/lsan_libtorch.supp).
+  # and a damaged TorchScript file can make LibTorch's own unpickler ask for
+  # 4 GB (docs/robustness.md): fork mode keeps fuzzing past those, each saved.
+  [ "$t" = torch_weights ] && export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$ROOT/fuzz/lsan_libtorch.supp}
+  [ "$t" = torch_weights ] && extra=(-fork=1 -ignore_ooms=1)
   # -timeout: an input that takes 10 s is a hang; -rss_limit_mb: 2 GB is a leak or a blow-up.
   "$BUILD/fuzz/fuzz_$t" -max_total_time="$secs" -runs="$runs" -timeout=10 -rss_limit_mb=2048 "${extra[@]}" \
     -print_final_stats=1 -artifact_prefix="$crashes" "$work" "$ROOT/fuzz/corpus/$t" 2>"$BUILD/fuzz/$t.log" || status=1
