@@ -1,7 +1,7 @@
 // The PyTorch weights reader of the image baseline (`plies train --model
-// resnet18 --weights FILE`): read_torch_tensors, LibTorch's zip reader, then
-// plies' own unpickler (models/resnet18.cpp) or torch::jit::load, then
-// load_torchvision_weights. Byte 0 picks the mode:
+// resnet18 --weights FILE`): load_torchvision_weights, i.e. read_torch_tensors
+// (LibTorch's zip reader, then plies' own unpickler in models/resnet18.cpp or
+// torch::jit::load) and the loader's checks. Byte 0 picks the mode:
 //   even: the rest is the file, as is (the zip reader and both paths);
 //   odd:  the rest is data.pkl, sealed by the harness into a zip of the
 //         layout torch.save writes, beside four tensor records data/0..3.
@@ -32,15 +32,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
     for (int k = 0; k < 4; ++k) zip.writeRecord("data/" + std::to_string(k), record.data(), record.size());
     zip.writeEndOfFile();
   }
-  plies::fuzz::expect_plies_error([&] {
-    const auto tensors = plies::read_torch_tensors(path);
-    // The loader's checks too (names, shapes, dtypes, finiteness), when the
-    // file holds tensors at all: on a 2-class net, no weights are needed.
-    if (!tensors.empty()) {
-      static at::Generator gen = at::detail::createCPUGenerator(1);
-      static plies::ResNet18 net(2);
-      plies::load_torchvision_weights(net, path, gen);
-    }
-  });
+  // load_torchvision_weights reads the file with read_torch_tensors, then
+  // runs the loader's checks (names, shapes, dtypes, finiteness) on a
+  // 2-class net: one read of each input, not two.
+  static at::Generator gen = at::detail::createCPUGenerator(1);
+  static plies::ResNet18 net(2);
+  plies::fuzz::expect_plies_error([&] { plies::load_torchvision_weights(net, path, gen); });
   return 0;
 }

@@ -36,7 +36,7 @@ for t in "${list[@]}"; do
   extra=()
   [ "$t" = hdf5 ] && extra=(-fork=1 -ignore_crashes=1 -detect_leaks=0)
   [ "$t" = hdf5 ] && export ASAN_OPTIONS=${ASAN_OPTIONS:-allocator_may_return_null=1}
-  # LibTorch's zip reader leaks on its own error path (fuzz/lsan_libtorch.supp).
+  # LibTorch's zip reader leaks on its own error path (fuzz/lsan_libtorch.supp),
   # and a damaged TorchScript file can make LibTorch's own unpickler ask for
   # 4 GB (docs/robustness.md): fork mode keeps fuzzing past those, each saved.
   [ "$t" = torch_weights ] && export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$ROOT/fuzz/lsan_libtorch.supp}
