@@ -224,16 +224,22 @@ struct PyVal {
   std::string global;                           // Object: the callable
 };
 
-PyPtr make(PyVal::Kind k) {
-  auto p = std::make_shared<PyVal>();
-  p->kind = k;
-  return p;
-}
-
 class Unpickler {
  public:
   Unpickler(const std::string& path, const uint8_t* data, std::size_t n, caffe2::serialize::PyTorchStreamReader& zip)
       : path_(path), p_(data), n_(n), zip_(zip) {}
+  // A pickle can put a container inside itself (BINGET of a memoised dict,
+  // then SETITEM): shared_ptr cycles that would never be freed. Every value
+  // this machine made is cut loose from the others when it goes, so the
+  // values run() returned live exactly as long as the Unpickler.
+  ~Unpickler() {
+    for (const auto& v : made_) {
+      v->items.clear();
+      v->dict.clear();
+    }
+  }
+  Unpickler(const Unpickler&) = delete;
+  Unpickler& operator=(const Unpickler&) = delete;
 
   PyPtr run() {
     for (;;) {
@@ -360,6 +366,12 @@ class Unpickler {
   }
 
  private:
+  PyPtr make(PyVal::Kind k) {
+    auto p = std::make_shared<PyVal>();
+    p->kind = k;
+    made_.push_back(p);
+    return p;
+  }
   [[noreturn]] void fail(const std::string& what) const {
     throw Error(path_ + ": damaged or unsupported state dict (data.pkl, byte " + std::to_string(pos_) + ": " + what +
                 "); expected torch.save(model.state_dict(), FILE)");
@@ -528,6 +540,7 @@ class Unpickler {
   std::vector<std::size_t> marks_;
   std::map<uint32_t, PyPtr> memo_;
   std::map<std::string, torch::Tensor> storages_;
+  std::vector<PyPtr> made_;  // every value made, for the destructor
 };
 
 // The dict of tensors in a torch.save'd object: the object itself or, for a

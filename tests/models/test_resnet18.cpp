@@ -5,6 +5,8 @@
 // (tests/models/resnet_parity.py).
 #include <gtest/gtest.h>
 
+#include <caffe2/serialize/inline_container.h>
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -282,6 +284,26 @@ TEST(ResNet18, WrongWeightsFilesAreRefusedClearly) {
   EXPECT_EQ(e.find("not a plies::Error"), std::string::npos) << e;
   fs::remove(cut);  // 22 and 45 MB
   fs::remove(bad);
+}
+
+// A pickle that puts a dict inside itself (found by fuzz_torch_weights: the
+// unpickler's shared values formed a cycle and leaked, which the ASan job's
+// leak checker reports): refused in one line, and nothing leaks.
+TEST(ResNet18, SelfReferencingPickleIsRefused) {
+  // PROTO 2, EMPTY_DICT, BINPUT 0, BINUNICODE "a", BINGET 0, SETITEM, STOP:
+  // d = {}; d["a"] = d.
+  const char bytes[] = {'\x80', '\x02', '}', 'q', '\x00', 'X', '\x01', '\x00', '\x00', '\x00', 'a', 'h', '\x00', 's', '.'};
+  const std::string pkl(bytes, sizeof bytes);
+  const auto file = test::temp_file("plies_resnet18", "cycle.pt");
+  {
+    caffe2::serialize::PyTorchStreamWriter zip(file.string());
+    zip.writeRecord("data.pkl", pkl.data(), pkl.size());
+    zip.writeEndOfFile();
+  }
+  EXPECT_EQ(error_of([&] { read_torch_tensors(file.string()); }),
+            file.string() + ": holds no state dict (a dict of name -> tensor, or one under \"state_dict\" or "
+                            "\"model\"); save it with torch.save(model.state_dict(), FILE)");
+  fs::remove(file);
 }
 
 // A state dict in the other shapes Python users save (a plain dict, a
