@@ -9,8 +9,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 BUILD=${PLIES_BUILD_DIR:-build}
+# All cores, even where OMP_NUM_THREADS is set (GNU nproc would count that instead).
+cores=$(env -u OMP_NUM_THREADS -u OMP_THREAD_LIMIT nproc)
 cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build "$BUILD" --parallel "$(nproc)" --target plies
+cmake --build "$BUILD" --parallel "$cores" --target plies
 PLIES="$BUILD/plies"
 OUT=out
 mkdir -p "$OUT"

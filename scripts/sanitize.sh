@@ -30,6 +30,10 @@ export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 export LSAN_OPTIONS="suppressions=$PWD/scripts/lsan.supp:print_suppressions=0"
 export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/scripts/tsan.supp"
 export RTSAN_OPTIONS="halt_on_error=1:external_symbolizer_path=/usr/bin/addr2line"
+# Cores for the builds and ctest, counted before the export below: GNU nproc
+# honours OMP_NUM_THREADS, so "$(nproc)" after it said 1 and every job built
+# and tested on one core.
+cores=$(env -u OMP_NUM_THREADS -u OMP_THREAD_LIMIT nproc)
 # LibTorch's OpenMP pool is not instrumented: TSan would report its hand-offs.
 # One intra-op thread keeps TSan on plies' own threads (workers, fits, readers).
 export OMP_NUM_THREADS=1
@@ -41,32 +45,32 @@ run_job() {
     address)
       dir=build-asan
       cmake -S . -B $dir "${common[@]}" -DPLIES_SANITIZE=address >/dev/null
-      cmake --build $dir --parallel "$(nproc)"
+      cmake --build $dir --parallel "$cores"
       # The kill -9 cases check files after SIGKILL, not memory (the main build
       # runs them; the writers they kill are run whole by the other CLI cases).
       # OpenMPI keeps its launcher's and components' allocations to exit in
       # components it dlclose()s, which no suppression can name: the MPI case
       # runs with ASan and UBSan but without the leak check.
-      (cd $dir && ctest --output-on-failure --parallel "$(nproc)" --timeout 1800 -E 'CliKill\.|CliSweep\.Mpi' &&
+      (cd $dir && ctest --output-on-failure --parallel "$cores" --timeout 1800 -E 'CliKill\.|CliSweep\.Mpi' &&
                   ASAN_OPTIONS="$ASAN_OPTIONS:detect_leaks=0" ctest --output-on-failure --timeout 1800 -R 'CliSweep\.Mpi')
       ;;
     thread)
       dir=build-tsan
       cmake -S . -B $dir "${common[@]}" -DPLIES_SANITIZE=thread >/dev/null
-      cmake --build $dir --parallel "$(nproc)" --target \
+      cmake --build $dir --parallel "$cores" --target \
         test_simulator test_forest test_svm test_knn test_cv test_engine test_sensor test_policy test_image_policy test_sweep
       # The scikit-learn parity cases check numbers and take 25 min under TSan
       # (the main build and the ASan job run them); the threaded paths they take
       # are run by Knn.BatchEqualsSingle, ForestFit.SameForestForAnyThreadCount
       # and SvmFit.PairParallelFitIsSvmTrain.
-      (cd $dir && ctest --output-on-failure --parallel "$(nproc)" --timeout 1800 \
+      (cd $dir && ctest --output-on-failure --parallel "$cores" --timeout 1800 \
                    -E "_NOT_BUILT|$cli_cases|KnnSklearnParity\.|ForestParity\.|SvmParity\.")
       ;;
     realtime)
       dir=build-rtsan
       CC=clang-22 CXX=clang++-22 cmake -S . -B $dir "${common[@]}" -DPLIES_SANITIZE=realtime >/dev/null
-      cmake --build $dir --parallel "$(nproc)" --target test_engine
-      (cd $dir && ctest --output-on-failure --parallel "$(nproc)" --timeout 600 -E "_NOT_BUILT|$cli_cases")
+      cmake --build $dir --parallel "$cores" --target test_engine
+      (cd $dir && ctest --output-on-failure --parallel "$cores" --timeout 600 -E "_NOT_BUILT|$cli_cases")
       ;;
     *) echo "sanitize.sh: unknown job '$job' (expected address, thread, realtime or all)" >&2; exit 2 ;;
   esac
