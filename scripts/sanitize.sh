@@ -41,6 +41,7 @@ export OMP_NUM_THREADS=1
 run_job() {
   local job=$1 dir t0
   t0=$(date +%s)
+  echo "sanitize.sh: $job on $cores cores"
   case $job in
     address)
       dir=build-asan
