@@ -12,9 +12,13 @@
 # stops at the first report: a sanitizer finding fails CI.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
 jobs=${1:-all}
 [ "$jobs" = all ] && jobs="realtime thread address"
+for j in $jobs; do
+  case $j in address|thread|realtime) ;;
+    *) echo "sanitize.sh: unknown job '$j' (expected address, thread, realtime or all)" >&2; exit 2 ;; esac
+done
+bash scripts/setup.sh
 
 # -O1: a sanitizer build's tests run about as fast as at -O2 and it compiles
 # in less time; -g1 gives file:line in every report.
@@ -73,7 +77,6 @@ run_job() {
       cmake --build $dir --parallel "$cores" --target test_engine
       (cd $dir && ctest --output-on-failure --parallel "$cores" --timeout 600 -E "_NOT_BUILT|$cli_cases")
       ;;
-    *) echo "sanitize.sh: unknown job '$job' (expected address, thread, realtime or all)" >&2; exit 2 ;;
   esac
   echo "sanitize.sh: $job passed in $(( $(date +%s) - t0 )) s"
 }
