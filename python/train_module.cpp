@@ -27,6 +27,7 @@
 #include "train/deep_eval.hpp"
 #include "train/deep_trainer.hpp"
 #include "train/fold.hpp"
+#include "train/image_trainer.hpp"
 
 namespace py = pybind11;
 using namespace pybind11::literals;
@@ -93,6 +94,48 @@ void set_deep_options(DeepTrainOptions& o, const py::kwargs& kw, bool checkpoint
   }
 }
 
+// resnet18's options by keyword: the SPEC's recipe, then those of the deep
+// options that apply to it (as `plies train --model resnet18` takes
+// --epochs, --batch, ...) and `weights`. A deep option that does not apply
+// (window, aug_noise, ...) is a UsageError, never silently ignored.
+ImageTrainOptions image_options(const ModelSpec& spec, const py::kwargs& kw, bool checkpointing) {
+  ImageTrainOptions o = image_options_from_spec(spec);
+  const std::map<std::string, std::function<void(py::handle)>> set = {
+      {"epochs", [&](py::handle v) { o.epochs = v.cast<int>(); }},
+      {"batch", [&](py::handle v) { o.batch = v.cast<int>(); }},
+      {"lr", [&](py::handle v) { o.lr = v.cast<double>(); }},
+      {"patience", [&](py::handle v) { o.patience = v.cast<int>(); }},
+      {"val_frac", [&](py::handle v) { o.val_frac = v.cast<double>(); }},
+      {"weights", [&](py::handle v) { o.weights = py::str(py::module_::import("os").attr("fspath")(v)); }},
+  };
+  const std::map<std::string, std::function<void(py::handle)>> ckpt = {
+      {"checkpoint", [&](py::handle v) { o.checkpoint = v.cast<std::string>(); }},
+      {"resume", [&](py::handle v) { o.resume = v.cast<bool>(); }},
+      {"metrics", [&](py::handle v) { o.metrics_log = v.cast<std::string>(); }},
+  };
+  for (auto [k, v] : kw) {
+    const std::string key = py::str(k);
+    if (auto it = set.find(key); it != set.end()) it->second(v);
+    else if (auto jt = ckpt.find(key); checkpointing && jt != ckpt.end()) jt->second(v);
+    else {
+      std::string known;
+      for (const auto& [name, f] : set) known += (known.empty() ? "" : ", ") + name;
+      if (checkpointing)
+        for (const auto& [name, f] : ckpt) known += ", " + name;
+      throw UsageError("'" + key + "' does not apply to resnet18 (an image model); its options are: " + known);
+    }
+  }
+  check_image_train_options(o);
+  return o;
+}
+
+// The keywords of a tactile model, refusing `weights` as the CLI refuses --weights.
+const py::kwargs& without_weights(const ModelSpec& spec, const py::kwargs& kw) {
+  if (kw.contains("weights"))
+    throw UsageError("weights is for resnet18 (torchvision weights); " + spec.name + " has none to load");
+  return kw;
+}
+
 py::object to_python(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
 
 nlohmann::json held_out_json(const Evaluation& ev, std::size_t episodes) {
@@ -106,22 +149,29 @@ nlohmann::json held_out_json(const Evaluation& ev, std::size_t episodes) {
 // cli/cmd_train.cpp, returning what it prints.
 py::object train(const std::string& spec, py::object data, const std::string& output, double train_frac,
                  uint64_t seed, std::optional<int> threads, bool progress, const py::kwargs& kw) {
-  DeepTrainOptions deep;
-  set_deep_options(deep, kw, true);
-  deep.progress = progress;
   const ModelSpec ms = ModelSpec::parse(spec);
   check_model_spec(spec);
+  const bool image = is_image_model(ms.name);
+  DeepTrainOptions deep;
+  ImageTrainOptions img;
+  if (image) img = image_options(ms, kw, true);
+  else set_deep_options(deep, without_weights(ms, kw), true);
+  deep.progress = img.progress = progress;
   if (!(train_frac > 0.0 && train_frac <= 1.0)) throw UsageError("train_frac must be in (0, 1]");
   if (output.empty()) throw UsageError("output: a model file name is required");
   DataArg d = data_arg(data);
   std::vector<std::string> inputs;
   if (!d.path.empty()) inputs.push_back(d.path);
-  check_outputs_spare_inputs({{"output", output}, {"metrics", deep.metrics_log}, {"checkpoint", deep.checkpoint}},
+  if (image && !img.weights.empty()) inputs.push_back(img.weights);
+  check_outputs_spare_inputs({{"output", output},
+                              {"metrics", image ? img.metrics_log : deep.metrics_log},
+                              {"checkpoint", image ? img.checkpoint : deep.checkpoint}},
                              inputs);
   nlohmann::json r;
   {
     py::gil_scoped_release nogil;
     const Dataset& ds = d.get();
+    if (image) require_frames(ds, d.path.empty() ? "data" : d.path);
     const auto sizes = labelled_sizes(ds);
     r["unlabelled_episodes"] = unlabelled_episodes(sizes);  // left out of training, reported
     const Split split = train_split(ds, sizes, train_frac, seed);
@@ -129,7 +179,23 @@ py::object train(const std::string& spec, py::object data, const std::string& ou
     r["test_episodes"] = split.test;
     r["simulated"] = ds.is_simulated();
     r["output"] = output;
-    if (is_deep_model(ms.name)) {
+    if (image) {  // as `plies train --model resnet18`
+      img.seed = seed;
+      img.threads = threads ? *threads : 0;
+      const ImageModel m = train_image_model(ds, split.train, img);
+      r["spec"] = ms.str();
+      r["deep"] = true;
+      r["image"] = true;
+      r["weights_source"] = m.weights_source;
+      r["training"] = m.training;
+      if (!split.test.empty()) {
+        const Evaluation ev = evaluate_image(m, ds, split.test, kDefaultEpisodeRule,
+                                             d.path.empty() ? "data" : d.path, img.threads);
+        r["held_out"] = held_out_json(ev, split.test.size());
+        r["held_out"]["sample"] = "frame";  // what reading_balanced_accuracy scores here, as in plies.cv's dict
+      }
+      save_image_model(m, output);
+    } else if (is_deep_model(ms.name)) {
       deep.seed = seed;
       deep.threads = threads ? *threads : 0;
       const DeepArch arch = deep_arch_from_spec(ms, int(ds.num_channels()), int(ds.num_classes()));
@@ -173,16 +239,26 @@ py::object cv(const std::string& spec, py::object data, std::optional<std::size_
   if (threads < 0) throw UsageError("threads must be >= 0");
   opt.threads = threads;
   opt.progress = progress;
-  DeepTrainOptions deep;
-  set_deep_options(deep, kw, false);
-  deep.progress = progress;
   check_model_spec(spec);
+  const ModelSpec ms = ModelSpec::parse(spec);
+  const bool image = is_image_model(ms.name);
+  DeepTrainOptions deep;
+  auto img = std::make_shared<ImageTrainOptions>();
+  if (image) *img = image_options(ms, kw, false);
+  else set_deep_options(deep, without_weights(ms, kw), false);
+  deep.progress = img->progress = progress;
   DataArg d = data_arg(data);
   nlohmann::json j;
   {
     py::gil_scoped_release nogil;
     const Dataset& ds = d.get();
-    if (is_deep_spec(spec))
+    if (image) {  // as `plies cv --model resnet18`: frames are the first level
+      require_frames(ds, d.path.empty() ? "data" : d.path);
+      opt.sample = "frame";
+      opt.fold_fn = [&ds, spec, threads, img, r = opt.rule](const Split& s, uint64_t fold_seed) {
+        return run_fold(ds, spec, s, fold_seed, threads, DeepTrainOptions{}, r, img.get()).eval;
+      };
+    } else if (is_deep_spec(spec))
       opt.fold_fn = [&ds, spec, threads, deep, r = opt.rule](const Split& s, uint64_t fold_seed) {
         return run_fold(ds, spec, s, fold_seed, threads, deep, r).eval;
       };
@@ -220,18 +296,24 @@ Trains a model and writes its native file, as `plies train --model SPEC DATA -o 
 
 spec: a model SPEC, classical ("knn:k=10,weights=distance", "svm:C=1", "logreg",
     "forest:trees=100") or deep ("mlp", "cnn", "lstm", "bilstm", "gru",
-    "cnn-lstm:conv=4,hidden=256,rnn=2", "cnn-gru").
+    "cnn-lstm:conv=4,hidden=256,rnn=2", "cnn-gru"), or the image baseline
+    ("resnet18", "resnet18:input=56"), which trains on the data's camera frames.
 data: a dataset file name or a plies.Dataset.
-output: the model file to write (plies.Engine(output) loads it).
+output: the model file to write (plies.Engine(output) loads it; a resnet18 file is for
+    `plies evaluate`, `plies predict` and the image policies, not the tactile engine).
 train_frac: per-class share of the episodes to train on (1 = all); the rest is held out and scored.
 seed: seed of the split and the model. threads: fitting threads (classical, default 1) or
     LibTorch intra-op threads (deep, default all cores).
 Deep models take the training options of `plies train --help` by keyword, '-' written '_':
     epochs, batch, lr, window, stride, burn_in, patience, val_frac, clip, weight_decay,
     aug_offset, aug_gain, aug_noise, balanced (False = --no-balance), checkpoint, resume, metrics.
+resnet18 takes epochs, batch, lr, patience, val_frac, checkpoint, resume, metrics and
+    weights (torchvision ResNet-18 weights, as --weights; default: from scratch).
 Returns a dict: spec, deep, train_episodes, test_episodes, unlabelled_episodes (left out),
     held_out {episodes, reading_balanced_accuracy, episode_balanced_accuracy, rule} when
     train_frac < 1, training (deep: epochs_run, best_val_bacc, ...) or train_readings (classical).
+    resnet18 adds image=True and weights_source, and held_out's sample="frame" says that
+    reading_balanced_accuracy scores camera frames.
 Releases the GIL while it runs. Raises plies.UsageError for a bad SPEC or option, plies.Error for bad data.
 )doc");
   m.def("cv", &cv, "spec"_a, "data"_a, py::kw_only(), "folds"_a = py::none(), "scheme"_a = "paper",
@@ -245,7 +327,8 @@ folds: default 100 for scheme "paper", 5 otherwise. scheme: "paper", "group-kfol
     "groups" or a per-episode metadata column. rule: the episode decision reported first
     ("log-proba", "mode", "mean-proba", "last"; every rule is scored).
 threads: worker threads (0 = all cores). Deep models take the training options of plies.train
-    by keyword (epochs=..., window=..., ...).
+    by keyword (epochs=..., window=..., ...), resnet18 its options (epochs, batch, lr, patience,
+    val_frac, weights); resnet18 scores camera frames as the first level (sample="frame").
 Returns the dict `plies cv --json` writes: "reading" and "episode" (balanced_accuracy
     {mean, std} over folds, confusion matrices, per-class accuracy; episode: per rule too),
     "per_fold" (each fold's scores and test episodes), "folds", "model", "scheme", ...

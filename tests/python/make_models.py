@@ -32,6 +32,11 @@ def main():
     # A small GRU for a few epochs: the tests compare outputs, not accuracy.
     run("train", "--model", "gru:hidden=32,rnn=1", data, "--train-frac", "0.8", "--epochs", "2", "--threads", "1",
         "-o", os.path.join(out, "gru.plies"))
+    # The image baseline on a small simulated camera set (32 x 24 frames), one epoch on one thread.
+    cam = os.path.join(out, "cam.h5")
+    run("simulate", "--camera", "--camera-width", "32", "--episodes-per-class", "4", "--seed", "3", "-o", cam)
+    run("train", "--model", "resnet18", cam, "--train-frac", "0.75", "--epochs", "1", "--threads", "1",
+        "-o", os.path.join(out, "resnet18.plies"))
     # What `plies predict` writes, for a cross-check of the labels (it prints 6 significant digits).
     run("predict", os.path.join(out, "knn.plies"), data, "-o", os.path.join(out, "knn_predict.csv"))
 

@@ -2,6 +2,7 @@
 file and the same scores as `plies train` / `plies cv`, with the GIL
 released while they run."""
 import json
+import os
 import threading
 import time
 
@@ -44,6 +45,73 @@ def test_train_gru_equals_the_cli(tmp_path):
     assert "episode_balanced_accuracy" in r["held_out"]
     # Same seed, same threads: the same weights as make_models.py's `plies train`.
     assert same_outputs(str(out), fixture_file("gru.plies"), ds)
+
+
+def model_tensors(path):
+    """The tensors of a plies model file (safetensors layout) as raw bytes, by name; the seal left out."""
+    raw = open(path, "rb").read()
+    n = int.from_bytes(raw[:8], "little")
+    header = json.loads(raw[8:8 + n])
+    body = raw[8 + n:]
+    return {k: body[v["data_offsets"][0]:v["data_offsets"][1]]
+            for k, v in header.items() if k not in ("__metadata__", "__checksum__")}
+
+
+def test_train_resnet18_equals_the_cli(tmp_path):
+    cam = fixture_file("cam.h5")
+    out = tmp_path / "resnet18.plies"
+    r = plies.train("resnet18", cam, str(out), train_frac=0.75, epochs=1, threads=1)
+    assert r["image"] is True and r["deep"] is True and r["simulated"] is True
+    assert r["weights_source"] == "from scratch" and r["training"]["epochs_run"] == 1
+    assert r["held_out"]["sample"] == "frame" and 0.0 <= r["held_out"]["reading_balanced_accuracy"] <= 1.0
+    # Same seed, same thread: every weight bit for bit as make_models.py's `plies train --model resnet18`.
+    cli = model_tensors(fixture_file("resnet18.plies"))
+    assert len(cli) > 100 and model_tensors(out) == cli
+    # From an in-memory Dataset (its frames came with it): the same model.
+    out2 = tmp_path / "resnet18_mem.plies"
+    r2 = plies.train("resnet18", plies.read_dataset(cam), str(out2), train_frac=0.75, epochs=1, threads=1)
+    assert r2["held_out"] == r["held_out"] and model_tensors(out2) == cli
+
+
+def test_cv_resnet18_equals_plies_cv_json(tmp_path):
+    cam = fixture_file("cam.h5")
+    j = tmp_path / "cv.json"
+    code, _, err = plies_cli("cv", "--model", "resnet18:input=16", cam, "--folds", "2", "--scheme",
+                             "stratified-group-kfold", "--epochs", "1", "--threads", "1", "--json", j)
+    assert code == 0, err
+    cli = json.loads(j.read_text())
+    py = plies.cv("resnet18:input=16", cam, folds=2, scheme="stratified-group-kfold", epochs=1, threads=1)
+    assert py["sample"] == cli["sample"] == "frame"
+    assert py["reading"] == cli["reading"] and py["episode"] == cli["episode"]
+
+
+def test_resnet18_options_are_checked():
+    cam = fixture_file("cam.h5")
+    for call, message in [
+        (lambda: plies.train("resnet18", cam, "x.plies", window=3),
+         "'window' does not apply to resnet18 (an image model); its options are: batch, epochs, lr, patience, "
+         "val_frac, weights, checkpoint, metrics, resume"),
+        (lambda: plies.cv("resnet18", cam, folds=2, aug_noise=0.1),
+         "'aug_noise' does not apply to resnet18 (an image model); its options are: batch, epochs, lr, patience, "
+         "val_frac, weights"),
+        (lambda: plies.train("gru", cam, "x.plies", weights=cam),
+         "weights is for resnet18 (torchvision weights); gru has none to load"),
+        (lambda: plies.train("resnet18", cam, "x.plies", batch=0), None),
+    ]:
+        try:
+            call()
+        except plies.UsageError as e:
+            assert message is None or str(e) == message, str(e)
+        else:
+            raise AssertionError("no UsageError")
+    slip = fixture_file("slip.h5")
+    try:
+        plies.train("resnet18", slip, "x.plies")
+    except plies.Error as e:
+        assert str(e) == f"{slip}: no camera frames (plies simulate --camera, or import --frames)", str(e)
+    else:
+        raise AssertionError("no plies.Error")
+    assert not os.path.exists("x.plies")
 
 
 def test_cv_knn_equals_plies_cv_json(tmp_path):
