@@ -219,16 +219,19 @@ void BM_EnginePush(benchmark::State& state, DeepKind kind, stream::Precision p) 
   }
   state.counters["heap_allocs"] = double(g_news.load() - news0);
   const double us = best.best_us();
-  // bilstm streams each direction's weights once per reading of the trailing
-  // window (the last layer's reverse direction once), not once per push.
+  // bilstm reads each direction's W_ih once a push (the window's input
+  // projections in one pass) and its W_hh once per reading of the trailing
+  // window (the last layer's reverse direction once).
   double streamed = bytes;
   if (a.bidirectional()) {
     const auto& mm = eng.model();
     const double W = double(a.window);
     streamed = double(mm.head.weight_bytes());
-    for (std::size_t l = 0; l < mm.rnn.size(); ++l)
-      streamed += double(mm.rnn[l].fwd.weight_bytes()) * W +
-                  double(mm.rnn[l].bwd.weight_bytes()) * (l + 1 == mm.rnn.size() ? 1.0 : W);
+    for (std::size_t l = 0; l < mm.rnn.size(); ++l) {
+      const auto& r = mm.rnn[l];
+      streamed += double(r.ih_window.weight_bytes() + r.rev_ih_window.weight_bytes()) + double(r.hh.weight_bytes()) * W +
+                  double(r.rev_hh.weight_bytes()) * (l + 1 == mm.rnn.size() ? 1.0 : W);
+    }
   }
   const double floor_us = streamed / bw * 1e6;
   per_reading(state);

@@ -97,9 +97,22 @@ std::shared_ptr<EngineModel> pack_deep(const DeepModel& dm, EngineOptions opt) {
                                   dm.weight("rnn.bias_ih" + s).data(), P);
         r.hh = PackedMatrix::pack(dm.weight("rnn.weight_hh" + s).data(), G * H, H, H,
                                   dm.weight("rnn.bias_hh" + s).data(), P);
+      } else if (a.bidirectional()) {
+        // Apart, so that a push projects its whole window's inputs in one
+        // pass over W_ih (gemm_cols) and only W_hh is read once a step.
+        auto split = [&](const std::string& d, stream::PanelMatrix& ih, stream::PackedMatrix& hh) {
+          const auto &bi = dm.weight("rnn.bias_ih" + d), &bh = dm.weight("rnn.bias_hh" + d);
+          std::vector<float> b(G * H);
+          for (std::size_t g = 0; g < G * H; ++g) b[g] = bi[g] + bh[g];
+          // Rounded at the engine's precision, as every other weight.
+          ih = stream::PanelMatrix::from(PackedMatrix::pack(dm.weight("rnn.weight_ih" + d).data(), G * H, in, in,
+                                                            b.data(), P));
+          hh = PackedMatrix::pack(dm.weight("rnn.weight_hh" + d).data(), G * H, H, H, nullptr, P);
+        };
+        split(s, r.ih_window, r.hh);
+        split(s + "_reverse", r.rev_ih_window, r.rev_hh);
       } else {
         r.fwd = combined(s);
-        if (a.bidirectional()) r.bwd = combined(s + "_reverse");
       }
       m->rnn.push_back(std::move(r));
       in = std::size_t(a.head_inputs());
@@ -160,7 +173,9 @@ std::size_t EngineModel::weight_bytes() const {
   std::size_t b = head.weight_bytes();
   for (const auto& x : mlp) b += x.weight_bytes();
   for (const auto& x : conv) b += x.weight_bytes();
-  for (const auto& r : rnn) b += r.fwd.weight_bytes() + r.bwd.weight_bytes() + r.ih.weight_bytes() + r.hh.weight_bytes();
+  for (const auto& r : rnn)
+    b += r.fwd.weight_bytes() + r.ih.weight_bytes() + r.hh.weight_bytes() + r.ih_window.weight_bytes() +
+         r.rev_ih_window.weight_bytes() + r.rev_hh.weight_bytes();
   return b;
 }
 
@@ -191,7 +206,10 @@ struct Engine::State {
   // bilstm
   Aligned<float> win;              // [2 window, C] mirrored ring of standardised readings
   std::size_t win_head = 0, win_count = 0;
-  Aligned<float> seq_a, seq_b;     // [window, 2H]
+  std::size_t seq_ld = 0;          // round_up(2H): rows of seq_a / seq_b (the head reads a row's padding: zeros)
+  Aligned<float> seq_a, seq_b;     // [window, seq_ld]: a layer's outputs, both directions
+  Aligned<float> proj;             // [window, 4H]: a direction's input projections
+  Aligned<float> hstate;           // [round_up(H)]: h of the direction being run (padding stays zero)
   // classical
   std::unique_ptr<ClassicalPredictor> pred;
 };
@@ -241,8 +259,11 @@ Engine::Engine(std::shared_ptr<const EngineModel> model) : model_(std::move(mode
   if (a.bidirectional()) {
     const std::size_t W = std::size_t(a.window);
     s.win = buffer(2 * W * s.C);
-    s.seq_a = buffer(W * 2 * H);
-    s.seq_b = buffer(W * 2 * H);
+    s.seq_ld = stream::round_up(2 * H, stream::kLanes);
+    s.seq_a = buffer(W * s.seq_ld);
+    s.seq_b = buffer(W * s.seq_ld);
+    s.proj = buffer(W * 4 * H);
+    s.hstate = buffer(stream::round_up(H, stream::kLanes));
   }
   reset();
 }
@@ -281,20 +302,24 @@ inline const float* ring_push(Aligned<float>& buf, std::size_t& head, std::size_
   return buf.data() + head * cin;
 }
 
-// One LSTM direction over n input rows (stride `ld`) of width `in`, from zero state.
-// Writes h of steps [t_end_first .. n) into out rows (stride `ldo`) at column `col`.
-void lstm_run(const PackedMatrix& A, const float* X, std::size_t ld, std::size_t in, std::size_t n, bool reverse,
-              std::size_t t_stop, float* xh, float* c, float* g, std::size_t H, float* out, std::size_t ldo,
-              std::size_t col) noexcept {
-  std::fill_n(xh, in + H, 0.0f);
+// One LSTM direction over input rows [first, n) of X (stride `ld`), from
+// zero state, forward from `first` or in reverse from n-1 down to `first`:
+// the rows' input projections in one pass over W_ih, then per step the
+// recurrent GEMV over W_hh and the cell. Writes each step's h into out rows
+// (stride `ldo`) at column `col`.
+void lstm_run(const stream::PanelMatrix& ih, const PackedMatrix& hh, const float* X, std::size_t ld, std::size_t first,
+              std::size_t n, bool reverse, float* proj, float* h, float* c, std::size_t H, float* out,
+              std::size_t ldo, std::size_t col) noexcept {
+  const std::size_t G = 4 * H;
+  stream::gemm_cols(ih, X + first * ld, ld, n - first, proj + first * G, G);
+  std::fill_n(h, hh.Np, 0.0f);
   std::fill_n(c, H, 0.0f);
-  for (std::size_t i = 0; i < n; ++i) {
-    const std::size_t t = reverse ? n - 1 - i : i;
-    std::copy_n(X + t * ld, in, xh);
-    stream::gemv(A, xh, g);
-    stream::lstm_cell(g, c, xh + in, H);
-    std::copy_n(xh + in, H, out + t * ldo + col);
-    if (reverse && t == t_stop) break;
+  for (std::size_t i = first; i < n; ++i) {
+    const std::size_t t = reverse ? n - 1 - (i - first) : i;
+    float* g = proj + t * G;
+    stream::gemv_acc(hh, h, g, (i - first) % 2 == 1);
+    stream::lstm_cell(g, c, h, H);
+    std::copy_n(h, H, out + t * ldo + col);
   }
 }
 
@@ -346,18 +371,22 @@ bool Engine::push(const float* reading, Prediction& out) noexcept PLIES_NONBLOCK
       s.win_count = std::min(s.win_count + 1, W);
       const std::size_t nn = s.win_count;
       const float* X = rows + (W - nn) * s.C;
-      std::size_t ld = s.C, in = s.C;
+      std::size_t ld = s.C;
       float* bufs[2] = {s.seq_a.data(), s.seq_b.data()};
       for (std::size_t l = 0; l < m.rnn.size(); ++l) {
         float* o = bufs[l % 2];
-        const bool last = l + 1 == m.rnn.size();
-        lstm_run(m.rnn[l].fwd, X, ld, in, nn, false, 0, s.xh[l].data(), s.c[l].data(), s.gates.data(), H, o, 2 * H, 0);
-        lstm_run(m.rnn[l].bwd, X, ld, in, nn, true, last ? nn - 1 : 0, s.xh[l].data(), s.c[l].data(), s.gates.data(),
-                 H, o, 2 * H, H);
+        const auto& r = m.rnn[l];
+        // The last layer's reverse direction is needed at the last step
+        // only, where it has seen one reading.
+        const std::size_t rev_first = l + 1 == m.rnn.size() ? nn - 1 : 0;
+        lstm_run(r.ih_window, r.hh, X, ld, 0, nn, false, s.proj.data(), s.hstate.data(), s.c[l].data(), H, o,
+                 s.seq_ld, 0);
+        lstm_run(r.rev_ih_window, r.rev_hh, X, ld, rev_first, nn, true, s.proj.data(), s.hstate.data(),
+                 s.c[l].data(), H, o, s.seq_ld, H);
         X = o;
-        ld = in = 2 * H;
+        ld = s.seq_ld;
       }
-      feat = X + (nn - 1) * 2 * H;
+      feat = X + (nn - 1) * ld;
     } else {
       for (std::size_t i = 0; i < m.mlp.size(); ++i) {
         stream::gemv(m.mlp[i], feat, s.act[i].data());

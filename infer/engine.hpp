@@ -79,8 +79,12 @@ struct EngineModel {
 
   // Deep: one packed matrix per layer (bias folded in).
   struct Rnn {
-    stream::PackedMatrix fwd, bwd;  // LSTM: [4H, In+H] ([W_ih | W_hh], b_ih + b_hh); reverse direction for bilstm
-    stream::PackedMatrix ih, hh;    // GRU: W_ih [3H, In] + b_ih, W_hh [3H, H] + b_hh (the n gate needs them apart)
+    stream::PackedMatrix fwd;       // causal LSTM: [4H, In+H] ([W_ih | W_hh], b_ih + b_hh), one GEMV a step
+    stream::PackedMatrix ih, hh;    // GRU: W_ih [3H, In] + b_ih, W_hh [3H, H] + b_hh (the n gate needs them apart);
+                                    // bilstm: hh = W_hh [4H, H] of the forward direction
+    stream::PanelMatrix ih_window;  // bilstm: W_ih [4H, In] + b_ih + b_hh, for the whole window at once
+    stream::PanelMatrix rev_ih_window;
+    stream::PackedMatrix rev_hh;    // bilstm, reverse direction
   };
   std::vector<stream::PackedMatrix> mlp, conv;  // conv: [H, kernel * Cin], columns (tap j, channel c), oldest tap first
   std::vector<Rnn> rnn;

@@ -132,11 +132,13 @@ inline __m512 load_w(const int8_t* p) {
 }
 
 // One panel of kRows rows: 8 independent FMA chains over the sequential stream.
-template <class W>
+// Acc: y += the result instead of y = it.
+template <bool Acc = false, bool Backward = false, class W>
 void gemv_avx512(const W* w, std::size_t M, std::size_t Np, const float* scale, const float* bias, const float* x,
                  float* y) noexcept {
-  const std::size_t chunks = Np / kLanes;
-  for (std::size_t m0 = 0; m0 < M; m0 += kRows) {
+  const std::size_t chunks = Np / kLanes, panels = (M + kRows - 1) / kRows;
+  for (std::size_t q = 0; q < panels; ++q) {
+    const std::size_t m0 = (Backward ? panels - 1 - q : q) * kRows;
     const W* p = w + m0 * Np;
     __m512 a0 = _mm512_setzero_ps(), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0, a6 = a0, a7 = a0;
     for (std::size_t c = 0; c < chunks; ++c, p += kRows * kLanes) {
@@ -154,7 +156,51 @@ void gemv_avx512(const W* w, std::size_t M, std::size_t Np, const float* scale, 
                       _mm512_reduce_add_ps(a3), _mm512_reduce_add_ps(a4), _mm512_reduce_add_ps(a5),
                       _mm512_reduce_add_ps(a6), _mm512_reduce_add_ps(a7)};
     const std::size_t rows = M - m0 < kRows ? M - m0 : kRows;
-    for (std::size_t i = 0; i < rows; ++i) y[m0 + i] = (scale ? r[i] * scale[m0 + i] : r[i]) + bias[m0 + i];
+    for (std::size_t i = 0; i < rows; ++i)
+      y[m0 + i] = (scale ? r[i] * scale[m0 + i] : r[i]) + bias[m0 + i] + (Acc ? y[m0 + i] : 0.0f);
+  }
+}
+
+// Rows [m0, m0 + R * kLanes) of Y for NT inputs: R x NT accumulators of
+// kLanes rows each (24 of the 32 registers at R = 2, NT = 12), one column's
+// weight vectors loaded once and multiplied by each input's broadcast value.
+template <std::size_t R, std::size_t NT>
+void gemm_block_avx512(const float* a, std::size_t N, const float* bias, std::size_t rows, const float* X,
+                       std::size_t ldx, float* Y, std::size_t ldy) noexcept {
+  __m512 acc[R][NT];
+#pragma GCC unroll 2
+  for (std::size_t r = 0; r < R; ++r)
+#pragma GCC unroll 12
+    for (std::size_t j = 0; j < NT; ++j) acc[r][j] = _mm512_setzero_ps();
+  const std::size_t panel = N * kLanes;  // floats between one row panel and the next
+  for (std::size_t k = 0; k < N; ++k, a += kLanes) {
+    __m512 wv[R];
+#pragma GCC unroll 2
+    for (std::size_t r = 0; r < R; ++r) wv[r] = _mm512_load_ps(a + r * panel);
+#pragma GCC unroll 12
+    for (std::size_t j = 0; j < NT; ++j) {
+      const __m512 xv = _mm512_set1_ps(X[j * ldx + k]);
+#pragma GCC unroll 2
+      for (std::size_t r = 0; r < R; ++r) acc[r][j] = _mm512_fmadd_ps(wv[r], xv, acc[r][j]);
+    }
+  }
+#pragma GCC unroll 2
+  for (std::size_t r = 0; r < R; ++r) {
+    const std::size_t left = rows - r * kLanes;  // > 0
+    const __mmask16 mask = left >= kLanes ? __mmask16(0xffff) : __mmask16((1u << left) - 1u);
+    const __m512 b = _mm512_maskz_loadu_ps(mask, bias + r * kLanes);
+    for (std::size_t j = 0; j < NT; ++j)
+      _mm512_mask_storeu_ps(Y + j * ldy + r * kLanes, mask, _mm512_add_ps(acc[r][j], b));
+  }
+}
+
+template <std::size_t R, std::size_t NT = 12>
+void gemm_rows_avx512(const float* a, std::size_t N, const float* bias, std::size_t rows, const float* X,
+                      std::size_t ldx, std::size_t n, float* Y, std::size_t ldy) noexcept {
+  std::size_t t = 0;
+  for (; t + NT <= n; t += NT) gemm_block_avx512<R, NT>(a, N, bias, rows, X + t * ldx, ldx, Y + t * ldy, ldy);
+  if constexpr (NT > 1) {
+    if (t < n) gemm_rows_avx512<R, NT - 1>(a, N, bias, rows, X + t * ldx, ldx, n - t, Y + t * ldy, ldy);
   }
 }
 #else
@@ -162,7 +208,7 @@ inline float load_w1(const float* p) { return *p; }
 inline float load_w1(const uint16_t* p) { return from_bf16(*p); }
 inline float load_w1(const int8_t* p) { return float(*p); }
 
-template <class W>
+template <bool Acc = false, class W>
 void gemv_portable(const W* w, std::size_t M, std::size_t Np, const float* scale, const float* bias, const float* x,
                    float* y) noexcept {
   const std::size_t chunks = Np / kLanes;
@@ -176,9 +222,21 @@ void gemv_portable(const W* w, std::size_t M, std::size_t Np, const float* scale
     for (std::size_t i = 0; i < rows; ++i) {
       float s = 0;
       for (std::size_t l = 0; l < kLanes; ++l) s += acc[i][l];
-      y[m0 + i] = (scale ? s * scale[m0 + i] : s) + bias[m0 + i];
+      y[m0 + i] = (scale ? s * scale[m0 + i] : s) + bias[m0 + i] + (Acc ? y[m0 + i] : 0.0f);
     }
   }
+}
+
+// Without AVX-512: the same sums, input by input (correct, not faster).
+void gemm_portable(const PanelMatrix& A, const float* X, std::size_t ldx, std::size_t n, float* Y,
+                   std::size_t ldy) noexcept {
+  for (std::size_t t = 0; t < n; ++t)
+    for (std::size_t m = 0; m < A.M; ++m) {
+      const float* w = A.w.data() + (m / kLanes) * A.N * kLanes + m % kLanes;
+      float acc = 0;
+      for (std::size_t k = 0; k < A.N; ++k) acc += w[k * kLanes] * X[t * ldx + k];
+      Y[t * ldy + m] = acc + A.bias[m];
+    }
 }
 #endif
 
@@ -196,6 +254,61 @@ void gemv(const PackedMatrix& A, const float* x, float* y) noexcept {
     case Precision::I8: PLIES_GEMV(A.i8.data(), A.M, A.Np, A.scale.data(), A.bias.data(), x, y); break;
   }
 #undef PLIES_GEMV
+}
+
+void gemv_acc(const PackedMatrix& A, const float* x, float* y, bool backward) noexcept {
+#if PLIES_AVX512
+  if (backward) {
+    switch (A.precision) {
+      case Precision::F32: gemv_avx512<true, true>(A.f32.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
+      case Precision::BF16: gemv_avx512<true, true>(A.bf16.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
+      case Precision::I8: gemv_avx512<true, true>(A.i8.data(), A.M, A.Np, A.scale.data(), A.bias.data(), x, y); break;
+    }
+    return;
+  }
+#define PLIES_GEMV gemv_avx512<true>
+#else
+  (void)backward;  // the order of the rows does not change their sums
+#define PLIES_GEMV gemv_portable<true>
+#endif
+  switch (A.precision) {
+    case Precision::F32: PLIES_GEMV(A.f32.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
+    case Precision::BF16: PLIES_GEMV(A.bf16.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
+    case Precision::I8: PLIES_GEMV(A.i8.data(), A.M, A.Np, A.scale.data(), A.bias.data(), x, y); break;
+  }
+#undef PLIES_GEMV
+}
+
+PanelMatrix PanelMatrix::from(const PackedMatrix& A) {
+  PanelMatrix P;
+  P.M = A.M;
+  P.N = A.N;
+  const std::size_t Mp = round_up(A.M, kLanes);
+  P.w = Aligned<float>(Mp * A.N);
+  P.bias = Aligned<float>(Mp);
+  for (std::size_t m = 0; m < A.M; ++m) {
+    P.bias[m] = A.bias[m];
+    for (std::size_t k = 0; k < A.N; ++k) P.w[((m / kLanes) * A.N + k) * kLanes + m % kLanes] = A.at(m, k);
+  }
+  return P;
+}
+
+void gemm_cols(const PanelMatrix& A, const float* X, std::size_t ldx, std::size_t n, float* Y,
+               std::size_t ldy) noexcept {
+#if PLIES_AVX512
+  // Two row panels at a time (32 rows), the last one alone if it is odd.
+  const std::size_t panels = (A.M + kLanes - 1) / kLanes;
+  for (std::size_t q = 0; q < panels; q += 2) {
+    const std::size_t m0 = q * kLanes, rows = A.M - m0;
+    const float* a = A.w.data() + m0 * A.N;
+    if (q + 1 < panels)
+      gemm_rows_avx512<2>(a, A.N, A.bias.data() + m0, rows, X, ldx, n, Y + m0, ldy);
+    else
+      gemm_rows_avx512<1>(a, A.N, A.bias.data() + m0, rows, X, ldx, n, Y + m0, ldy);
+  }
+#else
+  gemm_portable(A, X, ldx, n, Y, ldy);
+#endif
 }
 
 // ---- activations -------------------------------------------------------------

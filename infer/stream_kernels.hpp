@@ -1,7 +1,8 @@
 // Batch-1 kernels of the streaming engine (infer/engine.hpp): a packed
 // matrix-vector product in fp32, bf16 or int8 weights, and the vectorised
 // activations of the recurrent cells. Each fast kernel has a plain reference
-// beside it (`*_ref`) and tests/infer/test_engine_kernels.cpp holds them equal.
+// beside it (`*_ref`) and tests/infer/test_engine.cpp (EngineKernels) holds
+// them equal; gemm_cols and gemv_acc are held equal to gemv.
 //
 // Letters: M output rows, N inputs, Np = N rounded up to kLanes (the packed
 // row stride; the padding columns hold zero weights).
@@ -88,6 +89,31 @@ struct PackedMatrix {
 
 // Fast kernel (AVX-512 when compiled for it, else the portable loop).
 void gemv(const PackedMatrix& A, const float* x, float* y) noexcept;
+// y[M] += A x + b: the same kernel, adding to what y holds. `backward`
+// takes the row panels last to first (the same sums): a recurrence that
+// alternates the order finds the end it read last still in cache when the
+// matrix is about the cache's size.
+void gemv_acc(const PackedMatrix& A, const float* x, float* y, bool backward = false) noexcept;
+
+// A matrix for many inputs at once (a window's input projections): row
+// panels of kLanes rows, inside a panel column by column, so that one
+// vector holds kLanes rows' weights of one column and the product needs no
+// horizontal sums (the GEMV layout needs one per row and input). fp32: a
+// BF16 / INT8 PackedMatrix gives its rounded weights, widened once, so the
+// products equal the GEMV's up to summation order. Used where each weight is
+// read once a push, so its width does not set the push's cost.
+struct PanelMatrix {
+  std::size_t M = 0, N = 0;
+  Aligned<float> w;     // [Mp / kLanes, N, kLanes]
+  Aligned<float> bias;  // [Mp]
+  static PanelMatrix from(const PackedMatrix& A);
+  std::size_t weight_bytes() const { return w.size() * 4 + bias.size() * 4; }
+};
+// Y[t] = A X[t] + b for n inputs X[t] = X + t * ldx (N values each),
+// Y[t] = Y + t * ldy (M values written, nothing beyond): n GEMVs in one pass
+// over A, each weight vector used for up to 12 inputs from a register.
+void gemm_cols(const PanelMatrix& A, const float* X, std::size_t ldx, std::size_t n, float* Y,
+               std::size_t ldy) noexcept;
 // Plain reference: row by row, in double.
 void gemv_ref(const PackedMatrix& A, const float* x, float* y) noexcept;
 

@@ -85,6 +85,42 @@ TEST(EngineKernels, GemvMatchesReferenceAllPrecisions) {
   }
 }
 
+// gemm_cols is n gemv calls in one pass (the panel layout holds the
+// packed matrix's rounded weights), gemv_acc adds to y: every precision,
+// every remainder of the 12-input groups and of the 32-row blocks, input
+// rows of any stride (ldx > N, unaligned) and output rows (ldy > M: nothing
+// written beyond M).
+TEST(EngineKernels, GemmColsAndGemvAccMatchGemv) {
+  Rng rng(3);
+  for (auto [M, N] : {std::pair<std::size_t, std::size_t>{1, 1}, {3, 15}, {37, 75}, {148, 74}, {1024, 512}}) {
+    std::vector<float> W(M * N), b(M);
+    for (auto& v : W) v = float(rng.uniform(-1, 1));
+    for (auto& v : b) v = float(rng.uniform(-1, 1));
+    const std::size_t ldx = N + 3, ldy = M + 3;
+    for (auto p : {st::Precision::F32, st::Precision::BF16, st::Precision::I8}) {
+      const auto A = st::PackedMatrix::pack(W.data(), M, N, N, b.data(), p);
+      const auto P = st::PanelMatrix::from(A);
+      for (std::size_t n : {1u, 2u, 5u, 11u, 12u, 13u, 25u, 64u}) {
+        std::vector<float> X(n * ldx + st::kLanes, 0.0f), Y(n * ldy, -7.0f), y(M), acc(M);
+        for (std::size_t t = 0; t < n; ++t)
+          for (std::size_t i = 0; i < N; ++i) X[t * ldx + i] = float(rng.uniform(-2, 2));
+        st::gemm_cols(P, X.data(), ldx, n, Y.data(), ldy);
+        for (std::size_t t = 0; t < n; ++t) {
+          std::vector<float> x(st::round_up(N, st::kLanes) + st::kLanes, 0.0f);
+          std::copy_n(X.data() + t * ldx, N, x.data());
+          st::gemv(A, x.data(), y.data());
+          ASSERT_LT(max_abs_diff(Y.data() + t * ldy, y.data(), M), 2e-5f * std::sqrt(float(N)))
+              << M << "x" << N << " n=" << n << " t=" << t << " " << st::precision_name(p);
+          for (std::size_t i = M; i < ldy; ++i) ASSERT_EQ(Y[t * ldy + i], -7.0f) << "wrote past row " << M;
+          for (std::size_t i = 0; i < M; ++i) acc[i] = float(i) - 3.0f;
+          st::gemv_acc(A, x.data(), acc.data());
+          for (std::size_t i = 0; i < M; ++i) ASSERT_NEAR(acc[i], y[i] + float(i) - 3.0f, 1e-4f * std::sqrt(float(N)));
+        }
+      }
+    }
+  }
+}
+
 TEST(EngineKernels, ActivationsAndCellsMatchReference) {
   Rng rng(2);
   for (std::size_t n : {1u, 15u, 16u, 17u, 100u, 1024u}) {
