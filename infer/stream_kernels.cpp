@@ -242,11 +242,16 @@ void gemm_portable(const PanelMatrix& A, const float* X, std::size_t ldx, std::s
 
 }  // namespace
 
-void gemv(const PackedMatrix& A, const float* x, float* y) noexcept {
+namespace {
+// The kernel for A's precision. Backward: the row panels last to first
+// (only the AVX-512 kernel has the choice; the portable one's sums are the
+// same in any order).
+template <bool Acc, bool Backward>
+void gemv_for(const PackedMatrix& A, const float* x, float* y) noexcept {
 #if PLIES_AVX512
-#define PLIES_GEMV gemv_avx512
+#define PLIES_GEMV gemv_avx512<Acc, Backward>
 #else
-#define PLIES_GEMV gemv_portable
+#define PLIES_GEMV gemv_portable<Acc>
 #endif
   switch (A.precision) {
     case Precision::F32: PLIES_GEMV(A.f32.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
@@ -255,28 +260,13 @@ void gemv(const PackedMatrix& A, const float* x, float* y) noexcept {
   }
 #undef PLIES_GEMV
 }
+}  // namespace
+
+void gemv(const PackedMatrix& A, const float* x, float* y) noexcept { gemv_for<false, false>(A, x, y); }
 
 void gemv_acc(const PackedMatrix& A, const float* x, float* y, bool backward) noexcept {
-#if PLIES_AVX512
-  if (backward) {
-    switch (A.precision) {
-      case Precision::F32: gemv_avx512<true, true>(A.f32.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
-      case Precision::BF16: gemv_avx512<true, true>(A.bf16.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
-      case Precision::I8: gemv_avx512<true, true>(A.i8.data(), A.M, A.Np, A.scale.data(), A.bias.data(), x, y); break;
-    }
-    return;
-  }
-#define PLIES_GEMV gemv_avx512<true>
-#else
-  (void)backward;  // the order of the rows does not change their sums
-#define PLIES_GEMV gemv_portable<true>
-#endif
-  switch (A.precision) {
-    case Precision::F32: PLIES_GEMV(A.f32.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
-    case Precision::BF16: PLIES_GEMV(A.bf16.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
-    case Precision::I8: PLIES_GEMV(A.i8.data(), A.M, A.Np, A.scale.data(), A.bias.data(), x, y); break;
-  }
-#undef PLIES_GEMV
+  if (backward) gemv_for<true, true>(A, x, y);
+  else gemv_for<true, false>(A, x, y);
 }
 
 PanelMatrix PanelMatrix::from(const PackedMatrix& A) {

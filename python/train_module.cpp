@@ -56,10 +56,29 @@ DataArg data_arg(py::handle data) {
   return a;
 }
 
+using Setters = std::map<std::string, std::function<void(py::handle)>>;
+
+// Applies each keyword with its setter (from `set`, then `extra`); an
+// unknown one is a UsageError with message(key, the known names).
+template <class Message>
+void apply_keywords(const py::kwargs& kw, const Setters& set, const Setters& extra, Message message) {
+  for (auto [k, v] : kw) {
+    const std::string key = py::str(k);
+    if (auto it = set.find(key); it != set.end()) it->second(v);
+    else if (auto jt = extra.find(key); jt != extra.end()) jt->second(v);
+    else {
+      std::string known;
+      for (const auto& [name, f] : set) known += (known.empty() ? "" : ", ") + name;
+      for (const auto& [name, f] : extra) known += ", " + name;
+      throw UsageError(message(key, known));
+    }
+  }
+}
+
 // Deep training options by their CLI names with '_' for '-' (epochs,
 // burn_in, aug_noise, ...); an unknown one is a UsageError listing them.
 void set_deep_options(DeepTrainOptions& o, const py::kwargs& kw, bool checkpointing) {
-  const std::map<std::string, std::function<void(py::handle)>> set = {
+  const Setters set = {
       {"epochs", [&](py::handle v) { o.epochs = v.cast<int>(); }},
       {"batch", [&](py::handle v) { o.batch = v.cast<int>(); }},
       {"lr", [&](py::handle v) { o.lr = v.cast<double>(); }},
@@ -75,23 +94,14 @@ void set_deep_options(DeepTrainOptions& o, const py::kwargs& kw, bool checkpoint
       {"aug_noise", [&](py::handle v) { o.aug_noise = v.cast<double>(); }},
       {"balanced", [&](py::handle v) { o.balanced = v.cast<bool>(); }},
   };
-  const std::map<std::string, std::function<void(py::handle)>> ckpt = {
+  const Setters ckpt = {
       {"checkpoint", [&](py::handle v) { o.checkpoint = v.cast<std::string>(); }},
       {"resume", [&](py::handle v) { o.resume = v.cast<bool>(); }},
       {"metrics", [&](py::handle v) { o.metrics_log = v.cast<std::string>(); }},
   };
-  for (auto [k, v] : kw) {
-    const std::string key = py::str(k);
-    if (auto it = set.find(key); it != set.end()) it->second(v);
-    else if (auto jt = ckpt.find(key); checkpointing && jt != ckpt.end()) jt->second(v);
-    else {
-      std::string known;
-      for (const auto& [name, f] : set) known += (known.empty() ? "" : ", ") + name;
-      if (checkpointing)
-        for (const auto& [name, f] : ckpt) known += ", " + name;
-      throw UsageError("unknown option '" + key + "'; deep training options are: " + known);
-    }
-  }
+  apply_keywords(kw, set, checkpointing ? ckpt : Setters{}, [](const std::string& key, const std::string& known) {
+    return "unknown option '" + key + "'; deep training options are: " + known;
+  });
 }
 
 // resnet18's options by keyword: the SPEC's recipe, then those of the deep
@@ -100,7 +110,7 @@ void set_deep_options(DeepTrainOptions& o, const py::kwargs& kw, bool checkpoint
 // (window, aug_noise, ...) is a UsageError, never silently ignored.
 ImageTrainOptions image_options(const ModelSpec& spec, const py::kwargs& kw, bool checkpointing) {
   ImageTrainOptions o = image_options_from_spec(spec);
-  const std::map<std::string, std::function<void(py::handle)>> set = {
+  const Setters set = {
       {"epochs", [&](py::handle v) { o.epochs = v.cast<int>(); }},
       {"batch", [&](py::handle v) { o.batch = v.cast<int>(); }},
       {"lr", [&](py::handle v) { o.lr = v.cast<double>(); }},
@@ -108,23 +118,14 @@ ImageTrainOptions image_options(const ModelSpec& spec, const py::kwargs& kw, boo
       {"val_frac", [&](py::handle v) { o.val_frac = v.cast<double>(); }},
       {"weights", [&](py::handle v) { o.weights = py::str(py::module_::import("os").attr("fspath")(v)); }},
   };
-  const std::map<std::string, std::function<void(py::handle)>> ckpt = {
+  const Setters ckpt = {
       {"checkpoint", [&](py::handle v) { o.checkpoint = v.cast<std::string>(); }},
       {"resume", [&](py::handle v) { o.resume = v.cast<bool>(); }},
       {"metrics", [&](py::handle v) { o.metrics_log = v.cast<std::string>(); }},
   };
-  for (auto [k, v] : kw) {
-    const std::string key = py::str(k);
-    if (auto it = set.find(key); it != set.end()) it->second(v);
-    else if (auto jt = ckpt.find(key); checkpointing && jt != ckpt.end()) jt->second(v);
-    else {
-      std::string known;
-      for (const auto& [name, f] : set) known += (known.empty() ? "" : ", ") + name;
-      if (checkpointing)
-        for (const auto& [name, f] : ckpt) known += ", " + name;
-      throw UsageError("'" + key + "' does not apply to resnet18 (an image model); its options are: " + known);
-    }
-  }
+  apply_keywords(kw, set, checkpointing ? ckpt : Setters{}, [](const std::string& key, const std::string& known) {
+    return "'" + key + "' does not apply to resnet18 (an image model); its options are: " + known;
+  });
   check_image_train_options(o);
   return o;
 }
