@@ -204,7 +204,9 @@ TEST(BadInputs, TableInDocsIsWhatPliesSays) {
     for (std::size_t at; (at = line.find(PLIES_SOURCE_DIR)) != std::string::npos;)
       line.replace(at, std::strlen(PLIES_SOURCE_DIR), "<source>");
     // The message names what was wrong; on a failure, nothing is written.
-    if (*c.output) EXPECT_FALSE(fs::exists(d / c.output)) << cmd << " left " << c.output;
+    if (*c.output) {
+      EXPECT_FALSE(fs::exists(d / c.output)) << cmd << " left " << c.output;
+    }
     table << "| " << ++n << " | " << c.kind << " | " << c.wrong << " | `" << escape_cell(cmd) << "` | `"
           << escape_cell(line) << "` | " << r.exit_code << " |\n";
   }
