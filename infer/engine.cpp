@@ -242,15 +242,19 @@ Engine::Engine(std::shared_ptr<const EngineModel> model) : model_(std::move(mode
   s.conv_out = buffer(H);
   if (a.has_rnn()) {
     const std::size_t G = std::size_t(a.gates());
-    s.gates = buffer(G * H);
-    s.gates2 = buffer(G * H);
+    // bilstm's directions run in lstm_run's own buffers (proj, hstate): no xh, no gates.
+    const bool causal = !a.bidirectional();
+    if (causal) {
+      s.gates = buffer(G * H);
+      s.gates2 = buffer(G * H);
+    }
     for (int l = 0; l < a.layers; ++l) {
       s.in.push_back(in);
       if (a.is_gru()) {
         s.xh.push_back(buffer(in));
         s.h.push_back(buffer(H));
       } else {
-        s.xh.push_back(buffer(in + H));
+        if (causal) s.xh.push_back(buffer(in + H));
         s.c.push_back(buffer(H));
       }
       in = std::size_t(a.head_inputs());

@@ -43,6 +43,7 @@ struct DataArg {
   const Dataset* given = nullptr;
   std::string path;  // "" for an in-memory dataset
   const Dataset& get() const { return owned ? *owned : *given; }
+  std::string where() const { return path.empty() ? "data" : path; }  // for messages
 };
 DataArg data_arg(py::handle data) {
   DataArg a;
@@ -172,7 +173,7 @@ py::object train(const std::string& spec, py::object data, const std::string& ou
   {
     py::gil_scoped_release nogil;
     const Dataset& ds = d.get();
-    if (image) require_frames(ds, d.path.empty() ? "data" : d.path);
+    if (image) require_frames(ds, d.where());
     const auto sizes = labelled_sizes(ds);
     r["unlabelled_episodes"] = unlabelled_episodes(sizes);  // left out of training, reported
     const Split split = train_split(ds, sizes, train_frac, seed);
@@ -191,7 +192,7 @@ py::object train(const std::string& spec, py::object data, const std::string& ou
       r["training"] = m.training;
       if (!split.test.empty()) {
         const Evaluation ev = evaluate_image(m, ds, split.test, kDefaultEpisodeRule,
-                                             d.path.empty() ? "data" : d.path, img.threads);
+                                             d.where(), img.threads);
         r["held_out"] = held_out_json(ev, split.test.size());
         r["held_out"]["sample"] = "frame";  // what reading_balanced_accuracy scores here, as in plies.cv's dict
       }
@@ -254,7 +255,7 @@ py::object cv(const std::string& spec, py::object data, std::optional<std::size_
     py::gil_scoped_release nogil;
     const Dataset& ds = d.get();
     if (image) {  // as `plies cv --model resnet18`: frames are the first level
-      require_frames(ds, d.path.empty() ? "data" : d.path);
+      require_frames(ds, d.where());
       opt.sample = "frame";
       opt.fold_fn = [&ds, spec, threads, img, r = opt.rule](const Split& s, uint64_t fold_seed) {
         return run_fold(ds, spec, s, fold_seed, threads, DeepTrainOptions{}, r, img.get()).eval;

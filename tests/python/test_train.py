@@ -85,18 +85,19 @@ def test_cv_resnet18_equals_plies_cv_json(tmp_path):
     assert py["reading"] == cli["reading"] and py["episode"] == cli["episode"]
 
 
-def test_resnet18_options_are_checked():
+def test_resnet18_options_are_checked(tmp_path):
     cam = fixture_file("cam.h5")
+    out = str(tmp_path / "x.plies")
     for call, message in [
-        (lambda: plies.train("resnet18", cam, "x.plies", window=3),
+        (lambda: plies.train("resnet18", cam, out, window=3),
          "'window' does not apply to resnet18 (an image model); its options are: batch, epochs, lr, patience, "
          "val_frac, weights, checkpoint, metrics, resume"),
         (lambda: plies.cv("resnet18", cam, folds=2, aug_noise=0.1),
          "'aug_noise' does not apply to resnet18 (an image model); its options are: batch, epochs, lr, patience, "
          "val_frac, weights"),
-        (lambda: plies.train("gru", cam, "x.plies", weights=cam),
+        (lambda: plies.train("gru", cam, out, weights=cam),
          "weights is for resnet18 (torchvision weights); gru has none to load"),
-        (lambda: plies.train("resnet18", cam, "x.plies", batch=0), None),
+        (lambda: plies.train("resnet18", cam, out, batch=0), None),
     ]:
         try:
             call()
@@ -106,12 +107,12 @@ def test_resnet18_options_are_checked():
             raise AssertionError("no UsageError")
     slip = fixture_file("slip.h5")
     try:
-        plies.train("resnet18", slip, "x.plies")
+        plies.train("resnet18", slip, out)
     except plies.Error as e:
         assert str(e) == f"{slip}: no camera frames (plies simulate --camera, or import --frames)", str(e)
     else:
         raise AssertionError("no plies.Error")
-    assert not os.path.exists("x.plies")
+    assert not os.path.exists(out)
 
 
 def test_cv_knn_equals_plies_cv_json(tmp_path):
