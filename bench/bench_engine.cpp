@@ -45,6 +45,7 @@
 #include "models/classical.hpp"
 #include "models/deep_spec.hpp"
 #include "models/scaler.hpp"
+#include "src/hdf5_store.hpp"
 #include "src/rng.hpp"
 #include "train/cv.hpp"
 #include "train/deep_trainer.hpp"
@@ -348,16 +349,20 @@ BENCHMARK_CAPTURE(BM_EngineClassical, forest, "forest:trees=100")->Arg(18838)->U
 // dataset, then streams the held-out episodes from grasp onset through the
 // fp32, bf16 and int8 engines. Counters: reading-level accuracy per precision,
 // agreement of each reduced precision's labels with fp32's, max |logit diff|.
+// PLIES_BENCH_ACC_DATA=FILE.h5 uses those recordings instead (real data: the
+// same split, 4 of every 5 episodes to train; e.g. the Japanese vowels, see
+// bench/README.md);
 // PLIES_BENCH_MODEL_OUT=FILE keeps the trained model (for plies run);
 // PLIES_BENCH_SAVE_DIR=DIR keeps the random reference-size models as DIR/<arch>_random.plies.
 void BM_PrecisionAccuracy(benchmark::State& state) {
   const char* spec_env = std::getenv("PLIES_BENCH_ACC_SPEC");
   const char* epochs_env = std::getenv("PLIES_BENCH_ACC_EPOCHS");
   const std::string spec_text = spec_env ? spec_env : "cnn-lstm:conv=4,hidden=64,rnn=2";
+  const char* data_env = std::getenv("PLIES_BENCH_ACC_DATA");
   SimOptions so;
   so.seed = 3;
   so.progress = false;
-  const Dataset ds = simulate_dataset(load_sim_config(), so);
+  const Dataset ds = data_env ? read_dataset(data_env) : simulate_dataset(load_sim_config(), so);
   std::vector<std::size_t> train, test;
   for (std::size_t e = 0; e < ds.num_episodes(); ++e) (e % 5 == 4 ? test : train).push_back(e);
   const auto spec = ModelSpec::parse(spec_text);
@@ -411,7 +416,8 @@ void BM_PrecisionAccuracy(benchmark::State& state) {
     }
   }
   state.SetLabel(spec.str() + ", " + std::to_string(o.epochs) + " epochs, " + std::to_string(train.size()) +
-                 " train / " + std::to_string(test.size()) + " test episodes");
+                 " train / " + std::to_string(test.size()) + " test episodes of " +
+                 (data_env ? std::string(data_env) + " (real)" : std::string("simulated data")));
 }
 BENCHMARK(BM_PrecisionAccuracy)->Iterations(1)->Unit(benchmark::kSecond);
 

@@ -16,6 +16,11 @@
 #else
 #define PLIES_AVX512 0
 #endif
+#if PLIES_AVX512 && defined(__AVX512VNNI__) && defined(__AVX512BW__) && defined(__AVX512VL__)
+#define PLIES_VNNI 1
+#else
+#define PLIES_VNNI 0
+#endif
 
 namespace plies::stream {
 
@@ -111,7 +116,55 @@ float PackedMatrix::at(std::size_t m, std::size_t n) const {
   return 0;
 }
 
+namespace {
+// The inputs of an int8 gemv, quantised (W8A8): q[Np] (zero from N on),
+// a scale per block of kQBlock columns, and per block the sum 128 * q over
+// each of the four byte groups of a 16-column chunk (see gemv_i8_vnni).
+struct QuantisedInput {
+  alignas(kAlign) int8_t q[kMaxQuantised];
+  float s[kMaxQuantised / kQBlock];
+  alignas(16) int32_t off[kMaxQuantised / kQBlock * 4];
+};
+
+// Scalar and AVX-512 alike: inv = 127 / max|x| in float, q = nearbyint(x * inv)
+// (round half to even, as the vector conversion does), s = max|x| / 127.
+inline float block_max(const float* x, std::size_t n) {
+  float a = 0;
+  for (std::size_t i = 0; i < n; ++i) a = std::fmax(a, std::fabs(x[i]));
+  return a;
+}
+
+void quantise_ref(const float* x, std::size_t N, std::size_t Np, QuantisedInput& Q) noexcept {
+  for (std::size_t b0 = 0; b0 < Np; b0 += kQBlock) {
+    const std::size_t b = b0 / kQBlock, end = b0 + kQBlock < Np ? b0 + kQBlock : Np;
+    const float amax = b0 < N ? block_max(x + b0, (end < N ? end : N) - b0) : 0.0f;
+    const float inv = amax > 0 ? 127.0f / amax : 0.0f;
+    Q.s[b] = amax / 127.0f;
+    for (int j = 0; j < 4; ++j) Q.off[b * 4 + j] = 0;
+    for (std::size_t k = b0; k < end; ++k) {
+      Q.q[k] = k < N ? int8_t(std::nearbyint(x[k] * inv)) : int8_t(0);
+      Q.off[b * 4 + (k % kLanes) / 4] += 128 * Q.q[k];
+    }
+  }
+}
+}  // namespace
+
 void gemv_ref(const PackedMatrix& A, const float* x, float* y) noexcept {
+  if (quantises_inputs(A)) {
+    QuantisedInput Q;
+    quantise_ref(x, A.N, A.Np, Q);
+    for (std::size_t m = 0; m < A.M; ++m) {
+      double s = 0;
+      for (std::size_t b0 = 0; b0 < A.Np; b0 += kQBlock) {
+        int64_t acc = 0;
+        for (std::size_t n = b0; n < b0 + kQBlock && n < A.N; ++n)
+          acc += int64_t(A.i8[offset(m, n, A.Np)]) * Q.q[n];
+        s += double(Q.s[b0 / kQBlock]) * double(acc);
+      }
+      y[m] = float(double(A.scale[m]) * s + double(A.bias[m]));
+    }
+    return;
+  }
   for (std::size_t m = 0; m < A.M; ++m) {
     double s = A.bias[m];
     for (std::size_t n = 0; n < A.N; ++n) s += double(A.at(m, n)) * double(x[n]);
@@ -203,7 +256,115 @@ void gemm_rows_avx512(const float* a, std::size_t N, const float* bias, std::siz
     if (t < n) gemm_rows_avx512<R, NT - 1>(a, N, bias, rows, X + t * ldx, ldx, n - t, Y + t * ldy, ldy);
   }
 }
+#endif
+
+#if PLIES_VNNI
+void quantise(const float* x, std::size_t N, std::size_t Np, QuantisedInput& Q) noexcept {
+  const __m512i all128 = _mm512_set1_epi8(char(0x80));
+  for (std::size_t b0 = 0; b0 < Np; b0 += kQBlock) {
+    const std::size_t b = b0 / kQBlock, end = b0 + kQBlock < Np ? b0 + kQBlock : Np;
+    __m512 v[kQBlock / kLanes];
+    __m512 amax = _mm512_setzero_ps();
+    std::size_t c = 0;
+    for (std::size_t k = b0; k < end; k += kLanes, ++c) {
+      const __mmask16 m = k + kLanes <= N ? __mmask16(0xffff) : k >= N ? __mmask16(0) : __mmask16((1u << (N - k)) - 1u);
+      v[c] = _mm512_maskz_loadu_ps(m, x + k);
+      amax = _mm512_max_ps(amax, _mm512_abs_ps(v[c]));
+    }
+    const float a = _mm512_reduce_max_ps(amax);
+    const float inv = a > 0 ? 127.0f / a : 0.0f;
+    Q.s[b] = a / 127.0f;
+    const __m512 iv = _mm512_set1_ps(inv);
+    __m512i off = _mm512_setzero_si512();
+    for (std::size_t j = 0; j < c; ++j) {
+      const __m128i q = _mm512_cvtsepi32_epi8(_mm512_cvtps_epi32(_mm512_mul_ps(v[j], iv)));
+      _mm_store_si128(reinterpret_cast<__m128i*>(Q.q + b0 + j * kLanes), q);
+      off = _mm512_dpbusd_epi32(off, all128, _mm512_broadcast_i32x4(q));
+    }
+    _mm_store_si128(reinterpret_cast<__m128i*>(Q.off + b * 4), _mm512_castsi512_si128(off));
+  }
+}
+
+// Int8 weights times int8 inputs. In the packed layout a chunk of a panel
+// is kRows rows x 16 columns, 16 bytes a row, so one 64-byte load holds 4
+// rows; vpdpbusd multiplies it by the chunk's 16 inputs broadcast to each
+// 128-bit lane: lane l sums row l / 4's products of columns 4 (l % 4) ..
+// +3. vpdpbusd takes one operand unsigned: the weights, flipped to w + 128
+// (one xor); the 128 * q this adds is the block's `off`, subtracted exactly
+// in int32 before the block's scale. Even and odd chunks use separate
+// accumulators (four chains of integer sums).
+template <bool Acc, bool Backward>
+void gemv_i8_vnni(const PackedMatrix& A, const QuantisedInput& Q, float* y) noexcept {
+  const std::size_t Np = A.Np, chunks = Np / kLanes, panels = (A.M + kRows - 1) / kRows;
+  const __m512i flip = _mm512_set1_epi8(char(0x80));
+  // t0's lane groups (rows 0-3) then t1's (rows 4-7): element 0 of each 128-bit lane.
+  const __m512i pick = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 0, 0, 0, 0, 0, 0, 0, 0);
+  for (std::size_t qp = 0; qp < panels; ++qp) {
+    const std::size_t m0 = (Backward ? panels - 1 - qp : qp) * kRows;
+    const int8_t* p = A.i8.data() + m0 * Np;
+    __m512 f0 = _mm512_setzero_ps(), f1 = f0;
+    for (std::size_t c0 = 0, b = 0; c0 < chunks; c0 += kQBlock / kLanes, ++b) {
+      const std::size_t c1 = c0 + kQBlock / kLanes < chunks ? c0 + kQBlock / kLanes : chunks;
+      __m512i e0 = _mm512_setzero_si512(), e1 = e0, o0 = e0, o1 = e0;
+      std::size_t c = c0;
+      for (; c + 1 < c1; c += 2, p += 2 * kRows * kLanes) {
+        const __m512i xe = _mm512_broadcast_i32x4(_mm_load_si128(reinterpret_cast<const __m128i*>(Q.q + c * kLanes)));
+        const __m512i xo =
+            _mm512_broadcast_i32x4(_mm_load_si128(reinterpret_cast<const __m128i*>(Q.q + (c + 1) * kLanes)));
+        e0 = _mm512_dpbusd_epi32(e0, _mm512_xor_si512(_mm512_load_si512(p), flip), xe);
+        e1 = _mm512_dpbusd_epi32(e1, _mm512_xor_si512(_mm512_load_si512(p + 64), flip), xe);
+        o0 = _mm512_dpbusd_epi32(o0, _mm512_xor_si512(_mm512_load_si512(p + 128), flip), xo);
+        o1 = _mm512_dpbusd_epi32(o1, _mm512_xor_si512(_mm512_load_si512(p + 192), flip), xo);
+      }
+      if (c < c1) {
+        const __m512i xe = _mm512_broadcast_i32x4(_mm_load_si128(reinterpret_cast<const __m128i*>(Q.q + c * kLanes)));
+        e0 = _mm512_dpbusd_epi32(e0, _mm512_xor_si512(_mm512_load_si512(p), flip), xe);
+        e1 = _mm512_dpbusd_epi32(e1, _mm512_xor_si512(_mm512_load_si512(p + 64), flip), xe);
+        p += kRows * kLanes;
+      }
+      const __m512i off = _mm512_broadcast_i32x4(_mm_load_si128(reinterpret_cast<const __m128i*>(Q.off + b * 4)));
+      const __m512 sb = _mm512_set1_ps(Q.s[b]);
+      f0 = _mm512_fmadd_ps(_mm512_cvtepi32_ps(_mm512_sub_epi32(_mm512_add_epi32(e0, o0), off)), sb, f0);
+      f1 = _mm512_fmadd_ps(_mm512_cvtepi32_ps(_mm512_sub_epi32(_mm512_add_epi32(e1, o1), off)), sb, f1);
+    }
+    // Sum each 128-bit lane (one row), then the 8 rows' sums side by side.
+    f0 = _mm512_add_ps(f0, _mm512_shuffle_ps(f0, f0, _MM_SHUFFLE(2, 3, 0, 1)));
+    f1 = _mm512_add_ps(f1, _mm512_shuffle_ps(f1, f1, _MM_SHUFFLE(2, 3, 0, 1)));
+    f0 = _mm512_add_ps(f0, _mm512_shuffle_ps(f0, f0, _MM_SHUFFLE(1, 0, 3, 2)));
+    f1 = _mm512_add_ps(f1, _mm512_shuffle_ps(f1, f1, _MM_SHUFFLE(1, 0, 3, 2)));
+    const __m256 r = _mm512_castps512_ps256(_mm512_permutex2var_ps(f0, pick, f1));
+    const std::size_t rows = A.M - m0 < kRows ? A.M - m0 : kRows;
+    const __mmask8 mask = rows == kRows ? __mmask8(0xff) : __mmask8((1u << rows) - 1u);
+    __m256 out = _mm256_fmadd_ps(r, _mm256_load_ps(A.scale.data() + m0), _mm256_load_ps(A.bias.data() + m0));
+    if (Acc) out = _mm256_add_ps(out, _mm256_maskz_loadu_ps(mask, y + m0));
+    _mm256_mask_storeu_ps(y + m0, mask, out);
+  }
+}
 #else
+// The same integer sums without VNNI (exact: the results equal the VNNI
+// kernel's up to the order of the float block sums).
+template <bool Acc>
+void gemv_i8_portable(const PackedMatrix& A, const QuantisedInput& Q, float* y) noexcept {
+  const std::size_t Np = A.Np, chunks = Np / kLanes;
+  for (std::size_t m0 = 0; m0 < A.M; m0 += kRows) {
+    float sum[kRows] = {};
+    const int8_t* p = A.i8.data() + m0 * Np;
+    for (std::size_t c0 = 0, b = 0; c0 < chunks; c0 += kQBlock / kLanes, ++b) {
+      int32_t acc[kRows] = {};
+      const std::size_t c1 = c0 + kQBlock / kLanes < chunks ? c0 + kQBlock / kLanes : chunks;
+      for (std::size_t c = c0; c < c1; ++c)
+        for (std::size_t r = 0; r < kRows; ++r, p += kLanes)
+          for (std::size_t l = 0; l < kLanes; ++l) acc[r] += int32_t(p[l]) * int32_t(Q.q[c * kLanes + l]);
+      for (std::size_t r = 0; r < kRows; ++r) sum[r] += Q.s[b] * float(acc[r]);
+    }
+    const std::size_t rows = A.M - m0 < kRows ? A.M - m0 : kRows;
+    for (std::size_t i = 0; i < rows; ++i)
+      y[m0 + i] = sum[i] * A.scale[m0 + i] + A.bias[m0 + i] + (Acc ? y[m0 + i] : 0.0f);
+  }
+}
+#endif
+
+#if !PLIES_AVX512
 inline float load_w1(const float* p) { return *p; }
 inline float load_w1(const uint16_t* p) { return from_bf16(*p); }
 inline float load_w1(const int8_t* p) { return float(*p); }
@@ -256,7 +417,20 @@ void gemv_for(const PackedMatrix& A, const float* x, float* y) noexcept {
   switch (A.precision) {
     case Precision::F32: PLIES_GEMV(A.f32.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
     case Precision::BF16: PLIES_GEMV(A.bf16.data(), A.M, A.Np, nullptr, A.bias.data(), x, y); break;
-    case Precision::I8: PLIES_GEMV(A.i8.data(), A.M, A.Np, A.scale.data(), A.bias.data(), x, y); break;
+    case Precision::I8:
+      if (quantises_inputs(A)) {
+        QuantisedInput Q;  // on the stack: no allocation, nothing shared between threads
+#if PLIES_VNNI
+        quantise(x, A.N, A.Np, Q);
+        gemv_i8_vnni<Acc, Backward>(A, Q, y);
+#else
+        quantise_ref(x, A.N, A.Np, Q);
+        gemv_i8_portable<Acc>(A, Q, y);
+#endif
+      } else {
+        PLIES_GEMV(A.i8.data(), A.M, A.Np, A.scale.data(), A.bias.data(), x, y);
+      }
+      break;
   }
 #undef PLIES_GEMV
 }

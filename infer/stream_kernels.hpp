@@ -87,6 +87,19 @@ struct PackedMatrix {
   float at(std::size_t m, std::size_t n) const;
 };
 
+// Int8 matrices multiply int8 inputs (W8A8): gemv quantises x in blocks of
+// kQBlock columns, each with its own scale s = max|x| / 127 and
+// q = round(x * 127 / max|x|), and sums the integer products of a block
+// exactly (AVX-512 VNNI: 64 products per instruction, where widening each
+// weight to fp32 took three instructions per 16). Per-block scales keep a
+// packed [x | h] input's two ranges apart. Wider than kMaxQuantised inputs
+// (no reference-size layer is) keep fp32 inputs.
+inline constexpr std::size_t kQBlock = 64;
+inline constexpr std::size_t kMaxQuantised = 4096;
+inline bool quantises_inputs(const PackedMatrix& A) {
+  return A.precision == Precision::I8 && A.Np <= kMaxQuantised;
+}
+
 // Fast kernel (AVX-512 when compiled for it, else the portable loop).
 void gemv(const PackedMatrix& A, const float* x, float* y) noexcept;
 // y[M] += A x + b: the same kernel, adding to what y holds. `backward`
@@ -100,7 +113,8 @@ void gemv_acc(const PackedMatrix& A, const float* x, float* y, bool backward = f
 // vector holds kLanes rows' weights of one column and the product needs no
 // horizontal sums (the GEMV layout needs one per row and input). fp32: a
 // BF16 / INT8 PackedMatrix gives its rounded weights, widened once, so the
-// products equal the GEMV's up to summation order. Used where each weight is
+// products equal the GEMV's up to summation order (an int8 gemv also
+// quantises its inputs; these stay fp32). Used where each weight is
 // read once a push, so its width does not set the push's cost.
 struct PanelMatrix {
   std::size_t M = 0, N = 0;
@@ -114,7 +128,8 @@ struct PanelMatrix {
 // over A, each weight vector used for up to 12 inputs from a register.
 void gemm_cols(const PanelMatrix& A, const float* X, std::size_t ldx, std::size_t n, float* Y,
                std::size_t ldy) noexcept;
-// Plain reference: row by row, in double.
+// Plain reference: row by row, in double; for an int8 matrix with
+// quantises_inputs(A), over the quantised inputs as gemv makes them.
 void gemv_ref(const PackedMatrix& A, const float* x, float* y) noexcept;
 
 // In place over n values. Fast: a vectorised exp with ~2 ulp error.

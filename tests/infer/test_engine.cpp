@@ -109,13 +109,73 @@ TEST(EngineKernels, GemmColsAndGemvAccMatchGemv) {
           std::vector<float> x(st::round_up(N, st::kLanes) + st::kLanes, 0.0f);
           std::copy_n(X.data() + t * ldx, N, x.data());
           st::gemv(A, x.data(), y.data());
-          ASSERT_LT(max_abs_diff(Y.data() + t * ldy, y.data(), M), 2e-5f * std::sqrt(float(N)))
+          // gemm_cols keeps fp32 inputs; an int8 gemv quantises them: compare
+          // it with the rounded weights times the fp32 inputs there.
+          std::vector<float> want = y;
+          if (st::quantises_inputs(A))
+            for (std::size_t m = 0; m < M; ++m) {
+              double v = A.bias[m];
+              for (std::size_t k = 0; k < N; ++k) v += double(A.at(m, k)) * x[k];
+              want[m] = float(v);
+            }
+          ASSERT_LT(max_abs_diff(Y.data() + t * ldy, want.data(), M), 2e-5f * std::sqrt(float(N)))
               << M << "x" << N << " n=" << n << " t=" << t << " " << st::precision_name(p);
           for (std::size_t i = M; i < ldy; ++i) ASSERT_EQ(Y[t * ldy + i], -7.0f) << "wrote past row " << M;
           for (std::size_t i = 0; i < M; ++i) acc[i] = float(i) - 3.0f;
           st::gemv_acc(A, x.data(), acc.data());
           for (std::size_t i = 0; i < M; ++i) ASSERT_NEAR(acc[i], y[i] + float(i) - 3.0f, 1e-4f * std::sqrt(float(N)));
         }
+      }
+    }
+  }
+}
+
+// Int8 matrices quantise their inputs in blocks of 64 columns (W8A8). The
+// kernel's integer sums are exact, so it equals the reference up to float
+// order; the blocks' own scales keep it close to fp32 inputs even when one
+// block's inputs are 100x another's (a packed [x | h]), and inputs of N..Np
+// are ignored (here they hold a huge value that must not set a scale).
+TEST(EngineKernels, Int8QuantisesInputsPerBlock) {
+  Rng rng(5);
+  for (auto [M, N] : {std::pair<std::size_t, std::size_t>{1, 1}, {5, 17}, {9, 64}, {37, 75}, {64, 200},
+                      {1024, 512}, {4, 1280}}) {
+    std::vector<float> W(M * N), b(M);
+    for (auto& v : W) v = float(rng.uniform(-1, 1));
+    for (auto& v : b) v = float(rng.uniform(-1, 1));
+    const auto A = st::PackedMatrix::pack(W.data(), M, N, N, b.data(), st::Precision::I8);
+    ASSERT_TRUE(st::quantises_inputs(A));
+    std::vector<float> x(A.Np + st::kLanes, 1e30f);
+    for (std::size_t i = 0; i < N; ++i) x[i] = float(rng.uniform(-1, 1)) * (i < 64 ? 100.0f : 1.0f);
+    x[N / 2] = 0.5f;  // exactly between two steps of some block: rounds half to even in both
+    for (bool acc : {false, true}) {
+      std::vector<float> y(M, 2.0f), yr(M);
+      if (acc) {
+        st::gemv_acc(A, x.data(), y.data(), M % 2 == 1);
+      } else {
+        st::gemv(A, x.data(), y.data());
+      }
+      st::gemv_ref(A, x.data(), yr.data());
+      std::vector<double> step((N + st::kQBlock - 1) / st::kQBlock, 0.0);  // each block's max|x| / 127
+      for (std::size_t k = 0; k < N; ++k) step[k / st::kQBlock] = std::max(step[k / st::kQBlock], std::fabs(double(x[k])) / 127);
+      double worst = 0, scale = 0;
+      for (std::size_t m = 0; m < M; ++m) {
+        if (acc) yr[m] += 2.0f;
+        double v = A.bias[m], mag = 0, bound = 0;
+        for (std::size_t k = 0; k < N; ++k) {
+          v += double(A.at(m, k)) * x[k];
+          mag += std::fabs(double(A.at(m, k)) * x[k]);
+          bound += std::fabs(double(A.at(m, k))) * step[k / st::kQBlock] / 2;
+        }
+        const double err = std::fabs(double(yr[m]) - (acc ? 2.0 : 0.0) - v);
+        // At most half its block's step per input: one scale for all the
+        // inputs would break this in the blocks that are not the largest.
+        ASSERT_LE(err, bound * 1.0001 + 1e-5) << M << "x" << N << " row " << m;
+        worst = std::max(worst, err);
+        scale = std::max(scale, mag);
+      }
+      ASSERT_LT(max_abs_diff(y.data(), yr.data(), M), 1e-5f * float(scale) + 1e-6f) << M << "x" << N;
+      if (N >= 64) {
+        EXPECT_GT(worst, 0.0) << "the inputs were not quantised";
       }
     }
   }
