@@ -291,53 +291,143 @@ void quantise(const float* x, std::size_t N, std::size_t Np, QuantisedInput& Q) 
 // 128-bit lane: lane l sums row l / 4's products of columns 4 (l % 4) ..
 // +3. vpdpbusd takes one operand unsigned: the weights, flipped to w + 128
 // (one xor); the 128 * q this adds is the block's `off`, subtracted exactly
-// in int32 before the block's scale. Even and odd chunks use separate
-// accumulators (four chains of integer sums).
-template <bool Acc, bool Backward>
-void gemv_i8_vnni(const PackedMatrix& A, const QuantisedInput& Q, float* y) noexcept {
-  const std::size_t Np = A.Np, chunks = Np / kLanes, panels = (A.M + kRows - 1) / kRows;
+// in int32 before the block's scale. P panels at once, even and odd chunks
+// in separate accumulators: 4 P chains of integer sums, each broadcast
+// input used 2 P times.
+template <std::size_t P, bool Acc>
+inline void i8_panels_vnni(const PackedMatrix& A, const QuantisedInput& Q, std::size_t m0, float* y) noexcept {
+  const std::size_t Np = A.Np, chunks = Np / kLanes, next = kRows * Np;  // bytes from one panel to the next
   const __m512i flip = _mm512_set1_epi8(char(0x80));
-  // t0's lane groups (rows 0-3) then t1's (rows 4-7): element 0 of each 128-bit lane.
-  const __m512i pick = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 0, 0, 0, 0, 0, 0, 0, 0);
-  for (std::size_t qp = 0; qp < panels; ++qp) {
-    const std::size_t m0 = (Backward ? panels - 1 - qp : qp) * kRows;
-    const int8_t* p = A.i8.data() + m0 * Np;
-    __m512 f0 = _mm512_setzero_ps(), f1 = f0;
-    for (std::size_t c0 = 0, b = 0; c0 < chunks; c0 += kQBlock / kLanes, ++b) {
-      const std::size_t c1 = c0 + kQBlock / kLanes < chunks ? c0 + kQBlock / kLanes : chunks;
-      __m512i e0 = _mm512_setzero_si512(), e1 = e0, o0 = e0, o1 = e0;
-      std::size_t c = c0;
-      for (; c + 1 < c1; c += 2, p += 2 * kRows * kLanes) {
-        const __m512i xe = _mm512_broadcast_i32x4(_mm_load_si128(reinterpret_cast<const __m128i*>(Q.q + c * kLanes)));
-        const __m512i xo =
-            _mm512_broadcast_i32x4(_mm_load_si128(reinterpret_cast<const __m128i*>(Q.q + (c + 1) * kLanes)));
-        e0 = _mm512_dpbusd_epi32(e0, _mm512_xor_si512(_mm512_load_si512(p), flip), xe);
-        e1 = _mm512_dpbusd_epi32(e1, _mm512_xor_si512(_mm512_load_si512(p + 64), flip), xe);
-        o0 = _mm512_dpbusd_epi32(o0, _mm512_xor_si512(_mm512_load_si512(p + 128), flip), xo);
-        o1 = _mm512_dpbusd_epi32(o1, _mm512_xor_si512(_mm512_load_si512(p + 192), flip), xo);
+  const int8_t* base = A.i8.data() + m0 * Np;
+  __m512 f[P][2];
+  for (std::size_t i = 0; i < P; ++i) f[i][0] = f[i][1] = _mm512_setzero_ps();
+  auto dp = [&](__m512i acc, const int8_t* p, __m512i x) {
+    return _mm512_dpbusd_epi32(acc, _mm512_xor_si512(_mm512_load_si512(p), flip), x);
+  };
+  auto bcast = [&](std::size_t c) {
+    return _mm512_broadcast_i32x4(_mm_load_si128(reinterpret_cast<const __m128i*>(Q.q + c * kLanes)));
+  };
+  for (std::size_t c0 = 0, b = 0; c0 < chunks; c0 += kQBlock / kLanes, ++b) {
+    const std::size_t c1 = c0 + kQBlock / kLanes < chunks ? c0 + kQBlock / kLanes : chunks;
+    __m512i e[P][2], o[P][2];
+    for (std::size_t i = 0; i < P; ++i) e[i][0] = e[i][1] = o[i][0] = o[i][1] = _mm512_setzero_si512();
+    std::size_t c = c0;
+    for (; c + 1 < c1; c += 2) {
+      const __m512i xe = bcast(c), xo = bcast(c + 1);
+      for (std::size_t i = 0; i < P; ++i) {
+        const int8_t* p = base + i * next + c * kRows * kLanes;
+        e[i][0] = dp(e[i][0], p, xe);
+        e[i][1] = dp(e[i][1], p + 64, xe);
+        o[i][0] = dp(o[i][0], p + 128, xo);
+        o[i][1] = dp(o[i][1], p + 192, xo);
       }
-      if (c < c1) {
-        const __m512i xe = _mm512_broadcast_i32x4(_mm_load_si128(reinterpret_cast<const __m128i*>(Q.q + c * kLanes)));
-        e0 = _mm512_dpbusd_epi32(e0, _mm512_xor_si512(_mm512_load_si512(p), flip), xe);
-        e1 = _mm512_dpbusd_epi32(e1, _mm512_xor_si512(_mm512_load_si512(p + 64), flip), xe);
-        p += kRows * kLanes;
-      }
-      const __m512i off = _mm512_broadcast_i32x4(_mm_load_si128(reinterpret_cast<const __m128i*>(Q.off + b * 4)));
-      const __m512 sb = _mm512_set1_ps(Q.s[b]);
-      f0 = _mm512_fmadd_ps(_mm512_cvtepi32_ps(_mm512_sub_epi32(_mm512_add_epi32(e0, o0), off)), sb, f0);
-      f1 = _mm512_fmadd_ps(_mm512_cvtepi32_ps(_mm512_sub_epi32(_mm512_add_epi32(e1, o1), off)), sb, f1);
     }
-    // Sum each 128-bit lane (one row), then the 8 rows' sums side by side.
+    if (c < c1) {
+      const __m512i xe = bcast(c);
+      for (std::size_t i = 0; i < P; ++i) {
+        const int8_t* p = base + i * next + c * kRows * kLanes;
+        e[i][0] = dp(e[i][0], p, xe);
+        e[i][1] = dp(e[i][1], p + 64, xe);
+      }
+    }
+    const __m512i off = _mm512_broadcast_i32x4(_mm_load_si128(reinterpret_cast<const __m128i*>(Q.off + b * 4)));
+    const __m512 sb = _mm512_set1_ps(Q.s[b]);
+    for (std::size_t i = 0; i < P; ++i)
+      for (std::size_t j = 0; j < 2; ++j)
+        f[i][j] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(_mm512_sub_epi32(_mm512_add_epi32(e[i][j], o[i][j]), off)), sb,
+                                  f[i][j]);
+  }
+  // Sum each 128-bit lane (one row), then a panel's 8 rows' sums side by side.
+  const __m512i pick = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 0, 0, 0, 0, 0, 0, 0, 0);
+  for (std::size_t i = 0; i < P; ++i) {
+    __m512 f0 = f[i][0], f1 = f[i][1];
     f0 = _mm512_add_ps(f0, _mm512_shuffle_ps(f0, f0, _MM_SHUFFLE(2, 3, 0, 1)));
     f1 = _mm512_add_ps(f1, _mm512_shuffle_ps(f1, f1, _MM_SHUFFLE(2, 3, 0, 1)));
     f0 = _mm512_add_ps(f0, _mm512_shuffle_ps(f0, f0, _MM_SHUFFLE(1, 0, 3, 2)));
     f1 = _mm512_add_ps(f1, _mm512_shuffle_ps(f1, f1, _MM_SHUFFLE(1, 0, 3, 2)));
     const __m256 r = _mm512_castps512_ps256(_mm512_permutex2var_ps(f0, pick, f1));
+    const std::size_t r0 = m0 + i * kRows, rows = A.M - r0 < kRows ? A.M - r0 : kRows;
+    const __mmask8 mask = rows == kRows ? __mmask8(0xff) : __mmask8((1u << rows) - 1u);
+    __m256 out = _mm256_fmadd_ps(r, _mm256_load_ps(A.scale.data() + r0), _mm256_load_ps(A.bias.data() + r0));
+    if (Acc) out = _mm256_add_ps(out, _mm256_maskz_loadu_ps(mask, y + r0));
+    _mm256_mask_storeu_ps(y + r0, mask, out);
+  }
+}
+
+// gemv: one panel at a time, one sequential stream for the prefetcher (a
+// matrix read once a push comes from L3 or memory; two streams cost the
+// cnn-lstm push 9 %). gemv_acc, the recurrence over one matrix every step
+// (from L2): two panels at a time for more chains (bilstm push 1.14x), an
+// odd last one alone; Backward: pairs last to first.
+template <bool Acc, bool Backward>
+void gemv_i8_vnni(const PackedMatrix& A, const QuantisedInput& Q, float* y) noexcept {
+  const std::size_t panels = (A.M + kRows - 1) / kRows;
+  if (!Acc) {
+    for (std::size_t q = 0; q < panels; ++q) i8_panels_vnni<1, false>(A, Q, q * kRows, y);
+    return;
+  }
+  const std::size_t pairs = panels / 2;
+  for (std::size_t k = 0; k < pairs; ++k) {
+    const std::size_t q = Backward ? panels - 2 * (k + 1) : 2 * k;
+    i8_panels_vnni<2, Acc>(A, Q, q * kRows, y);
+  }
+  if (panels % 2) i8_panels_vnni<1, Acc>(A, Q, Backward ? 0 : (panels - 1) * kRows, y);
+}
+
+// NT inputs at once (a window's projections): each pair of weight loads
+// (8 rows x 16 columns) serves NT inputs from registers, so the matrix is
+// read once per NT inputs and the integer products set the pace. Per
+// input and block, the same offset and scale as gemv_i8_vnni, so each
+// output equals gemv's up to the order of the float block sums.
+template <std::size_t NT>
+void gemm_i8_vnni(const PackedMatrix& A, const QuantisedInput* Q, float* Y, std::size_t ldy) noexcept {
+  const std::size_t Np = A.Np, chunks = Np / kLanes, panels = (A.M + kRows - 1) / kRows;
+  const __m512i flip = _mm512_set1_epi8(char(0x80));
+  const __m512i pick = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 0, 0, 0, 0, 0, 0, 0, 0);
+  const int8_t* p = A.i8.data();
+  for (std::size_t qp = 0; qp < panels; ++qp) {
+    const std::size_t m0 = qp * kRows;
+    __m512 f[NT][2];
+#pragma GCC unroll 8
+    for (std::size_t j = 0; j < NT; ++j) f[j][0] = f[j][1] = _mm512_setzero_ps();
+    for (std::size_t c0 = 0, b = 0; c0 < chunks; c0 += kQBlock / kLanes, ++b) {
+      const std::size_t c1 = c0 + kQBlock / kLanes < chunks ? c0 + kQBlock / kLanes : chunks;
+      __m512i e[NT][2];
+#pragma GCC unroll 8
+      for (std::size_t j = 0; j < NT; ++j) e[j][0] = e[j][1] = _mm512_setzero_si512();
+      for (std::size_t c = c0; c < c1; ++c, p += kRows * kLanes) {
+        const __m512i w0 = _mm512_xor_si512(_mm512_load_si512(p), flip);
+        const __m512i w1 = _mm512_xor_si512(_mm512_load_si512(p + 64), flip);
+#pragma GCC unroll 8
+        for (std::size_t j = 0; j < NT; ++j) {
+          const __m512i x =
+              _mm512_broadcast_i32x4(_mm_load_si128(reinterpret_cast<const __m128i*>(Q[j].q + c * kLanes)));
+          e[j][0] = _mm512_dpbusd_epi32(e[j][0], w0, x);
+          e[j][1] = _mm512_dpbusd_epi32(e[j][1], w1, x);
+        }
+      }
+#pragma GCC unroll 8
+      for (std::size_t j = 0; j < NT; ++j) {
+        const __m512i off =
+            _mm512_broadcast_i32x4(_mm_load_si128(reinterpret_cast<const __m128i*>(Q[j].off + b * 4)));
+        const __m512 sb = _mm512_set1_ps(Q[j].s[b]);
+        f[j][0] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(_mm512_sub_epi32(e[j][0], off)), sb, f[j][0]);
+        f[j][1] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(_mm512_sub_epi32(e[j][1], off)), sb, f[j][1]);
+      }
+    }
     const std::size_t rows = A.M - m0 < kRows ? A.M - m0 : kRows;
     const __mmask8 mask = rows == kRows ? __mmask8(0xff) : __mmask8((1u << rows) - 1u);
-    __m256 out = _mm256_fmadd_ps(r, _mm256_load_ps(A.scale.data() + m0), _mm256_load_ps(A.bias.data() + m0));
-    if (Acc) out = _mm256_add_ps(out, _mm256_maskz_loadu_ps(mask, y + m0));
-    _mm256_mask_storeu_ps(y + m0, mask, out);
+    const __m256 sc = _mm256_load_ps(A.scale.data() + m0), bi = _mm256_load_ps(A.bias.data() + m0);
+#pragma GCC unroll 8
+    for (std::size_t j = 0; j < NT; ++j) {
+      __m512 f0 = f[j][0], f1 = f[j][1];
+      f0 = _mm512_add_ps(f0, _mm512_shuffle_ps(f0, f0, _MM_SHUFFLE(2, 3, 0, 1)));
+      f1 = _mm512_add_ps(f1, _mm512_shuffle_ps(f1, f1, _MM_SHUFFLE(2, 3, 0, 1)));
+      f0 = _mm512_add_ps(f0, _mm512_shuffle_ps(f0, f0, _MM_SHUFFLE(1, 0, 3, 2)));
+      f1 = _mm512_add_ps(f1, _mm512_shuffle_ps(f1, f1, _MM_SHUFFLE(1, 0, 3, 2)));
+      const __m256 r = _mm512_castps512_ps256(_mm512_permutex2var_ps(f0, pick, f1));
+      _mm256_mask_storeu_ps(Y + j * ldy + m0, mask, _mm256_fmadd_ps(r, sc, bi));
+    }
   }
 }
 #else
@@ -447,6 +537,10 @@ PanelMatrix PanelMatrix::from(const PackedMatrix& A) {
   PanelMatrix P;
   P.M = A.M;
   P.N = A.N;
+  if (quantises_inputs(A)) {
+    P.q = A;
+    return P;
+  }
   const std::size_t Mp = round_up(A.M, kLanes);
   P.w = Aligned<float>(Mp * A.N);
   P.bias = Aligned<float>(Mp);
@@ -459,6 +553,28 @@ PanelMatrix PanelMatrix::from(const PackedMatrix& A) {
 
 void gemm_cols(const PanelMatrix& A, const float* X, std::size_t ldx, std::size_t n, float* Y,
                std::size_t ldy) noexcept {
+  if (A.q.M) {  // int8, W8A8
+#if PLIES_VNNI
+    constexpr std::size_t NT = 6;
+    QuantisedInput Q[NT];  // ~32 KB of stack
+    for (std::size_t t = 0; t < n; t += NT) {
+      const std::size_t g = n - t < NT ? n - t : NT;
+      for (std::size_t j = 0; j < g; ++j) quantise(X + (t + j) * ldx, A.q.N, A.q.Np, Q[j]);
+      float* y = Y + t * ldy;
+      switch (g) {
+        case 6: gemm_i8_vnni<6>(A.q, Q, y, ldy); break;
+        case 5: gemm_i8_vnni<5>(A.q, Q, y, ldy); break;
+        case 4: gemm_i8_vnni<4>(A.q, Q, y, ldy); break;
+        case 3: gemm_i8_vnni<3>(A.q, Q, y, ldy); break;
+        case 2: gemm_i8_vnni<2>(A.q, Q, y, ldy); break;
+        default: gemm_i8_vnni<1>(A.q, Q, y, ldy); break;
+      }
+    }
+#else
+    for (std::size_t t = 0; t < n; ++t) gemv(A.q, X + t * ldx, Y + t * ldy);
+#endif
+    return;
+  }
 #if PLIES_AVX512
   // Two row panels at a time (32 rows), the last one alone if it is odd.
   const std::size_t panels = (A.M + kLanes - 1) / kLanes;

@@ -108,24 +108,26 @@ void gemv(const PackedMatrix& A, const float* x, float* y) noexcept;
 // matrix is about the cache's size.
 void gemv_acc(const PackedMatrix& A, const float* x, float* y, bool backward = false) noexcept;
 
-// A matrix for many inputs at once (a window's input projections): row
-// panels of kLanes rows, inside a panel column by column, so that one
-// vector holds kLanes rows' weights of one column and the product needs no
-// horizontal sums (the GEMV layout needs one per row and input). fp32: a
-// BF16 / INT8 PackedMatrix gives its rounded weights, widened once, so the
-// products equal the GEMV's up to summation order (an int8 gemv also
-// quantises its inputs; these stay fp32). Used where each weight is
-// read once a push, so its width does not set the push's cost.
+// A matrix for many inputs at once (a window's input projections). fp32
+// and bf16: row panels of kLanes rows, inside a panel column by column, so
+// that one vector holds kLanes rows' weights of one column and the product
+// needs no horizontal sums (the GEMV layout needs one per row and input);
+// a BF16 PackedMatrix gives its rounded weights, widened once, so the
+// products equal the GEMV's up to summation order. Int8 with
+// quantises_inputs: the PackedMatrix itself, and the products are the
+// GEMV's W8A8 ones (the same quantised inputs, the same integer sums).
 struct PanelMatrix {
   std::size_t M = 0, N = 0;
-  Aligned<float> w;     // [Mp / kLanes, N, kLanes]
+  Aligned<float> w;     // [Mp / kLanes, N, kLanes]   (fp32 / bf16 sources)
   Aligned<float> bias;  // [Mp]
+  PackedMatrix q;       // int8 sources (quantises_inputs): as packed
   static PanelMatrix from(const PackedMatrix& A);
-  std::size_t weight_bytes() const { return w.size() * 4 + bias.size() * 4; }
+  std::size_t weight_bytes() const { return w.size() * 4 + bias.size() * 4 + q.weight_bytes(); }
 };
 // Y[t] = A X[t] + b for n inputs X[t] = X + t * ldx (N values each),
 // Y[t] = Y + t * ldy (M values written, nothing beyond): n GEMVs in one pass
-// over A, each weight vector used for up to 12 inputs from a register.
+// over A, each weight vector used for up to 12 inputs (int8: 6) from a
+// register.
 void gemm_cols(const PanelMatrix& A, const float* X, std::size_t ldx, std::size_t n, float* Y,
                std::size_t ldy) noexcept;
 // Plain reference: row by row, in double; for an int8 matrix with

@@ -109,16 +109,7 @@ TEST(EngineKernels, GemmColsAndGemvAccMatchGemv) {
           std::vector<float> x(st::round_up(N, st::kLanes) + st::kLanes, 0.0f);
           std::copy_n(X.data() + t * ldx, N, x.data());
           st::gemv(A, x.data(), y.data());
-          // gemm_cols keeps fp32 inputs; an int8 gemv quantises them: compare
-          // it with the rounded weights times the fp32 inputs there.
-          std::vector<float> want = y;
-          if (st::quantises_inputs(A))
-            for (std::size_t m = 0; m < M; ++m) {
-              double v = A.bias[m];
-              for (std::size_t k = 0; k < N; ++k) v += double(A.at(m, k)) * x[k];
-              want[m] = float(v);
-            }
-          ASSERT_LT(max_abs_diff(Y.data() + t * ldy, want.data(), M), 2e-5f * std::sqrt(float(N)))
+          ASSERT_LT(max_abs_diff(Y.data() + t * ldy, y.data(), M), 2e-5f * std::sqrt(float(N)))
               << M << "x" << N << " n=" << n << " t=" << t << " " << st::precision_name(p);
           for (std::size_t i = M; i < ldy; ++i) ASSERT_EQ(Y[t * ldy + i], -7.0f) << "wrote past row " << M;
           for (std::size_t i = 0; i < M; ++i) acc[i] = float(i) - 3.0f;
@@ -147,10 +138,11 @@ TEST(EngineKernels, Int8QuantisesInputsPerBlock) {
     std::vector<float> x(A.Np + st::kLanes, 1e30f);
     for (std::size_t i = 0; i < N; ++i) x[i] = float(rng.uniform(-1, 1)) * (i < 64 ? 100.0f : 1.0f);
     x[N / 2] = 0.5f;  // exactly between two steps of some block: rounds half to even in both
-    for (bool acc : {false, true}) {
+    for (int how : {0, 1, 2}) {  // gemv, gemv_acc forward, gemv_acc backward (panel pairs last to first)
+      const bool acc = how > 0;
       std::vector<float> y(M, 2.0f), yr(M);
       if (acc) {
-        st::gemv_acc(A, x.data(), y.data(), M % 2 == 1);
+        st::gemv_acc(A, x.data(), y.data(), how == 2);
       } else {
         st::gemv(A, x.data(), y.data());
       }
