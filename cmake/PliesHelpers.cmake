@@ -29,7 +29,13 @@ endfunction()
 # PLIES_DATA_DIR (the build folder's data/, unpacked by cmake/PliesData.cmake).
 function(plies_add_test name)
   cmake_parse_arguments(A "" "" "SOURCES;DEPS" ${ARGN})
-  add_executable(${name} ${A_SOURCES})
+  # Every test binary removes its plies_*_<pid> temp files at exit (an
+  # object library: a static one would drop the unreferenced object).
+  if(NOT TARGET plies_test_cleanup)
+    add_library(plies_test_cleanup OBJECT ${PROJECT_SOURCE_DIR}/tests/temp_cleanup.cpp)
+    plies_target_defaults(plies_test_cleanup)
+  endif()
+  add_executable(${name} ${A_SOURCES} $<TARGET_OBJECTS:plies_test_cleanup>)
   plies_target_defaults(${name})
   target_link_libraries(${name} PRIVATE ${A_DEPS} GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
