@@ -285,6 +285,17 @@ void quantise(const float* x, std::size_t N, std::size_t Np, QuantisedInput& Q) 
   }
 }
 
+// A panel's 8 row sums from its two accumulators (rows 0-3 in f0's 128-bit
+// lanes, rows 4-7 in f1's): sum each lane, then its element 0 side by side.
+inline __m256 panel_row_sums(__m512 f0, __m512 f1) {
+  const __m512i pick = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 0, 0, 0, 0, 0, 0, 0, 0);
+  f0 = _mm512_add_ps(f0, _mm512_shuffle_ps(f0, f0, _MM_SHUFFLE(2, 3, 0, 1)));
+  f1 = _mm512_add_ps(f1, _mm512_shuffle_ps(f1, f1, _MM_SHUFFLE(2, 3, 0, 1)));
+  f0 = _mm512_add_ps(f0, _mm512_shuffle_ps(f0, f0, _MM_SHUFFLE(1, 0, 3, 2)));
+  f1 = _mm512_add_ps(f1, _mm512_shuffle_ps(f1, f1, _MM_SHUFFLE(1, 0, 3, 2)));
+  return _mm512_castps512_ps256(_mm512_permutex2var_ps(f0, pick, f1));
+}
+
 // Int8 weights times int8 inputs. In the packed layout a chunk of a panel
 // is kRows rows x 16 columns, 16 bytes a row, so one 64-byte load holds 4
 // rows; vpdpbusd multiplies it by the chunk's 16 inputs broadcast to each
@@ -337,15 +348,8 @@ inline void i8_panels_vnni(const PackedMatrix& A, const QuantisedInput& Q, std::
         f[i][j] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(_mm512_sub_epi32(_mm512_add_epi32(e[i][j], o[i][j]), off)), sb,
                                   f[i][j]);
   }
-  // Sum each 128-bit lane (one row), then a panel's 8 rows' sums side by side.
-  const __m512i pick = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 0, 0, 0, 0, 0, 0, 0, 0);
   for (std::size_t i = 0; i < P; ++i) {
-    __m512 f0 = f[i][0], f1 = f[i][1];
-    f0 = _mm512_add_ps(f0, _mm512_shuffle_ps(f0, f0, _MM_SHUFFLE(2, 3, 0, 1)));
-    f1 = _mm512_add_ps(f1, _mm512_shuffle_ps(f1, f1, _MM_SHUFFLE(2, 3, 0, 1)));
-    f0 = _mm512_add_ps(f0, _mm512_shuffle_ps(f0, f0, _MM_SHUFFLE(1, 0, 3, 2)));
-    f1 = _mm512_add_ps(f1, _mm512_shuffle_ps(f1, f1, _MM_SHUFFLE(1, 0, 3, 2)));
-    const __m256 r = _mm512_castps512_ps256(_mm512_permutex2var_ps(f0, pick, f1));
+    const __m256 r = panel_row_sums(f[i][0], f[i][1]);
     const std::size_t r0 = m0 + i * kRows, rows = A.M - r0 < kRows ? A.M - r0 : kRows;
     const __mmask8 mask = rows == kRows ? __mmask8(0xff) : __mmask8((1u << rows) - 1u);
     __m256 out = _mm256_fmadd_ps(r, _mm256_load_ps(A.scale.data() + r0), _mm256_load_ps(A.bias.data() + r0));
@@ -383,7 +387,6 @@ template <std::size_t NT>
 void gemm_i8_vnni(const PackedMatrix& A, const QuantisedInput* Q, float* Y, std::size_t ldy) noexcept {
   const std::size_t Np = A.Np, chunks = Np / kLanes, panels = (A.M + kRows - 1) / kRows;
   const __m512i flip = _mm512_set1_epi8(char(0x80));
-  const __m512i pick = _mm512_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28, 0, 0, 0, 0, 0, 0, 0, 0);
   const int8_t* p = A.i8.data();
   for (std::size_t qp = 0; qp < panels; ++qp) {
     const std::size_t m0 = qp * kRows;
@@ -419,15 +422,8 @@ void gemm_i8_vnni(const PackedMatrix& A, const QuantisedInput* Q, float* Y, std:
     const __mmask8 mask = rows == kRows ? __mmask8(0xff) : __mmask8((1u << rows) - 1u);
     const __m256 sc = _mm256_load_ps(A.scale.data() + m0), bi = _mm256_load_ps(A.bias.data() + m0);
 #pragma GCC unroll 8
-    for (std::size_t j = 0; j < NT; ++j) {
-      __m512 f0 = f[j][0], f1 = f[j][1];
-      f0 = _mm512_add_ps(f0, _mm512_shuffle_ps(f0, f0, _MM_SHUFFLE(2, 3, 0, 1)));
-      f1 = _mm512_add_ps(f1, _mm512_shuffle_ps(f1, f1, _MM_SHUFFLE(2, 3, 0, 1)));
-      f0 = _mm512_add_ps(f0, _mm512_shuffle_ps(f0, f0, _MM_SHUFFLE(1, 0, 3, 2)));
-      f1 = _mm512_add_ps(f1, _mm512_shuffle_ps(f1, f1, _MM_SHUFFLE(1, 0, 3, 2)));
-      const __m256 r = _mm512_castps512_ps256(_mm512_permutex2var_ps(f0, pick, f1));
-      _mm256_mask_storeu_ps(Y + j * ldy + m0, mask, _mm256_fmadd_ps(r, sc, bi));
-    }
+    for (std::size_t j = 0; j < NT; ++j)
+      _mm256_mask_storeu_ps(Y + j * ldy + m0, mask, _mm256_fmadd_ps(panel_row_sums(f[j][0], f[j][1]), sc, bi));
   }
 }
 #else
