@@ -67,7 +67,8 @@ typedef struct plies_vote plies_vote;
 
 /* Loads a native model file (deep or classical). NULL on failure: see
  * plies_last_error(). precision: "fp32" (NULL means fp32), "bf16" or "int8"
- * weights for deep models. */
+ * weights for deep models (int8 also quantises each layer's inputs, W8A8:
+ * docs/engine.md). */
 plies_engine* plies_open(const char* path);
 plies_engine* plies_open_precision(const char* path, const char* precision);
 /* A new engine over the same loaded weights, with its own (reset) state. */

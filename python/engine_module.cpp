@@ -254,7 +254,8 @@ thread raise plies.UsageError; make one Engine per thread.
 Opens a native model file.
 
 path: the model file (plies train -o FILE).
-precision: deep models' weights, "fp32" (exact), "bf16" or "int8"; classical models are always exact.
+precision: deep models' weights, "fp32" (exact), "bf16" or "int8" (int8 also quantises each
+    layer's inputs, W8A8: docs/engine.md); classical models are always exact.
 classical_proba: classical models also compute predict_proba (for kNN a second search);
     False gives the label alone with one-hot probabilities, at half the kNN latency.
 Raises plies.Error naming the file if it is missing, truncated or not a model.
