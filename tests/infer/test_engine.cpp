@@ -133,6 +133,10 @@ TEST(EngineKernels, Int8QuantisesInputsPerBlock) {
     std::vector<float> W(M * N), b(M);
     for (auto& v : W) v = float(rng.uniform(-1, 1));
     for (auto& v : b) v = float(rng.uniform(-1, 1));
+    // Odd rows do not read the first block (the one with 100x inputs): their
+    // error bound is the small blocks' alone, which one scale would break.
+    for (std::size_t m = 1; m < M; m += 2)
+      for (std::size_t k = 0; k < std::min<std::size_t>(N, st::kQBlock); ++k) W[m * N + k] = 0;
     const auto A = st::PackedMatrix::pack(W.data(), M, N, N, b.data(), st::Precision::I8);
     ASSERT_TRUE(st::quantises_inputs(A));
     std::vector<float> x(A.Np + st::kLanes, 1e30f);
@@ -160,7 +164,7 @@ TEST(EngineKernels, Int8QuantisesInputsPerBlock) {
         }
         const double err = std::fabs(double(yr[m]) - (acc ? 2.0 : 0.0) - v);
         // At most half its block's step per input: one scale for all the
-        // inputs would break this in the blocks that are not the largest.
+        // inputs breaks this in the odd rows (checked by mutating the quantiser).
         ASSERT_LE(err, bound * 1.0001 + 1e-5) << M << "x" << N << " row " << m;
         worst = std::max(worst, err);
         scale = std::max(scale, mag);
