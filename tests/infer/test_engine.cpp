@@ -3,9 +3,11 @@
 // reduced precision stays close, the vote helper, the C API, and classical
 // engines predict exactly what the train-side models predict.
 #include <gtest/gtest.h>
+#include <pthread.h>
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -291,6 +293,78 @@ INSTANTIATE_TEST_SUITE_P(Kinds, EngineDeep, ::testing::ValuesIn(test::all_deep_k
     if (c == '-') c = '_';
   return n;
 });
+
+// docs/engine.md promises a push allocates nothing and keeps its scratch (the
+// int8 quantised input) on the caller's stack, small enough for a 64 KB
+// real-time task stack. Here every reference-size kind and precision pushes on
+// a thread whose stack we own: painted before, its high-water mark read after,
+// and the outputs must equal the main thread's. The sanitizers' instrumented
+// frames are larger and their shadow memory forbids reading a dead stack, so
+// there the thread gets 1 MB and only the outputs are compared.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr bool kMeasureStack = false;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(realtime_sanitizer)
+constexpr bool kMeasureStack = false;
+#else
+constexpr bool kMeasureStack = true;
+#endif
+#else
+constexpr bool kMeasureStack = true;
+#endif
+
+TEST_P(EngineDeep, PushesFitASmallRealtimeStack) {
+  const auto arch = test::make_arch(GetParam(), 15, 3, 256, 2, 4, 5, 64);  // the reference size
+  const auto path = tmp(arch.name() + "_stack.plies").string();
+  save_deep_model(test::random_deep_model(arch, 5), path);
+  const std::size_t T = 80, C = 15;
+  std::vector<float> readings(T * C);
+  for (std::size_t i = 0; i < readings.size(); ++i) readings[i] = std::sin(0.37f * float(i)) * float(1 + i % 5);
+  constexpr std::size_t kBound = 48 * 1024, kStack = kMeasureStack ? 256 * 1024 : 1024 * 1024;
+  constexpr unsigned char kPaint = 0xA5;
+  for (auto prec : {st::Precision::F32, st::Precision::BF16, st::Precision::I8}) {
+    Engine eng = Engine::open(path, {prec});
+    const auto here = run_logits(eng, readings.data(), T);
+    eng.reset();
+    struct Job {
+      Engine* eng;
+      const float* x;
+      std::size_t T;
+      std::vector<float> out;
+    } job{&eng, readings.data(), T, {}};
+    job.out.reserve(T * 3);  // the thread only copies into it
+    std::vector<unsigned char> stack(kStack + 4096);
+    auto* base = reinterpret_cast<unsigned char*>((reinterpret_cast<std::uintptr_t>(stack.data()) + 4095) & ~std::uintptr_t(4095));
+    std::fill(base, base + kStack, kPaint);
+    pthread_attr_t attr;
+    ASSERT_EQ(pthread_attr_init(&attr), 0);
+    ASSERT_EQ(pthread_attr_setstack(&attr, base, kStack), 0);
+    pthread_t th;
+    ASSERT_EQ(pthread_create(
+                  &th, &attr,
+                  [](void* a) -> void* {
+                    auto& j = *static_cast<Job*>(a);
+                    Prediction p;
+                    for (std::size_t t = 0; t < j.T; ++t) {
+                      j.eng->push(j.x + t * j.eng->channels(), p);
+                      j.out.insert(j.out.end(), j.eng->logits(), j.eng->logits() + j.eng->classes());
+                    }
+                    return nullptr;
+                  },
+                  &job),
+              0);
+    ASSERT_EQ(pthread_join(th, nullptr), 0);
+    pthread_attr_destroy(&attr);
+    EXPECT_EQ(job.out, here) << st::precision_name(prec);
+    if (kMeasureStack) {
+      std::size_t untouched = 0;
+      while (untouched < kStack && base[untouched] == kPaint) ++untouched;
+      const std::size_t used = kStack - untouched;
+      EXPECT_LT(used, kBound) << arch.name() << " " << st::precision_name(prec) << ": " << used << " bytes of stack";
+      EXPECT_GT(used, 1024u) << "the paint was not overwritten: the thread did not run on this stack";
+    }
+  }
+}
 
 TEST(Engine, RefusesBadFilesNamingThem) {
   const auto bad = tmp("garbage.plies").string();
