@@ -146,7 +146,7 @@ void run_replay(const RunOptions& o, Engine& eng) {
   const bool wrap = o.loop || o.duration > 0;
 
   std::printf("plies run: %s (%s, %s weights%s) on %s: %zu episodes, %zu readings at %g Hz%s\n", o.model.c_str(),
-              eng.kind().c_str(), o.precision.c_str(),
+              eng.kind().c_str(), stream::precision_name(eng.model().precision),
               eng.streaming_window() ? (", trailing window " + std::to_string(eng.streaming_window())).c_str() : "",
               o.replay.c_str(), E, N, o.rate,
               o.duration > 0 ? (", " + std::to_string(o.duration) + " s").c_str() : (o.loop ? ", looping" : ""));
@@ -234,7 +234,7 @@ void run_replay(const RunOptions& o, Engine& eng) {
     nlohmann::json j;
     j["model"] = o.model;
     j["kind"] = eng.kind();
-    j["precision"] = o.precision;
+    j["precision"] = stream::precision_name(eng.model().precision);  // classical models: always fp32
     j["replay"] = o.replay;
     j["rate_hz"] = o.rate;
     j["readings"] = st.ticks;
@@ -375,7 +375,8 @@ void run_port(const RunOptions& o, Engine& eng) {
   j["drifted_readings"] = drifted;
   j["link"] = {{"packets", c.parser.packets}, {"bytes", c.parser.bytes}, {"bytes_dropped", c.parser.bytes_dropped},
                {"resyncs", c.parser.resyncs}, {"implausible", c.parser.implausible},
-               {"truncated_bytes", c.parser.truncated_bytes}, {"disconnects", c.disconnects},
+               {"truncated_bytes", c.parser.truncated_bytes}, {"crlf_inside", c.parser.crlf_inside},
+               {"disconnects", c.disconnects},
                {"reconnects", c.reconnects}};
   if (jsonl) {
     j["event"] = "summary";
@@ -385,11 +386,12 @@ void run_port(const RunOptions& o, Engine& eng) {
                 "to prediction):\n", (unsigned long long)readings, grasps);
     print_histogram("compute", compute);
     print_histogram("response", response);
-    std::printf("link: %llu packets, %llu bytes, %llu dropped in %llu resyncs, %llu implausible, %llu disconnects, %llu "
-                "reconnects\n",
+    std::printf("link: %llu packets, %llu bytes, %llu dropped in %llu resyncs, %llu implausible, %llu cut by a "
+                "disconnect, %llu packets with CR LF inside, %llu disconnects, %llu reconnects\n",
                 (unsigned long long)c.parser.packets, (unsigned long long)c.parser.bytes,
                 (unsigned long long)c.parser.bytes_dropped, (unsigned long long)c.parser.resyncs,
-                (unsigned long long)c.parser.implausible, (unsigned long long)c.disconnects,
+                (unsigned long long)c.parser.implausible, (unsigned long long)c.parser.truncated_bytes,
+                (unsigned long long)c.parser.crlf_inside, (unsigned long long)c.disconnects,
                 (unsigned long long)c.reconnects);
   }
   if (!jsonl && !o.json.empty()) write_text_atomic(o.json, j.dump(2) + "\n");

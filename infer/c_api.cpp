@@ -86,10 +86,10 @@ int plies_push(plies_engine* e, const float* reading, int n, float* proba, int p
 
 plies_vote* plies_vote_new(int window, int classes) {
   return guarded([&]() -> plies_vote* {
-    if (window < 1 || classes < 1 || classes > PLIES_MAX_CLASSES)
-      throw std::invalid_argument("plies_vote_new: window must be >= 1 and classes in [1, " +
-                                  std::to_string(PLIES_MAX_CLASSES) + "], not " + std::to_string(window) + " and " +
-                                  std::to_string(classes));
+    if (window < 1 || std::size_t(window) > plies::kMaxVoteWindow || classes < 1 || classes > PLIES_MAX_CLASSES)
+      throw std::invalid_argument("plies_vote_new: window must be in [1, " + std::to_string(plies::kMaxVoteWindow) +
+                                  "] and classes in [1, " + std::to_string(PLIES_MAX_CLASSES) + "], not " +
+                                  std::to_string(window) + " and " + std::to_string(classes));
     return new plies_vote{plies::Vote(std::size_t(window), std::size_t(classes))};
   });
 }

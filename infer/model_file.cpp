@@ -15,6 +15,7 @@
 
 #include "src/dead_temporaries.hpp"
 #include "src/error.hpp"
+#include "src/input_file.hpp"
 
 // XXH3-64 over a 4 MB LSTM file costs well under a millisecond at open.
 #include "infer/detail/xxh3.hpp"
@@ -192,6 +193,7 @@ void write_model_file(const ModelFile& m, const std::string& path) {
 }
 
 ModelFile read_model_file(const std::string& path, const std::string& expected_kind) {
+  require_regular_file(path, "a model file");
   std::ifstream f(path, std::ios::binary);
   if (!f) throw Error(path + ": cannot open model file (" + std::strerror(errno) + ")");
   // The whole file at once: the checksum is checked before a byte is parsed,

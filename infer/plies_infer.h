@@ -86,12 +86,14 @@ void plies_reset(plies_engine* e);
 int plies_push(plies_engine* e, const float* reading, int n, float* proba, int proba_cap);
 
 /* A vote over the last `window` predictions of `classes` classes. NULL on
- * failure (window < 1, classes < 1 or > PLIES_MAX_CLASSES): see plies_last_error(). */
+ * failure (window < 1 or > 2^24, classes < 1 or > PLIES_MAX_CLASSES): see
+ * plies_last_error(). */
 plies_vote* plies_vote_new(int window, int classes);
 void plies_vote_free(plies_vote* v); /* NULL is fine */
 void plies_vote_reset(plies_vote* v);
 /* Adds one prediction (label and proba[0..n), n = classes); returns 1 if
- * counted, 0 if skipped (label out of range, NULL, n != classes). Never allocates. */
+ * counted, 0 if skipped (label out of range, NULL, n != classes, or a
+ * probability that is negative, NaN or Inf). Never allocates. */
 int plies_vote_add(plies_vote* v, int label, const float* proba, int n);
 /* The decision under rule (PLIES_RULE_*): a class, or -1 while empty or for an unknown rule. */
 int plies_vote_decide(const plies_vote* v, int rule);

@@ -60,9 +60,9 @@ const char* precision_name(Precision p) {
 
 bool parse_precision(const char* s, Precision& out) {
   const std::string v = s ? s : "";
-  if (v == "fp32" || v == "f32") out = Precision::F32;
+  if (v == "fp32") out = Precision::F32;
   else if (v == "bf16") out = Precision::BF16;
-  else if (v == "int8" || v == "i8") out = Precision::I8;
+  else if (v == "int8") out = Precision::I8;
   else return false;
   return true;
 }

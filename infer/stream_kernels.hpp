@@ -28,7 +28,7 @@ inline std::size_t round_up(std::size_t n, std::size_t m) { return (n + m - 1) /
 // Weight storage of a packed matrix.
 enum class Precision { F32, BF16, I8 };
 const char* precision_name(Precision p);
-// Parses "fp32"/"f32", "bf16", "int8"/"i8"; returns false otherwise.
+// Parses "fp32", "bf16", "int8" (the names the docs and messages use); false otherwise.
 bool parse_precision(const char* s, Precision& out);
 
 // A 64-byte aligned, zero-initialised array sized once (at open).

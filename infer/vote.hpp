@@ -23,7 +23,9 @@
 #include <array>
 #include <cmath>
 #include <cstddef>
+#include <limits>
 #include <stdexcept>
+#include <string>
 #include <string_view>
 #include <vector>
 
@@ -62,11 +64,15 @@ inline bool parse_episode_rule(std::string_view s, EpisodeRule& out) noexcept {
 }
 inline constexpr const char* kEpisodeRuleNames = "mode, log-proba, mean-proba, last";
 
+// The longest vote window: 2^24 predictions, 11.6 hours at 400 Hz (2 GB of
+// probabilities at 32 classes). A larger M is a mistake, not a need.
+inline constexpr std::size_t kMaxVoteWindow = std::size_t(1) << 24;
+
 class Vote {
  public:
-  Vote(std::size_t M, std::size_t K) : M_(M), K_(K), labels_(M, -1), proba_(M * K, 0.0f), counts_(K, 0) {
-    if (M == 0 || K == 0 || K > kMaxClasses) throw std::invalid_argument("Vote: M and K must be > 0, K <= kMaxClasses");
-  }
+  // Throws std::invalid_argument naming M and K unless 1 <= M <= kMaxVoteWindow
+  // and 1 <= K <= kMaxClasses (checked before anything is allocated).
+  Vote(std::size_t M, std::size_t K) : M_(checked(M, K)), K_(K), labels_(M, -1), proba_(M * K, 0.0f), counts_(K, 0) {}
 
   void reset() noexcept PLIES_NONBLOCKING {
     for (auto& c : counts_) c = 0;
@@ -75,9 +81,13 @@ class Vote {
 
   // Adds one prediction; an invalid one is skipped. Returns whether it was counted.
   bool add(const Prediction& p) noexcept PLIES_NONBLOCKING { return p.valid && add(p.label, p.proba.data()); }
-  // The same from a label and its probabilities [K].
+  // The same from a label and its probabilities [K]. Skipped (false): a label
+  // out of range, or a probability that is negative, NaN or infinite (one
+  // such value would decide mean-proba and log-proba for as long as it is held).
   bool add(int label, const float* proba) noexcept PLIES_NONBLOCKING {
     if (label < 0 || std::size_t(label) >= K_) return false;
+    for (std::size_t k = 0; k < K_; ++k)
+      if (!(proba[k] >= 0.0f && proba[k] <= std::numeric_limits<float>::max())) return false;
     if (size_ == M_) --counts_[std::size_t(labels_[head_])];  // drop the oldest
     else ++size_;
     labels_[head_] = label;
@@ -132,6 +142,13 @@ class Vote {
   std::size_t classes() const noexcept { return K_; }
 
  private:
+  static std::size_t checked(std::size_t M, std::size_t K) {
+    if (M == 0 || M > kMaxVoteWindow || K == 0 || K > kMaxClasses)
+      throw std::invalid_argument("a vote over " + std::to_string(M) + " predictions of " + std::to_string(K) +
+                                  " classes: the window must be 1.." + std::to_string(kMaxVoteWindow) +
+                                  " and the classes 1.." + std::to_string(kMaxClasses));
+    return M;
+  }
   template <class F>
   void mean_of(float* out, F f) const noexcept {
     for (std::size_t k = 0; k < K_; ++k) out[k] = 0.0f;

@@ -9,13 +9,16 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
+#include <pybind11/stl/filesystem.h>
 
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <limits>
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "infer/engine.hpp"
@@ -33,11 +36,26 @@ namespace {
 // A float32 C-contiguous array as given (no copy), or a converted copy of
 // anything NumPy can turn into one (lists, float64, strided views).
 using FloatArray = py::array_t<float, py::array::c_style>;
+// NumPy would also parse strings ("100" -> 100.0) and take None as a 0-D
+// object array; only booleans, integers and floats are numbers here.
+bool holds_numbers(py::handle h) {
+  const py::array a = py::array::ensure(h);
+  if (!a) return false;
+  const char k = a.dtype().kind();
+  return k == 'b' || k == 'i' || k == 'u' || k == 'f';
+}
 FloatArray as_float_array(py::handle h, const char* what) {
   if (FloatArray::check_(h)) return py::reinterpret_borrow<FloatArray>(h);
+  if (!holds_numbers(h)) throw py::type_error(std::string(what) + ": expected an array of numbers");
   auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(h);
   if (!a) throw py::type_error(std::string(what) + ": expected an array of numbers");
   return a;
+}
+// A reading or a probability vector: 1-D (a [1, n] row would hide a caller's
+// mix-up of one reading with a batch).
+void require_1d(const py::array& a, const char* what, const char* name) {
+  if (a.ndim() != 1)
+    throw UsageError(std::string(what) + ": " + name + " must be 1-D, got " + std::to_string(a.ndim()) + "-D");
 }
 
 // Arguments taken as they come and checked in the call (as_float_array):
@@ -107,6 +125,7 @@ struct PyEngine {
   // checked push refuses it silently: a controller cannot throw at 400 Hz).
   const float* reading(const FloatArray& a, const char* what) const {
     check_idle();
+    require_1d(a, what, "reading");
     if (std::size_t(a.size()) != eng.channels())
       throw UsageError(std::string(what) + ": a reading of " + std::to_string(a.size()) + " values, the model " + path +
                        " expects " + std::to_string(eng.channels()) + " channels");
@@ -156,6 +175,14 @@ std::string shape_text(const py::array& a) {
 
 template <class T>
 std::vector<T> to_vector(py::handle h, const char* what) {
+  // Labels, offsets and groups are integers: a cast would truncate 1.7 to 1.
+  const py::array src = py::array::ensure(h);
+  const char kind = src ? src.dtype().kind() : 'O';
+  const bool ok = std::is_integral_v<T> ? (kind == 'i' || kind == 'u' || (kind == 'f' && src.size() == 0))
+                                        : (kind == 'b' || kind == 'i' || kind == 'u' || kind == 'f');
+  if (!ok)
+    throw UsageError(std::string(what) + (std::is_integral_v<T> ? ": expected integers" : ": expected numbers") +
+                     ", got an array of dtype " + std::string(py::str(src ? py::object(src.dtype()) : py::str("?"))));
   auto a = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(h);
   if (!a) throw py::type_error(std::string(what) + ": expected an array of numbers");
   if (a.ndim() != 1) throw UsageError(std::string(what) + ": expected a 1-D array, got " + std::to_string(a.ndim()) + "-D");
@@ -184,12 +211,23 @@ Dataset make_dataset(py::object readings, py::object episode_offsets, py::object
   for (auto [key, value] : episode_meta) {
     MetaColumn col;
     col.name = py::str(key);
+    const std::string what = "episode_meta['" + col.name + "']";
+    if (py::isinstance<py::str>(value) || !py::hasattr(value, "__iter__"))
+      throw UsageError(what + ": expected a list or array with one entry per episode");
     // Text if any entry is a string, numbers otherwise (the two column kinds of the file).
-    bool text = py::isinstance<py::str>(value);
-    if (!text && !py::isinstance<py::array>(value))
+    bool text = false;
+    if (!py::isinstance<py::array>(value))
       for (auto v : value) text |= py::isinstance<py::str>(v);
-    if (text) col.texts = value.cast<std::vector<std::string>>();
-    else {
+    if (text) {
+      std::size_t i = 0;
+      for (auto v : value) {
+        if (!py::isinstance<py::str>(v))
+          throw UsageError(what + ": entry " + std::to_string(i) + " is " + std::string(py::str(py::repr(v))) +
+                           ", but the column holds text: every entry must be a string");
+        col.texts.push_back(v.cast<std::string>());
+        ++i;
+      }
+    } else {
       col.is_numeric = true;
       col.numbers = to_vector<double>(value, ("episode_meta['" + col.name + "']").c_str());
     }
@@ -243,12 +281,15 @@ state untouched; a reading of the wrong width raises plies.UsageError
 (it releases the GIL), push, reset or predict on the same engine from another
 thread raise plies.UsageError; make one Engine per thread.
 )doc")
-      .def(py::init([](const std::string& path, const std::string& precision, bool classical_proba) {
+      .def(py::init([](const std::filesystem::path& file, const std::string& precision, bool classical_proba) {
+             const std::string path = file.string();
              EngineOptions o;
              if (!stream::parse_precision(precision.c_str(), o.precision))
                throw UsageError("precision: '" + precision + "' is not one of fp32, bf16, int8");
              o.classical_proba = classical_proba;
-             return std::make_unique<PyEngine>(Engine::open(path, o), path, stream::precision_name(o.precision));
+             Engine eng = Engine::open(path, o);
+             const char* applied = stream::precision_name(eng.model().precision);  // classical: fp32, always
+             return std::make_unique<PyEngine>(std::move(eng), path, applied);
            }),
            "path"_a, "precision"_a = "fp32", "classical_proba"_a = true, R"doc(
 Opens a native model file.
@@ -294,6 +335,8 @@ See push_into for a form that allocates nothing.
             if (!FloatArray::check_(out_.h))
               throw py::type_error("plies.Engine.push_into: out must be a float32 C-contiguous numpy array");
             auto out = py::reinterpret_borrow<FloatArray>(out_.h);
+            require_1d(out, "plies.Engine.push_into", "out");
+            if (!out.writeable()) throw UsageError("plies.Engine.push_into: out is read-only");
             if (std::size_t(out.size()) != e.eng.classes())
               throw UsageError("plies.Engine.push_into: out holds " + std::to_string(out.size()) +
                                " values, the model " + e.path + " has " + std::to_string(e.eng.classes()) + " classes");
@@ -352,7 +395,8 @@ The engine keeps the state after the last row. Releases the GIL while it runs.
       .def_property_readonly("deep", [](const PyEngine& e) { return e.eng.model().deep; }, "True for a deep model.")
       .def_property_readonly("path", [](const PyEngine& e) { return e.path; }, "The model file.")
       .def_property_readonly("precision", [](const PyEngine& e) { return e.precision; },
-                             "Weight precision of a deep model: 'fp32', 'bf16' or 'int8'.")
+                             "Weight precision as applied: 'fp32', 'bf16' or 'int8' for a deep model; 'fp32' for a "
+                             "classical one (always exact, whatever was asked).")
       .def_property_readonly("streaming_window", [](const PyEngine& e) { return e.eng.streaming_window(); },
                              "bilstm: the trailing window each push runs over; 0 for O(1) streaming models.")
       .def("__repr__", [](const PyEngine& e) {
@@ -402,17 +446,27 @@ Rules: 'mode' (most frequent label, ties to the smallest class: the
 reference policy), 'log-proba' (highest mean log-probability, floored at
 1e-4; plies' default), 'mean-proba', 'last'.
 )doc")
-      .def(py::init<std::size_t, std::size_t>(), "M"_a, "K"_a, "M: predictions voted over; K: classes (1..32).")
+      .def(py::init([](long long M, long long K) {
+             if (M < 1 || std::size_t(M) > kMaxVoteWindow || K < 1 || std::size_t(K) > kMaxClasses)
+               throw UsageError("plies.Vote: M must be 1.." + std::to_string(kMaxVoteWindow) + " and K 1.." +
+                                std::to_string(kMaxClasses) + ", not " + std::to_string(M) + " and " +
+                                std::to_string(K));
+             return Vote(std::size_t(M), std::size_t(K));
+           }),
+           "M"_a, "K"_a, "M: predictions voted over (1..2^24); K: classes (1..32).")
       .def("reset", &Vote::reset, "Forgets every prediction.")
       .def(
           "add",
-          [](Vote& v, int label, py::array_t<float, py::array::c_style | py::array::forcecast> proba) {
+          [](Vote& v, int label, ReadingArg proba_) {
+            const FloatArray proba = as_float_array(proba_.h, "plies.Vote.add");
+            require_1d(proba, "plies.Vote.add", "proba");
             if (std::size_t(proba.size()) != v.classes())
               throw UsageError("plies.Vote.add: proba holds " + std::to_string(proba.size()) + " values, the vote has " +
                                std::to_string(v.classes()) + " classes");
             return v.add(label, proba.data());
           },
-          "label"_a, "proba"_a, "Adds one prediction; returns whether it counted (label -1 or out of range: skipped).")
+          "label"_a, "proba"_a, "Adds one prediction; returns whether it counted (skipped: label -1 or out of range, or a "
+          "probability that is negative, NaN or Inf).")
       .def(
           "decide", [](const Vote& v, const std::string& rule) { return v.decide(rule_of(rule)); },
           "rule"_a = episode_rule_name(kDefaultEpisodeRule),
@@ -544,7 +598,8 @@ classes: K names; channels: C names; rate_hz: nominal sampling rate.
 
   m.def(
       "read_dataset",
-      [](const std::string& path) {
+      [](const std::filesystem::path& file) {
+        const std::string path = file.string();
         auto ds = std::make_unique<Dataset>();
         {
           py::gil_scoped_release nogil;
@@ -558,9 +613,9 @@ Raises plies.Error naming the file and what was wrong.
 )doc");
   m.def(
       "write_dataset",
-      [](const std::string& path, const Dataset& ds) {
+      [](const std::filesystem::path& path, const Dataset& ds) {
         py::gil_scoped_release nogil;
-        write_dataset(ds, path);
+        write_dataset(ds, path.string());
       },
       "path"_a, "dataset"_a, R"doc(
 Checks `dataset` and writes it to `path` atomically (a temporary file, then a
@@ -571,13 +626,13 @@ Raises plies.Error naming what is wrong.
 )doc");
   m.def(
       "write_dataset",
-      [](const std::string& path, py::object readings, py::object episode_offsets, py::object labels,
+      [](const std::filesystem::path& path, py::object readings, py::object episode_offsets, py::object labels,
          std::vector<std::string> classes, std::vector<std::string> channels, double rate_hz, py::object timestamps,
          py::object reading_labels, py::object groups, py::dict episode_meta, std::string source) {
         const Dataset ds = make_dataset(readings, episode_offsets, labels, std::move(classes), std::move(channels),
                                         rate_hz, timestamps, reading_labels, groups, episode_meta, std::move(source));
         py::gil_scoped_release nogil;
-        write_dataset(ds, path);
+        write_dataset(ds, path.string());
       },
       "path"_a, "readings"_a, "episode_offsets"_a, "labels"_a, "classes"_a, "channels"_a, "rate_hz"_a,
       "timestamps"_a = py::none(), "reading_labels"_a = py::none(), "groups"_a = py::none(),

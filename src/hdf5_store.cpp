@@ -15,6 +15,7 @@
 
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
+#include "src/input_file.hpp"
 
 namespace plies {
 namespace {
@@ -327,7 +328,7 @@ void write_dataset(const Dataset& ds, const std::string& path) {
 Dataset read_dataset(const std::string& path) {
   silence_hdf5();
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) throw Error(path + ": no such file");
+  require_regular_file(path, "a dataset file");
   if (H5Fis_hdf5(path.c_str()) <= 0) throw Error(path + ": not an HDF5 file");
   Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!file.ok()) throw Error(path + ": cannot open HDF5 file (truncated or damaged?)");

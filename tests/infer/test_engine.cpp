@@ -462,8 +462,10 @@ TEST(Vote, EveryRuleDecidesByItsOwnMeasure) {
 
 TEST(Vote, CApiGivesTheSameDecisions) {
   EXPECT_EQ(plies_vote_new(0, 3), nullptr);
-  EXPECT_NE(std::string(plies_last_error()).find("window must be >= 1"), std::string::npos) << plies_last_error();
+  EXPECT_STREQ(plies_last_error(), "plies_vote_new: window must be in [1, 16777216] and classes in [1, 32], not 0 and 3");
   EXPECT_EQ(plies_vote_new(4, PLIES_MAX_CLASSES + 1), nullptr);
+  EXPECT_EQ(plies_vote_new(1 << 30, 3), nullptr) << "a window past 2^24 is refused, not a failed allocation";
+  EXPECT_NE(std::string(plies_last_error()).find("not 1073741824 and 3"), std::string::npos) << plies_last_error();
   plies_vote* v = plies_vote_new(8, 3);
   ASSERT_NE(v, nullptr);
   Vote ref(8, 3);
@@ -475,6 +477,12 @@ TEST(Vote, CApiGivesTheSameDecisions) {
   EXPECT_EQ(plies_vote_add(v, 3, a, 3), 0);  // label out of range
   EXPECT_EQ(plies_vote_add(v, 0, a, 2), 0);  // wrong width
   EXPECT_EQ(plies_vote_add(v, 0, nullptr, 3), 0);
+  // A probability that is NaN, Inf or negative is refused: held, one NaN would decide mean-proba.
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  for (const float bad : {nan, inf, -0.1f}) {
+    const float p[3] = {bad, 0.5f, 0.5f};
+    EXPECT_EQ(plies_vote_add(v, 0, p, 3), 0) << bad;
+  }
   for (EpisodeRule r : kAllEpisodeRules) {
     EXPECT_EQ(plies_vote_decide(v, int(r)), ref.decide(r)) << episode_rule_name(r);
     EXPECT_EQ(plies_rule_from_name(episode_rule_name(r)), int(r));

@@ -1,5 +1,7 @@
 """Failures raise Python exceptions carrying plies' one-line message: the
 same text the CLI prints for the same mistake."""
+import os
+
 import numpy as np
 import pytest
 
@@ -72,3 +74,82 @@ def test_bad_precision_and_spec_like_the_cli():
     assert code == 2 and cli_message(err) == one_line(e)
     with pytest.raises(plies.UsageError, match="unknown option 'epoch'"):
         plies.cv("gru", fixture_file("slip.h5"), folds=2, epoch=3)
+
+
+def test_a_path_that_is_not_a_file_is_named_as_such(tmp_path):
+    # A directory's size reads as 2^63 and a FIFO blocks its reader: both are
+    # refused before they are opened, with the CLI's message.
+    with pytest.raises(plies.Error) as e:
+        plies.Engine(str(tmp_path))
+    assert one_line(e) == f"{tmp_path}: is a directory, not a model file"
+    code, _, err = plies_cli("evaluate", tmp_path, fixture_file("slip.h5"))
+    assert code == 1 and cli_message(err) == str(e.value)
+    fifo = tmp_path / "model.plies"
+    os.mkfifo(fifo)
+    with pytest.raises(plies.Error, match=r"not a regular file \(a FIFO, socket or device\), not a model file$"):
+        plies.Engine(fifo)  # os.PathLike is a path too
+    with pytest.raises(plies.Error, match=r"is a directory, not a dataset file$"):
+        plies.read_dataset(tmp_path)
+
+
+def test_readings_and_probabilities_are_numbers_of_the_right_shape():
+    eng = plies.Engine(fixture_file("knn.plies"))
+    r = np.zeros(30, np.float32)
+    with pytest.raises(TypeError, match="expected an array of numbers"):
+        eng.push(["100"] * 30)  # NumPy would parse the strings
+    with pytest.raises(TypeError, match="expected an array of numbers"):
+        eng.push(None)
+    with pytest.raises(plies.UsageError, match="reading must be 1-D, got 2-D"):
+        eng.push(r.reshape(5, 6))
+    with pytest.raises(plies.UsageError, match="out must be 1-D, got 2-D"):
+        eng.push_into(r, np.empty((1, 2), np.float32))
+    out = np.zeros(2, np.float32)
+    out.setflags(write=False)
+    with pytest.raises(plies.UsageError, match="^plies.Engine.push_into: out is read-only$"):
+        eng.push_into(r, out)
+    assert not out.any()
+    v = plies.Vote(4, 2)
+    with pytest.raises(TypeError):
+        v.add(0, ["0.5", "0.5"])
+    with pytest.raises(plies.UsageError, match="proba must be 1-D"):
+        v.add(0, np.full((1, 2), 0.5, np.float32))
+    assert len(v) == 0
+
+
+def test_vote_sizes_and_nan_probabilities():
+    for m, k in [(0, 4), (4, 0), (4, 33), (2**40, 4)]:
+        with pytest.raises(plies.UsageError) as e:
+            plies.Vote(m, k)
+        assert one_line(e) == f"plies.Vote: M must be 1..16777216 and K 1..32, not {m} and {k}"
+    v = plies.Vote(5, 3)
+    assert v.add(1, [0.2, 0.7, 0.1])
+    for bad in ([np.nan, 0.1, 0.8], [np.inf, 0.0, 0.0], [-0.5, 0.75, 0.75]):
+        assert not v.add(0, bad), bad  # refused: it would decide mean-proba while held
+    assert len(v) == 1 and v.decide("mean-proba") == 1 and v.decide("log-proba") == 1
+
+
+def test_classical_models_report_the_precision_they_run_at():
+    assert plies.Engine(fixture_file("knn.plies"), precision="int8").precision == "fp32"
+    assert plies.Engine(fixture_file("gru.plies"), precision="int8").precision == "int8"
+    with pytest.raises(plies.UsageError, match="precision: 'i8' is not one of fp32, bf16, int8"):
+        plies.Engine(fixture_file("gru.plies"), precision="i8")
+
+
+def test_dataset_labels_must_be_integers_and_meta_columns_one_kind(tmp_path):
+    from test_dataset import small_arrays
+
+    a = small_arrays()
+    a["labels"] = np.array([0.5, 1.7, 2.0, 1.0])
+    with pytest.raises(plies.UsageError, match=r"^labels: expected integers, got an array of dtype float64$"):
+        plies.write_dataset(tmp_path / "x.h5", **a)
+    a = small_arrays()
+    a["episode_meta"] = {"cloth": ["gray", 1.0, "white", "white"]}
+    with pytest.raises(plies.UsageError, match=r"^episode_meta\['cloth'\]: entry 1 is 1.0, but the column holds text"):
+        plies.Dataset(**a)
+    a["episode_meta"] = {"cloth": 5}
+    with pytest.raises(plies.UsageError, match="one entry per episode"):
+        plies.Dataset(**a)
+    assert not (tmp_path / "x.h5").exists()
+    a = small_arrays()
+    plies.write_dataset(tmp_path / "ok.h5", **a)  # os.PathLike
+    assert plies.read_dataset(tmp_path / "ok.h5").labels.tolist() == [0, 1, 2, 1]
