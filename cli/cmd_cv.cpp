@@ -22,7 +22,7 @@ void add_cv(CLI::App& app) {
       "cv",
       "Cross-validate a model (classical or deep) with episode-grouped splits (no reading of a test episode reaches\n"
       "training or the scaler). Prints balanced accuracy (mean +- std over folds) at reading and episode level\n"
-      "(every --rule, the chosen one first), the average normalised confusion matrix, per-class accuracy and the\n"
+      "(every --rule; the chosen one marked \"reported\"), the average normalised confusion matrix, per-class accuracy and the\n"
       "episodes decided wrong.\n"
       "Examples:\n"
       "  plies cv --model knn:k=10,weights=distance data.h5 --folds 100 --scheme paper\n"

@@ -25,6 +25,15 @@ struct EpisodePlotOptions {
   bool raw = false;  // absolute values instead of the change from the episode's start
 };
 
+// -o DIR is made (with its parents) once the inputs have been read, so a bad
+// input leaves no empty folder behind.
+void make_output_directory(const std::string& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec || !std::filesystem::is_directory(dir))
+    throw Error(dir + ": cannot create the output directory (" + (ec ? ec.message() : "a file of that name exists") + ")");
+}
+
 // File-name friendly class name: "2 layers" -> "2_layers".
 std::string slug(std::string s) {
   for (auto& c : s)
@@ -34,7 +43,7 @@ std::string slug(std::string s) {
 
 void plot_episodes(const EpisodePlotOptions& o) {
   const Dataset ds = read_dataset(o.data);
-  if (!std::filesystem::is_directory(o.out_dir)) throw Error(o.out_dir + ": output directory does not exist");
+  make_output_directory(o.out_dir);
   const std::size_t C = ds.num_channels();
   const std::string tag = ds.is_simulated() ? " [simulated]" : "";
   std::vector<plot::Panel> overview;
@@ -162,6 +171,7 @@ void plot_frames(const FramePlotOptions& o) {
     for (const auto& c : ds.classes)
       if (std::find(row_names.begin(), row_names.end(), c) == row_names.end()) row_names.push_back(c);
   }
+  make_output_directory(o.out_dir);
   std::vector<std::vector<SheetCell>> rows(row_names.size());
   for (std::size_t d = 0; d < sets.size(); ++d) {
     const Dataset& ds = sets[d];
@@ -213,7 +223,7 @@ void add_plot(CLI::App& app) {
                                   "per chip) and episodes_overview.png.\nExample: plies plot episodes gray.h5 -o docs/img/");
   auto o = std::make_shared<EpisodePlotOptions>();
   sub->add_option("DATA", o->data, "Dataset file (.h5)")->required();
-  sub->add_option("-o,--output", o->out_dir, "Output directory")->check(non_empty_path())->required();
+  sub->add_option("-o,--output", o->out_dir, "Output directory (made if missing)")->check(non_empty_path())->required();
   sub->add_option("--nth", o->nth, "Plot the n-th episode of each class (0 = first)")->capture_default_str()->check(whole_number(0));
   sub->add_flag("--raw", o->raw, "Absolute values (default: change from the episode's first 0.25 s)");
   sub->callback([o] {
@@ -229,7 +239,7 @@ void add_plot(CLI::App& app) {
       "Example: plies plot frames gray_cam.h5 white_cam.h5 patterned_cam.h5 -o docs/img/");
   auto fo = std::make_shared<FramePlotOptions>();
   fs->add_option("DATA", fo->data, "Dataset files with frames (plies simulate --camera, plies import --frames)")->required();
-  fs->add_option("-o,--output", fo->out_dir, "Output directory")->check(non_empty_path())->required();
+  fs->add_option("-o,--output", fo->out_dir, "Output directory (made if missing)")->check(non_empty_path())->required();
   fs->add_option("--name", fo->name, "File name of the sheet inside the directory")->capture_default_str()->check(non_empty_path());
   fs->add_option("--per-class", fo->per_class, "Episodes per class and file")->capture_default_str()->check(whole_number(1, 20));
   fs->add_option("--at", fo->at, "Which frame of an episode: 0 = first, 0.5 = middle, 1 = last")
@@ -239,7 +249,6 @@ void add_plot(CLI::App& app) {
   fs->callback([fo] {
     if (fo->at > 1) throw UsageError("--at must be in [0, 1], got " + CLI::detail::to_string(fo->at));
     check_output_folder("-o", fo->out_dir);
-    if (!std::filesystem::is_directory(fo->out_dir)) throw Error(fo->out_dir + ": output directory does not exist");
     if (fo->name.find('/') != std::string::npos) throw UsageError("--name: a file name, not a path ('" + fo->name + "')");
     check_outputs_spare_inputs({{"-o", (std::filesystem::path(fo->out_dir) / fo->name).string()}}, fo->data);
     plot_frames(*fo);

@@ -51,7 +51,7 @@ void add_sweep(CLI::App& app) {
   sub->add_option("--workers", opt->workers, "Jobs at once in this process (0 = cores / threads-per-job)")
       ->capture_default_str()->check(whole_number(0));
   sub->add_option("--threads-per-job", opt->threads_per_job, "Intra-op threads of each job")->capture_default_str()->check(whole_number(1));
-  sub->add_option("--max-jobs", opt->max_jobs, "Run at most N new jobs, then stop (rerun to continue)")->check(whole_number(0));
+  sub->add_option("--max-jobs", opt->max_jobs, "Run at most N new jobs (N >= 1), then stop (rerun to continue); default: all")->check(whole_number(1));
   sub->add_option("--folds", *folds, "Override the config's folds")->check(whole_number(1, kMaxFolds));
   sub->add_option("--epochs", *epochs, "Override the config's epochs for deep cells")->check(whole_number(1));
   sub->add_flag("--dry-run", *dry, "List the jobs (and which are done) without running any");
@@ -111,6 +111,8 @@ void add_sweep(CLI::App& app) {
     std::fputs(sweep_markdown(c, rows, ds.is_simulated()).c_str(), stdout);
     std::printf("\n%zu of %zu jobs have rows (%zu failed); report: %s/report.md\n", rows.size(), total, failed,
                 opt->out_dir.c_str());
+    if (!std::filesystem::exists(in_dir("winner.txt"), ec))
+      std::printf("no cell has a scored job: no ranking and no winner.txt (the report's table names each failure)\n");
   });
 }
 

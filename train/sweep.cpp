@@ -614,7 +614,7 @@ std::string sweep_ranking_markdown(const SweepConfig& c, const std::vector<nlohm
     rd[k] = mean_std(values(reading[k]));
     order.push_back(k);
   }
-  if (order.size() < 2) return "";
+  if (order.empty()) return "";  // no cell scored: nothing to rank, no winner
   std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
     if (ep[a].mean != ep[b].mean) return ep[a].mean > ep[b].mean;
     return rd[a].mean > rd[b].mean;
@@ -694,7 +694,9 @@ std::string sweep_rules_markdown(const SweepConfig& c, const std::vector<nlohman
 
 std::string sweep_train_command(const SweepConfig& c, std::size_t k, const std::string& data_name) {
   const SweepCell& cell = c.cells.at(k);
-  std::string cmd = "plies train --model " + cell.spec + " " + data_name + " -o model.plies";
+  // --train-frac 1: the sweep chose on its data by CV; the winner fits all of it
+  // (plies train's default 0.95 would keep 5 % aside as a check).
+  std::string cmd = "plies train --model " + cell.spec + " " + data_name + " -o model.plies --train-frac 1";
   if (!is_deep_spec(cell.spec)) return cmd;
   // The config's train options that differ from plies train's defaults, as flags.
   DeepTrainOptions defaults, given = c.train;

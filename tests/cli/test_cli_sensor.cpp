@@ -201,6 +201,9 @@ TEST(CliSensor, LiveRunGivesPredictsLabelsReadingForReading) {
   EXPECT_EQ(sum["link"]["bytes_dropped"].get<uint64_t>(), 0u);
   for (std::size_t i = 0; i < seqs.size(); ++i) latency.push_back(done[i] - board.sent_times()[seqs[i]]);
   EXPECT_EQ(sum["link"]["packets"].get<uint64_t>(), board.counters().packets);
+  // Every parser counter docs/sensor.md names is in the summary (no fault was injected: no packet was cut).
+  EXPECT_EQ(sum["link"]["truncated_bytes"].get<uint64_t>(), 0u);
+  EXPECT_LE(sum["link"]["crlf_inside"].get<uint64_t>(), board.counters().packets);
   std::printf("%zu episodes, %zu readings: every label equal to plies predict's; latency from a packet's last byte "
               "to its prediction on stdout's JSON: p50 %.1f us, p99 %.1f us, max %.1f us\n",
               e_tested, compared, 1e6 * percentile(latency, 0.5), 1e6 * percentile(latency, 0.99),

@@ -259,9 +259,9 @@ TEST(SweepReport, RanksCellsAndWritesTheWinnersCommand) {
   EXPECT_NE(md.find("| 3 | C | 0.700 |"), std::string::npos) << md;
   EXPECT_NE(md.find("-0.200 +- 0.058 | 0 / 3 | 3 |"), std::string::npos) << md;
   // Commands: a classical winner needs no deep options; a deep cell gets the non-default ones.
-  EXPECT_EQ(sweep_train_command(c, 1, "data.h5"), "plies train --model svm data.h5 -o model.plies");
+  EXPECT_EQ(sweep_train_command(c, 1, "data.h5"), "plies train --model svm data.h5 -o model.plies --train-frac 1");
   EXPECT_EQ(sweep_train_command(c, 2, "data.h5"),
-            "plies train --model gru:hidden=8 data.h5 -o model.plies --no-balance --epochs 12");
+            "plies train --model gru:hidden=8 data.h5 -o model.plies --train-frac 1 --no-balance --epochs 12");
   const std::string rules = sweep_rules_markdown(c, rows);
   EXPECT_NE(rules.find("| B | 0.800 | 0.900 | 0.900 | 0.500 |"), std::string::npos) << rules;
   EXPECT_NE(rules.find("| mean over 3 cells (best for) | 0.733 (0) | 0.833 (3) | 0.833 (3) | 0.500 (0) |"),
@@ -273,7 +273,7 @@ TEST(SweepReport, RanksCellsAndWritesTheWinnersCommand) {
   std::ifstream in(dir / "winner.txt");
   std::string first;
   std::getline(in, first);
-  EXPECT_EQ(first, "plies train --model svm data.h5 -o model.plies");
+  EXPECT_EQ(first, "plies train --model svm data.h5 -o model.plies --train-frac 1");
   // A bad rule in a config is refused, naming the rules.
   try {
     SweepConfig::from_json({{"cells", {"knn"}}, {"rule", "majority"}}, "cfg.json");
