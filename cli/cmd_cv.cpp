@@ -68,7 +68,8 @@ void add_cv(CLI::App& app) {
       for (const char* f : {"report.md", "cv.json", "confusion.png", "confusion_episode.png"})
         outputs.push_back({"--report", (std::filesystem::path(*report) / f).string()});
     }
-    check_outputs_spare_inputs(outputs, {*data, *weights});
+    check_outputs_spare_inputs(outputs, {*data, *weights}, false);  // --report DIR is made
+    check_outputs_spare_inputs({{"--json", *json}}, {});             // --json's folder must exist
     opt->split.scheme = parse_split_scheme(*scheme);
     opt->split.folds = *folds ? *folds : (opt->split.scheme == SplitScheme::Paper ? 100 : 5);
     check_model_spec(opt->spec);

@@ -250,7 +250,7 @@ void add_plot(CLI::App& app) {
     if (fo->at > 1) throw UsageError("--at must be in [0, 1], got " + CLI::detail::to_string(fo->at));
     check_output_folder("-o", fo->out_dir);
     if (fo->name.find('/') != std::string::npos) throw UsageError("--name: a file name, not a path ('" + fo->name + "')");
-    check_outputs_spare_inputs({{"-o", (std::filesystem::path(fo->out_dir) / fo->name).string()}}, fo->data);
+    check_outputs_spare_inputs({{"-o", (std::filesystem::path(fo->out_dir) / fo->name).string()}}, fo->data, false);
     plot_frames(*fo);
   });
 

@@ -68,10 +68,10 @@ void add_sweep(CLI::App& app) {
     if (*quick && preset->empty()) throw UsageError("--quick shrinks a --preset; edit the config file instead");
     check_output_folder("-o", opt->out_dir);
     const auto in_dir = [&](const char* file) { return (std::filesystem::path(opt->out_dir) / file).string(); };
-    check_outputs_spare_inputs({{"-o", in_dir("config.json")}}, {data_path});  // a rerun may read its own config
+    check_outputs_spare_inputs({{"-o", in_dir("config.json")}}, {data_path}, false);  // the sweep makes DIR  // a rerun may read its own config
     check_outputs_spare_inputs({{"-o", in_dir("results.jsonl")}, {"-o", in_dir("results.csv")},
                                 {"-o", in_dir("report.md")}, {"-o", in_dir("bars.png")}, {"-o", in_dir("winner.txt")}},
-                               {cfg_path, data_path});
+                               {cfg_path, data_path}, false);
     SweepConfig c = preset->empty() ? SweepConfig::from_file(cfg_path) : SweepConfig::preset(*preset, *quick);
     if (*folds) c.split.folds = *folds;
     if (*epochs) {

@@ -19,6 +19,7 @@
 #include <utility>
 
 #include "cli/commands.hpp"
+#include "src/dead_temporaries.hpp"
 #include "src/error.hpp"
 
 namespace {
@@ -74,6 +75,7 @@ int main(int argc, char** argv) {
 #if !PLIES_CLI_WITH_TORCH
   if (argc < 2 || !runs_without_torch(argc, argv)) return hand_off_to_torch_build(argv);
 #endif
+  plies::remove_temporaries_on_interrupt();  // Ctrl-C leaves no ".NAME.tmp.PID" behind
   CLI::App app{
       "plies: learn what a robot's fingertip feels.\n"
       "Training stack and real-time inference engine for tactile (ReSkin) cloth-layer classification.\n"

@@ -128,7 +128,8 @@ const Tensor& ModelFile::tensor(const std::string& name) const {
   return it->second;
 }
 
-void write_model_file(const ModelFile& m, const std::string& path) {
+void write_model_file(const ModelFile& m, const std::string& given) {
+  const std::string path = output_target(given);  // a symlink's file; not a FIFO or device
   nlohmann::json header;
   header["__metadata__"] = {{"format", kModelFormat},
                             {"format_version", std::to_string(kModelFormatVersion)},
@@ -160,6 +161,7 @@ void write_model_file(const ModelFile& m, const std::string& path) {
   remove_dead_temporaries(path);
   struct Remove {
     const std::string& t;
+    LiveTemporary live{t};  // removed by SIGINT / SIGTERM too
     bool keep = false;
     ~Remove() { if (!keep) std::remove(t.c_str()); }
   } guard{temp};

@@ -1,6 +1,7 @@
 #include "sensor/board_emulator.hpp"
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <poll.h>
 #include <sys/ioctl.h>
 #include <stdlib.h>
@@ -90,6 +91,14 @@ BoardEmulator::BoardEmulator(const float* readings, std::size_t n, EmulatorOptio
     throw UsageError("--chips: must be in [1, " + std::to_string(kMaxChips) + "]");
   if (!(options_.rate_hz > 0 && options_.rate_hz <= 100000)) throw UsageError("--rate: must be in (0, 100000] Hz");
   if (options_.link.empty()) throw UsageError("emulator: a link path is required");
+  // The link replaces only a link (a previous emulator's): never a user's file.
+  for (const std::string& path : {options_.link, options_.link + ".tmp"}) {
+    struct stat st;
+    if (::lstat(path.c_str(), &st) == 0 && !S_ISLNK(st.st_mode))
+      throw UsageError("--link " + path + " exists and is not a symlink (" +
+                       (S_ISDIR(st.st_mode) ? "a directory" : "a file") +
+                       "); the emulator makes a symlink to its pseudo-terminal there: choose another path");
+  }
   for (float x : readings_)
     if (!std::isfinite(x)) throw Error("emulator: the readings hold a NaN or an infinity; the board sends neither");
   Rng rng(derive_seed(options_.seed, 0x7e3));
@@ -101,7 +110,10 @@ BoardEmulator::BoardEmulator(const float* readings, std::size_t n, EmulatorOptio
 
 BoardEmulator::~BoardEmulator() {
   close_pty();
-  ::unlink(options_.link.c_str());
+  // Only our own link: another emulator may have taken the path since.
+  char to[4096];
+  const ssize_t n = ::readlink(options_.link.c_str(), to, sizeof to - 1);
+  if (n > 0 && std::string(to, std::size_t(n)) == device_) ::unlink(options_.link.c_str());
 }
 
 void BoardEmulator::open_pty() {
@@ -130,6 +142,7 @@ void BoardEmulator::open_pty() {
   ::unlink(tmp.c_str());
   if (::symlink(device_.c_str(), tmp.c_str()) != 0 || ::rename(tmp.c_str(), options_.link.c_str()) != 0) {
     const std::string why = std::strerror(errno);
+    ::unlink(tmp.c_str());
     close_pty();
     throw Error(options_.link + ": cannot create the link to " + device_ + ": " + why);
   }

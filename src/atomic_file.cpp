@@ -15,6 +15,7 @@ namespace plies {
 
 AtomicOutput::AtomicOutput(std::string target) : target_(std::move(target)) {
   if (target_.empty()) throw UsageError("the output path is empty");
+  target_ = output_target(target_);
   const std::filesystem::path p(target_);
   if (p.filename().empty()) throw Error(target_ + ": output path names a directory, expected a file");
   const auto dir = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
@@ -24,10 +25,12 @@ AtomicOutput::AtomicOutput(std::string target) : target_(std::move(target)) {
   // pid makes concurrent writers to the same target not collide on the temporary.
   temp_ = (dir / ("." + p.filename().string() + ".tmp." + std::to_string(::getpid()))).string();
   remove_dead_temporaries(target_);
+  live_ = register_temporary(temp_);
 }
 
 AtomicOutput::~AtomicOutput() {
   if (!committed_) std::remove(temp_.c_str());
+  release_temporary(live_);
 }
 
 void AtomicOutput::commit() {
@@ -40,7 +43,8 @@ void AtomicOutput::commit() {
   committed_ = true;
 }
 
-void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std::vector<std::string>& inputs) {
+void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std::vector<std::string>& inputs,
+                                bool folders_exist) {
   const auto same_file = [](const std::string& a, const std::string& b) {
     // equivalent() needs both files to exist; two new outputs compare by path.
     std::error_code ec, ea, eb;
@@ -51,6 +55,18 @@ void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std
   for (std::size_t i = 0; i < outputs.size(); ++i) {
     const auto& out = outputs[i];
     if (out.path.empty()) continue;
+    try {
+      output_target(out.path);
+    } catch (const Error& e) {
+      throw UsageError(out.option + " " + e.what());
+    }
+    if (folders_exist) {
+      const std::filesystem::path p(out.path);
+      const auto dir = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
+      std::error_code ec;
+      if (!std::filesystem::is_directory(dir, ec))
+        throw Error(out.path + ": output directory '" + dir.string() + "' does not exist (" + out.option + ")");
+    }
     for (std::size_t k = 0; k < i; ++k)
       if (!outputs[k].path.empty() && same_file(outputs[k].path, out.path))
         throw UsageError(outputs[k].option + " and " + out.option + " both name " + out.path + "; give each its own file");

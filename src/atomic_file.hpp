@@ -14,8 +14,9 @@ namespace plies {
 
 class AtomicOutput {
  public:
-  // `target` is the final path; the temporary lives in the same directory.
-  // Clears the dead temporaries of `target` (src/dead_temporaries.hpp).
+  // `target` is the final path (a symlink: its file); the temporary lives in
+  // the same directory. Refuses a target that exists and is not a regular
+  // file. Clears the dead temporaries of `target` (src/dead_temporaries.hpp).
   explicit AtomicOutput(std::string target);
   ~AtomicOutput();  // removes the temporary unless commit() succeeded
   AtomicOutput(const AtomicOutput&) = delete;
@@ -29,6 +30,7 @@ class AtomicOutput {
  private:
   std::string target_;
   std::string temp_;
+  int live_ = -1;  // its slot among the temporaries a signal removes (src/dead_temporaries.hpp)
   bool committed_ = false;
 };
 
@@ -40,7 +42,12 @@ class AtomicOutput {
 struct NamedPath {
   std::string option, path;
 };
-void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std::vector<std::string>& inputs);
+// Also, before any work: an output that exists and is not a regular file (a
+// FIFO, a device: the final rename would replace it) is a UsageError, and
+// with `folders_exist` an output whose folder does not exist is an Error (a
+// command that makes its own output folder passes false).
+void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std::vector<std::string>& inputs,
+                                bool folders_exist = true);
 
 // Throws UsageError when an output folder option names an existing file
 // (`--report data.h5`), before any work.

@@ -16,6 +16,8 @@ CsvFile::CsvFile(std::string path, char delim) : path_(std::move(path)) {
   ss << in.rdbuf();
   text_ = ss.str();
   std::string_view all(text_);
+  // A UTF-8 byte-order mark (spreadsheets write one) is not part of the first cell.
+  if (all.substr(0, 3) == "\xEF\xBB\xBF") all.remove_prefix(3);
   std::size_t line_no = 0, pos = 0;
   while (pos < all.size()) {
     std::size_t end = all.find('\n', pos);

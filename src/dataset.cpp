@@ -38,6 +38,18 @@ void Dataset::validate(const std::string& where) const {
   const std::size_t C = num_channels(), K = num_classes(), E = num_episodes();
   if (C == 0) throw Error(where + ": no channels");
   if (K == 0) throw Error(where + ": no classes");
+  // Names are how models, reports and exports refer to classes and channels.
+  const auto check_names = [&](const std::vector<std::string>& names, const std::string& what) {
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      if (names[i].empty()) throw Error(where + ": " + what + " " + std::to_string(i) + " has an empty name");
+      for (std::size_t j = 0; j < i; ++j)
+        if (names[j] == names[i])
+          throw Error(where + ": " + what + " " + std::to_string(j) + " and " + what + " " + std::to_string(i) +
+                      " are both named '" + names[i] + "'; names must be unique");
+    }
+  };
+  check_names(classes, "class");
+  check_names(channels, "channel");
   if (!(rate_hz > 0.0) || !std::isfinite(rate_hz))
     throw Error(where + ": rate_hz must be a positive number, got " + std::to_string(rate_hz));
   if (episode_offsets.size() != E + 1)
@@ -66,6 +78,9 @@ void Dataset::validate(const std::string& where) const {
   if (!timestamps.empty() && timestamps.size() != N)
     throw Error(where + ": timestamps have " + std::to_string(timestamps.size()) + " entries, expected " +
                 std::to_string(N));
+  for (std::size_t i = 0; i < timestamps.size(); ++i)
+    if (!std::isfinite(timestamps[i]))
+      throw Error(where + ": timestamp " + std::to_string(i) + " is not finite (expected seconds since the episode's start)");
   if (!reading_labels.empty()) {
     if (reading_labels.size() != N)
       throw Error(where + ": reading_labels have " + std::to_string(reading_labels.size()) +
@@ -179,6 +194,19 @@ ChannelStats channel_stats(const Dataset& ds) {
     }
   for (auto& v : s.std) v = std::sqrt(v / double(N));
   return s;
+}
+
+void check_class_names(const std::vector<std::string>& model_classes, const Dataset& ds, const std::string& model_path,
+                       const std::string& data_path) {
+  if (model_classes == ds.classes) return;
+  const auto list = [](const std::vector<std::string>& v) {
+    std::string s;
+    for (const auto& c : v) s += (s.empty() ? "" : ", ") + c;
+    return s;
+  };
+  throw Error(model_path + ": trained on " + std::to_string(model_classes.size()) + " classes (" + list(model_classes) +
+              "), " + data_path + " has " + std::to_string(ds.classes.size()) + " (" + list(ds.classes) +
+              "); import the data with --classes in the model's order");
 }
 
 }  // namespace plies

@@ -116,4 +116,10 @@ struct ChannelStats {
 };
 ChannelStats channel_stats(const Dataset& ds);
 
+// A model scores data by class index, so the data's class names must be the
+// model's, in its order: throws Error "<model_path>: trained on classes a, b;
+// <data_path> has b, a" otherwise.
+void check_class_names(const std::vector<std::string>& model_classes, const Dataset& ds, const std::string& model_path,
+                       const std::string& data_path);
+
 }  // namespace plies

@@ -70,9 +70,7 @@ void check_model_matches(const ClassicalModel& m, const Dataset& ds, const std::
     throw Error(model_path + ": trained on " + std::to_string(m.channels.size()) + " channels (" + a + "), " +
                 data_path + " has " + std::to_string(ds.channels.size()) + " (" + b + ")");
   }
-  if (m.classes.size() != ds.classes.size())
-    throw Error(model_path + ": trained on " + std::to_string(m.classes.size()) + " classes, " + data_path + " has " +
-                std::to_string(ds.classes.size()));
+  check_class_names(m.classes, ds, model_path, data_path);
 }
 
 nlohmann::json episode_outcomes_json(const std::vector<EpisodeOutcome>& outcomes) {

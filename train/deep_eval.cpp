@@ -12,9 +12,7 @@ void check_deep_model_matches(const DeepModel& m, const Dataset& ds, const std::
   if (m.channels != ds.channels)
     throw Error(model_path + ": trained on " + std::to_string(m.channels.size()) + " channels, " + data_path +
                 " has " + std::to_string(ds.channels.size()) + " (or other names)");
-  if (m.classes.size() != ds.classes.size())
-    throw Error(model_path + ": trained on " + std::to_string(m.classes.size()) + " classes, " + data_path +
-                " has " + std::to_string(ds.classes.size()));
+  check_class_names(m.classes, ds, model_path, data_path);
 }
 
 Evaluation evaluate_deep(const DeepModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes,

@@ -21,6 +21,13 @@
 namespace plies {
 namespace {
 
+// 1e-3, 1e+30: a number as a user would type it (%g), for messages.
+std::string as_typed(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%g", v);
+  return b;
+}
+
 using detail::Progressed;
 
 namespace F = torch::nn::functional;
@@ -443,6 +450,10 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
     net->eval();
     const double secs = std::chrono::duration<double>(Clock::now() - t0).count();
     const double train_loss = loss_sum / double(order.size());
+    if (!std::isfinite(train_loss))
+      throw Error("training diverged in epoch " + std::to_string(prog.epoch + 1) +
+                  ": the loss is not finite; lower --lr (now " + as_typed(opt.lr) + ")" +
+                  (opt.clip > 0 ? std::string() : " or keep --clip on") + "; no model was written");
     const double train_acc = counted ? double(correct) / double(counted) : 0.0;
     const double val_bacc = val.empty() ? -1.0 : balanced_accuracy_of(net, arch, val);
     const double rps = double(window_steps) / secs;
@@ -470,6 +481,13 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
   }
   bar.finish();
 
+  {
+    torch::NoGradGuard g;
+    for (const auto& p : best->parameters())
+      if (!torch::isfinite(p).all().item<bool>())
+        throw Error("training diverged: the kept weights hold NaN or inf; lower --lr (now " + as_typed(opt.lr) +
+                    "); no model was written");
+  }
   DeepModel m;
   m.arch = arch;
   m.scaler = scaler;

@@ -552,9 +552,7 @@ bool is_image_model_file(const std::string& path) {
 void check_image_model_matches(const ImageModel& m, const Dataset& ds, const std::string& model_path,
                                const std::string& data_path) {
   require_frames(ds, data_path);
-  if (m.classes.size() != ds.classes.size())
-    throw Error(model_path + ": trained on " + std::to_string(m.classes.size()) + " classes, " + data_path + " has " +
-                std::to_string(ds.classes.size()));
+  check_class_names(m.classes, ds, model_path, data_path);
   if (m.frame_width != ds.frames.width || m.frame_height != ds.frames.height)
     throw Error(model_path + ": trained on " + std::to_string(m.frame_width) + " x " + std::to_string(m.frame_height) +
                 " frames, " + data_path + " has " + std::to_string(ds.frames.width) + " x " +

@@ -5,6 +5,7 @@
 // real messages must equal the one between the markers in the doc.
 //   PLIES_UPDATE_DOCS=1 ctest -R BadInputs     rewrites the doc's table.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <cmath>
 #include <cstdlib>
@@ -53,6 +54,11 @@ const std::vector<Case>& cases() {
       {"options", "zero epochs", "plies train --model lstm --epochs 0 good.h5 -o lstm.plies", 2, "lstm.plies"},
       {"options", "zero replay rate", "plies run --model knn.plies --replay good.h5 --rate 0", 2},
       {"options", "unknown export format", "plies export knn.plies --format onnx -o knn.onnx", 2, "knn.onnx"},
+      {"options", "an output that is a FIFO (a rename would replace it)", "plies predict knn.plies good.h5 -o fifo.csv", 2},
+      {"options", "an output folder that does not exist (found before training)",
+       "plies train --model mlp:hidden=4 --epochs 1 good.h5 -o nodir/mlp.plies --metrics m.jsonl", 1, "m.jsonl"},
+      {"options", "the emulator's link over an existing file", "plies emulate --replay good.h5 --link notes.txt", 2},
+
       {"sweep config", "misspelt key", "plies sweep typo.json good.h5 -o sweep", 2, "sweep"},
       {"sweep config", "not JSON", "plies sweep broken.json good.h5 -o sweep", 2, "sweep"},
       {"sweep config", "grid without a base", "plies sweep nobase.json good.h5 -o sweep", 2, "sweep"},
@@ -62,6 +68,8 @@ const std::vector<Case>& cases() {
       {"dataset file", "truncated", "plies info cut.h5", 1},
       {"dataset file", "HDF5 but not a plies dataset", "plies info other.h5", 1},
       {"dataset file", "one bit flipped in /readings", "plies info flipped.h5", 1},
+      {"dataset file", "a directory given as the dataset", "plies info csvok", 1},
+      {"dataset file", "two classes of one name", "plies info dupclass.h5", 1},
       {"readings", "a NaN reading in the dataset", "plies info nan.h5", 1},
       {"readings", "CSV cell that is not a number",
        "plies import csv badcell --labels badcell/labels.csv --label-column slip -o x.h5", 1, "x.h5"},
@@ -83,6 +91,7 @@ const std::vector<Case>& cases() {
       {"model file", "truncated", "plies evaluate cut.plies good.h5", 1},
       {"model file", "a newer format version", "plies evaluate newer.plies good.h5", 1},
       {"model file", "damaged, opened by the engine", "plies run --model flipped.plies --replay good.h5", 1},
+      {"model file", "its class names are not the data's", "plies evaluate knn.plies renamed.h5", 1},
   };
   return c;
 }
@@ -117,6 +126,10 @@ void make_fixtures(const fs::path& d) {
   const plies::Dataset good = dataset(15);
   plies::write_dataset(good, (d / "good.h5").string());
   plies::write_dataset(dataset(3), (d / "three.h5").string());
+  plies::Dataset renamed = good;
+  renamed.classes = {"none", "one", "two", "three"};
+  plies::write_dataset(renamed, (d / "renamed.h5").string());
+  ASSERT_EQ(::mkfifo((d / "fifo.csv").c_str(), 0600), 0);
   const std::string h5 = read(d / "good.h5");
   write(d / "cut.h5", h5.substr(0, h5.size() / 2));
   // A flipped bit in the first reading (found by its bytes).
@@ -128,7 +141,9 @@ void make_fixtures(const fs::path& d) {
   write(d / "notes.txt", "grasp notes, not data\n");
   const auto py = run("cd " + d.string() + " && /usr/bin/python3 -c \"import h5py, shutil; "
                       "h5py.File('other.h5', 'w')['x'] = [1, 2, 3]; shutil.copy('good.h5', 'nan.h5'); "
-                      "g = h5py.File('nan.h5', 'r+'); g['readings'][3, 2] = float('nan'); g.close()\"");
+                      "g = h5py.File('nan.h5', 'r+'); g['readings'][3, 2] = float('nan'); g.close(); "
+                      "shutil.copy('good.h5', 'dupclass.h5'); g = h5py.File('dupclass.h5', 'r+'); "
+                      "c = list(g.attrs['classes']); c[1] = c[0]; g.attrs['classes'] = c; g.close()\"");
   ASSERT_EQ(py.exit_code, 0) << py.output;
   const auto tr = run("cd " + d.string() + " && " + plies_bin() + " train --model knn:k=3 good.h5 -o knn.plies");
   ASSERT_EQ(tr.exit_code, 0) << tr.output;
@@ -211,6 +226,8 @@ TEST(BadInputs, TableInDocsIsWhatPliesSays) {
           << escape_cell(line) << "` | " << r.exit_code << " |\n";
   }
   EXPECT_GE(n, 30);
+  EXPECT_EQ(read(d / "notes.txt"), "grasp notes, not data\n") << "a failed command changed a file it was not given to write";
+  EXPECT_EQ(fs::status(d / "fifo.csv").type(), fs::file_type::fifo);
   const fs::path doc = fs::path(PLIES_SOURCE_DIR) / "docs" / "robustness.md";
   std::string text = read(doc);
   const auto b = text.find(kBegin), e = text.find(kEnd);
@@ -227,4 +244,20 @@ TEST(BadInputs, TableInDocsIsWhatPliesSays) {
   EXPECT_EQ(text.substr(from, e - from), generated)
       << "docs/robustness.md's bad-input table differs from what plies says now; if the new messages are right, "
          "rerun with PLIES_UPDATE_DOCS=1 to rewrite it";
+}
+
+// A run whose loss goes to NaN fails and writes no model (it used to write one
+// that every later command refused as damaged). Not in the table: train first
+// prints the windows it chose, so its output is two lines.
+TEST(BadInputs, DivergedTrainingWritesNoModel) {
+  const fs::path d = plies::test::fresh_dir("bad_inputs_diverge");
+  plies::write_dataset(dataset(15), (d / "good.h5").string());
+  const auto r = run("cd " + d.string() + " && " + plies_bin() +
+                     " train --model mlp:hidden=8 --epochs 2 --lr 1e30 good.h5 -o mlp.plies </dev/null");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("plies: error: training diverged in epoch "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find(": the loss is not finite; lower --lr (now 1e+30); no model was written"),
+            std::string::npos)
+      << r.output;
+  EXPECT_FALSE(fs::exists(d / "mlp.plies"));
 }

@@ -23,6 +23,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -54,6 +55,7 @@ struct Kill {
   std::string after;    // ... counted from the first one naming this ...
   std::string unless;   // ... and not this
   std::string log;      // the shim logs every operation here (with Never: a dry run)
+  int sig = SIGKILL;    // AtTime / AfterTemp / AfterGrowth: what is sent (SIGINT: a user's Ctrl-C)
 
   static Kill at_time(double s) {
     Kill k;
@@ -102,6 +104,7 @@ struct Kill {
 struct Ran {
   pid_t pid = 0;
   bool killed = false;  // by SIGKILL
+  int signalled = 0;    // the signal that ended it (0: it exited)
   int exit_code = -1;   // when it exited
   double seconds = 0;
   double write_s = -1;    // how long the watched temporary was there (-1: never seen)
@@ -174,8 +177,8 @@ Ran spawn(const std::vector<std::string>& args, const Kill& k = {}) {
     if (k.mode == Kill::Mode::AfterTemp || k.mode == Kill::Mode::AfterGrowth)
       fire = seen && std::chrono::duration<double>(now - seen_at).count() >= k.seconds;
     if (fire) {
-      ::kill(-pid, SIGKILL);
-      ::kill(pid, SIGKILL);
+      ::kill(-pid, k.sig);
+      ::kill(pid, k.sig);
       sent = true;
       continue;
     }
@@ -186,6 +189,7 @@ Ran spawn(const std::vector<std::string>& args, const Kill& k = {}) {
   if (seen) r.write_s = std::chrono::duration<double>((gone ? gone_at : Clock::now()) - seen_at).count();
   r.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   r.killed = WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL;
+  r.signalled = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   std::ifstream f(out_name, std::ios::binary);
   r.output.assign(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>());
@@ -543,6 +547,31 @@ TEST(CliKill, PredictKilledLeavesTheOldFilesOrTheNewOnesWhole) {
                    },
                    {out / "readings.csv", out / "episodes.csv"});
   EXPECT_EQ(slurp(out / "episodes.csv"), new_e);
+  if (!HasFailure()) fs::remove_all(d);
+}
+
+// SIGINT and SIGTERM (Ctrl-C, a scheduler's stop) are not SIGKILL: the writer
+// removes its temporaries before it dies, so no ".NAME.tmp.PID" is left for
+// the next run to clear. Interrupted inside each write of predict's two files.
+TEST(CliKill, InterruptedWritersLeaveNoTemporary) {
+  const auto [d, ref, out, data, m1, m5] = two_models("kill_interrupt");
+  ASSERT_FALSE(HasFailure());
+  const auto predict = [&](const fs::path& dir) {
+    return std::vector<std::string>{"predict", m5, data, "-o", (dir / "readings.csv").string(), "--episodes",
+                                    (dir / "episodes.csv").string()};
+  };
+  int inside = 0;
+  for (const int sig : {SIGINT, SIGTERM})
+    for (const char* target : {"readings.csv", "episodes.csv"}) {
+      Kill k = Kill::after_temp(out / target, 0.0);
+      k.sig = sig;
+      const Ran r = spawn(predict(out), k);
+      if (r.signalled == sig) ++inside;
+      EXPECT_TRUE(r.signalled == sig || r.exit_code == 0) << r.output;  // it may finish before the signal lands
+      EXPECT_EQ(leftovers(out), std::vector<std::string>{}) << strsignal(sig) << " in " << target << ": "
+                                                             << join(leftovers(out));
+    }
+  EXPECT_GE(inside, 2) << "the signals did not land inside the writes";
   if (!HasFailure()) fs::remove_all(d);
 }
 

@@ -120,7 +120,8 @@ TEST(ModelFile, RejectsDamagedAndForeignFiles) {
   const std::string b = read_bytes(good);
   const auto bad = tmp("bad.plies").string();
 
-  EXPECT_NE(error_of(tmp("does_not_exist").string()).find("cannot open"), std::string::npos);
+  EXPECT_EQ(error_of(tmp("does_not_exist").string()), tmp("does_not_exist").string() + ": no such file");
+  EXPECT_EQ(error_of(fs::temp_directory_path().string()), fs::temp_directory_path().string() + ": is a directory, not a model file");
   write_bytes(bad, "abc");
   EXPECT_NE(error_of(bad).find("not a plies model file"), std::string::npos);
   write_bytes(bad, "this is a CSV file,1,2,3\n4,5,6\n");

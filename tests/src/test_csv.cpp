@@ -23,6 +23,12 @@ TEST(Csv, ParsesCrLfBlankLinesAndNumbers) {
   EXPECT_EQ(f.integer(2, 0), 7);
 }
 
+TEST(Csv, AByteOrderMarkIsNotPartOfTheFirstCell) {
+  CsvFile f(write_tmp("plies_csv_bom.csv", "\xEF\xBB\xBF" "file,label\na.csv,1\n"));
+  EXPECT_EQ(f.row(0)[0], "file");
+  EXPECT_EQ(f.row(1)[0], "a.csv");
+}
+
 TEST(Csv, ErrorsNameFileLineAndColumn) {
   CsvFile f(write_tmp("plies_csv_bad.csv", "x,y\n1,abc\n2,nan\n3\n"));
   try {

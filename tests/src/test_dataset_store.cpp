@@ -1,6 +1,7 @@
 // The HDF5 dataset store: round trip, atomic writes, rejection of bad files.
 #include <gtest/gtest.h>
 #include <hdf5.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <cmath>
@@ -94,6 +95,52 @@ TEST(Store, InvalidDatasetIsNotWritten) {
   ds.labels[1] = 7;  // out of range
   EXPECT_THROW(write_dataset(ds, path), Error);
   EXPECT_FALSE(fs::exists(path));
+}
+
+TEST(Store, NamesMustBeUniqueAndTimestampsFinite) {
+  const auto expect_refused = [](const Dataset& ds, const std::string& what) {
+    try {
+      ds.validate("d.h5");
+      FAIL() << "accepted: " << what;
+    } catch (const Error& e) {
+      EXPECT_EQ(std::string(e.what()), what);
+    }
+  };
+  Dataset ds = small_dataset(3, 2);
+  ds.classes[1] = ds.classes[0];
+  expect_refused(ds, "d.h5: class 0 and class 1 are both named 'class 0'; names must be unique");
+  ds = small_dataset(3, 2);
+  ds.channels[2] = "";
+  expect_refused(ds, "d.h5: channel 2 has an empty name");
+  ds = small_dataset(3, 2);
+  ds.timestamps.assign(ds.num_readings(), 0.0);
+  ds.timestamps[4] = std::nan("");
+  expect_refused(ds, "d.h5: timestamp 4 is not finite (expected seconds since the episode's start)");
+}
+
+// Outputs are renamed into place: a symlink is written through (the link
+// stays), a FIFO or device is refused instead of being replaced.
+TEST(Store, OutputsWriteThroughSymlinksAndRefuseFifos) {
+  const auto dir = temp_dir();
+  const auto real = dir / "real.h5", link = dir / "link.h5", fifo = dir / "fifo.h5";
+  fs::remove(real);
+  fs::remove(link);
+  fs::remove(fifo);
+  fs::create_symlink(real, link);
+  const Dataset ds = small_dataset(3, 2);
+  write_dataset(ds, link.string());
+  EXPECT_TRUE(fs::is_symlink(link));
+  EXPECT_EQ(read_dataset(real.string()).num_episodes(), ds.num_episodes());
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  try {
+    write_dataset(ds, fifo.string());
+    FAIL() << "a FIFO was written over";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("exists and is not a regular file (a FIFO, socket or device)"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_EQ(fs::status(fifo).type(), fs::file_type::fifo);
 }
 
 TEST(Store, RejectsNonHdf5AndTruncatedFiles) {
