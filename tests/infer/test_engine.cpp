@@ -317,7 +317,7 @@ TEST_P(EngineDeep, PushesFitASmallRealtimeStack) {
   const auto arch = test::make_arch(GetParam(), 15, 3, 256, 2, 4, 5, 64);  // the reference size
   const auto path = tmp(arch.name() + "_stack.plies").string();
   save_deep_model(test::random_deep_model(arch, 5), path);
-  const std::size_t T = 80, C = 15;
+  const std::size_t T = kMeasureStack ? 80 : 8, C = 15;  // sanitized pushes are 10-50x slower
   std::vector<float> readings(T * C);
   for (std::size_t i = 0; i < readings.size(); ++i) readings[i] = std::sin(0.37f * float(i)) * float(1 + i % 5);
   constexpr std::size_t kBound = 48 * 1024, kStack = kMeasureStack ? 256 * 1024 : 1024 * 1024;
