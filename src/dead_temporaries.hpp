@@ -1,7 +1,9 @@
-// Temporaries of killed writers. Every atomic writer in plies (src/atomic_file's
-// AtomicOutput, infer's write_model_file, sensor's Recorder) writes
-// ".NAME.tmp.PID" beside its target and renames it; a writer killed before
-// the rename leaves that file, never read as data but a whole file's bytes.
+// The temporaries of atomic writers. Every atomic writer in plies
+// (src/atomic_file's AtomicOutput, infer's write_model_file, sensor's
+// Recorder) writes ".NAME.tmp.PID" beside its target and renames it; a writer
+// killed before the rename leaves that file, never read as data but a whole
+// file's bytes. Here: where the rename may go (output_target), the live
+// temporaries a signal removes, and the dead ones the next writer removes.
 // Header-only, so that infer/ (which may not link plies::core) shares it.
 #pragma once
 
