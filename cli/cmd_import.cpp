@@ -1,5 +1,8 @@
 // plies import reskin-dir|csv: recordings on disk -> a plies dataset file.
+#include <algorithm>
 #include <cstdio>
+#include <string>
+#include <vector>
 
 #include "cli/commands.hpp"
 #include "datasets/importers.hpp"
@@ -7,6 +10,21 @@
 #include "src/hdf5_store.hpp"
 
 namespace plies::cli {
+
+namespace {
+// "a,b,c" -> {a, b, c}; an empty name (",", "a,", "a,,b") is a usage error.
+std::vector<std::string> comma_list(const std::string& flag, const std::string& text) {
+  std::vector<std::string> out;
+  for (std::size_t b = 0;;) {
+    const std::size_t e = std::min(text.find(',', b), text.size());
+    out.push_back(text.substr(b, e - b));
+    if (out.back().empty())
+      throw UsageError(flag + " '" + text + "': expected names separated by commas, with none empty");
+    if (e == text.size()) return out;
+    b = e + 1;
+  }
+}
+}  // namespace
 
 static void report(const Dataset& ds, const std::string& out) {
   std::printf("wrote %s: %zu episodes, %zu readings, %zu channels, %zu classes, %g Hz\n", out.c_str(),
@@ -89,17 +107,20 @@ void add_import(CLI::App& app) {
     sub->add_option("--label-column", opt->label_column, "Column of the labels file holding the label")->required();
     sub->add_option("--file-column", opt->file_column, "Column of the labels file naming the episode file")
         ->capture_default_str();
-    sub->add_option("--channels", opt->channel_patterns,
-                    "Glob patterns over header names to keep as channels (e.g. 'b1_*'); default: all")
-        ->delimiter(',');
-    sub->add_option("--classes", opt->classes, "Class names in order (comma-separated); other labels are errors")
-        ->delimiter(',');
+    // One argument each, split here: CLI11's list options go on taking the
+    // arguments after them (DIR as a pattern) and drop empty names silently.
+    auto channels = std::make_shared<std::string>(), classes = std::make_shared<std::string>();
+    sub->add_option("--channels", *channels,
+                    "Glob patterns over header names to keep as channels, comma-separated (e.g. 'b1_*'); default: all");
+    sub->add_option("--classes", *classes, "Class names in order (comma-separated); other labels are errors");
     sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(finite_number(0, true));
     sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(non_empty_path())->required();
     add_frame_options(sub, opt->frames, "FRAMES/<episode file stem>/ (e.g. FRAMES/seq_002/ for seq_002.csv)");
     sub->callback([=] {
       std::vector<std::string> read;  // checked before anything is written
       CsvDirOptions o = *opt;
+      if (sub->count("--channels")) o.channel_patterns = comma_list("--channels", *channels);
+      if (sub->count("--classes")) o.classes = comma_list("--classes", *classes);
       o.files_read = &read;
       const Dataset ds = import_csv_dir(*dir, o);
       check_outputs_spare_inputs({{"-o", *out}}, read);

@@ -37,6 +37,7 @@ void add_simulate(CLI::App& app) {
   sub->add_option("--seed", opt->seed, "Random seed: same seed and arguments, identical readings")->capture_default_str()->check(whole_number(0));
   sub->add_option("--layers", opt->layers, "Layer counts to simulate, one class each in this order (e.g. 0,1,2,3)")
       ->delimiter(',')
+      ->allow_extra_args(false)  // one argument: the next ones are not layer counts
       ->capture_default_str();
   sub->add_option("--sensor-instances", opt->sensor_instances, "Episodes cycle over this many boards (0 .. n-1)")
       ->capture_default_str();

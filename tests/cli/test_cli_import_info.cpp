@@ -49,6 +49,27 @@ TEST(Cli, ImportSlipThenInfoReportsTheRecordings) {
   EXPECT_TRUE(j["frames"].is_null());
 }
 
+// A comma list takes one argument: before, `--channels 'b1_*' DIR` took DIR
+// as a second pattern, `--classes , --rate 100` took `--rate` as a class, and
+// `--classes 0,` dropped the empty name.
+TEST(Cli, CommaListsTakeOneArgument) {
+  const auto out = fresh_dir("lists") / "slip.h5";
+  auto r = run(plies_bin() + " import csv --channels 'b1_*' --classes 1,0 " + slip_dir() + " --labels " + slip_dir() +
+               "/labels.csv --label-column slip -o " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run(plies_bin() + " info --json " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto j = nlohmann::json::parse(r.output);
+  EXPECT_EQ(j["channels"], 15);
+  EXPECT_EQ(j["classes"][0]["name"], "1");
+  for (const std::string bad : {",", "0,", ",1"}) {
+    r = run(plies_bin() + " import csv " + slip_dir() + " --labels " + slip_dir() + "/labels.csv --label-column slip " +
+            "--classes " + bad + " --rate 100 -o " + out.string() + "2");
+    EXPECT_EQ(r.exit_code, 2) << bad << ": " << r.output;
+    EXPECT_EQ(r.output, "plies: --classes '" + bad + "': expected names separated by commas, with none empty\n");
+  }
+}
+
 // The file is plain HDF5: h5py (Debian's python3-h5py) reads it without plies.
 TEST(Cli, H5pyReadsPliesFile) {
   const auto dir = fresh_dir("h5py");
