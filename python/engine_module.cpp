@@ -37,17 +37,17 @@ namespace {
 // anything NumPy can turn into one (lists, float64, strided views).
 using FloatArray = py::array_t<float, py::array::c_style>;
 // NumPy would also parse strings ("100" -> 100.0) and take None as a 0-D
-// object array; only booleans, integers and floats are numbers here.
-bool holds_numbers(py::handle h) {
-  const py::array a = py::array::ensure(h);
-  if (!a) return false;
+// object array; only booleans, integers and floats are numbers here. A list
+// is parsed into an array once, then that array is cast.
+bool is_number_kind(const py::array& a) {
   const char k = a.dtype().kind();
   return k == 'b' || k == 'i' || k == 'u' || k == 'f';
 }
 FloatArray as_float_array(py::handle h, const char* what) {
   if (FloatArray::check_(h)) return py::reinterpret_borrow<FloatArray>(h);
-  if (!holds_numbers(h)) throw py::type_error(std::string(what) + ": expected an array of numbers");
-  auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(h);
+  const py::array src = py::array::ensure(h);
+  if (!src || !is_number_kind(src)) throw py::type_error(std::string(what) + ": expected an array of numbers");
+  auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(src);
   if (!a) throw py::type_error(std::string(what) + ": expected an array of numbers");
   return a;
 }
@@ -183,7 +183,7 @@ std::vector<T> to_vector(py::handle h, const char* what) {
   if (!ok)
     throw UsageError(std::string(what) + (std::is_integral_v<T> ? ": expected integers" : ": expected numbers") +
                      ", got an array of dtype " + std::string(py::str(src ? py::object(src.dtype()) : py::str("?"))));
-  auto a = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(h);
+  auto a = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(src);
   if (!a) throw py::type_error(std::string(what) + ": expected an array of numbers");
   if (a.ndim() != 1) throw UsageError(std::string(what) + ": expected a 1-D array, got " + std::to_string(a.ndim()) + "-D");
   return std::vector<T>(a.data(), a.data() + a.size());
@@ -457,13 +457,22 @@ reference policy), 'log-proba' (highest mean log-probability, floored at
       .def("reset", &Vote::reset, "Forgets every prediction.")
       .def(
           "add",
-          [](Vote& v, int label, ReadingArg proba_) {
+          [](Vote& v, py::handle label, ReadingArg proba_) {
+            // An int or a NumPy integer; True would count as class 1.
+            if (PyBool_Check(label.ptr()) || !PyIndex_Check(label.ptr()))
+              throw py::type_error("plies.Vote.add: label must be an integer class id (-1: none), not " +
+                                   std::string(py::str(py::type::handle_of(label).attr("__name__"))));
+            const py::object index = py::reinterpret_steal<py::object>(PyNumber_Index(label.ptr()));
+            if (!index) throw py::error_already_set();
+            int overflow = 0;
+            const long long l = PyLong_AsLongLongAndOverflow(index.ptr(), &overflow);
+            const int cls = overflow || l < -1 || l > static_cast<long long>(kMaxClasses) ? -1 : int(l);  // out of range: skipped
             const FloatArray proba = as_float_array(proba_.h, "plies.Vote.add");
             require_1d(proba, "plies.Vote.add", "proba");
             if (std::size_t(proba.size()) != v.classes())
               throw UsageError("plies.Vote.add: proba holds " + std::to_string(proba.size()) + " values, the vote has " +
                                std::to_string(v.classes()) + " classes");
-            return v.add(label, proba.data());
+            return v.add(cls, proba.data());
           },
           "label"_a, "proba"_a, "Adds one prediction; returns whether it counted (skipped: label -1 or out of range, or a "
           "probability that is negative, NaN or Inf).")

@@ -126,6 +126,13 @@ def test_vote_sizes_and_nan_probabilities():
     for bad in ([np.nan, 0.1, 0.8], [np.inf, 0.0, 0.0], [-0.5, 0.75, 0.75]):
         assert not v.add(0, bad), bad  # refused: it would decide mean-proba while held
     assert len(v) == 1 and v.decide("mean-proba") == 1 and v.decide("log-proba") == 1
+    # The label is an integer class id: True would have counted as class 1.
+    for bad in (True, 1.0, "1", None):
+        with pytest.raises(TypeError, match=r"^plies.Vote.add: label must be an integer class id \(-1: none\), not "):
+            v.add(bad, [0.2, 0.7, 0.1])
+    assert v.add(np.int64(2), [0.1, 0.1, 0.8]) and v.decide("last") == 2
+    assert not v.add(-1, [0.1, 0.1, 0.8]) and not v.add(3, [0.1, 0.1, 0.8]) and not v.add(2**70, [0.1, 0.1, 0.8])
+    assert len(v) == 2
 
 
 def test_classical_models_report_the_precision_they_run_at():
