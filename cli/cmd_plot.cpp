@@ -43,17 +43,22 @@ std::string slug(std::string s) {
 
 void plot_episodes(const EpisodePlotOptions& o) {
   const Dataset ds = read_dataset(o.data);
+  // The --nth episode of each class (num_episodes: that class has fewer),
+  // found first, so that a --nth no class reaches is one error and no files.
+  std::vector<std::size_t> chosen(ds.num_classes(), ds.num_episodes()), count(ds.num_classes(), 0);
+  for (std::size_t i = 0; i < ds.num_episodes(); ++i) {
+    const auto k = std::size_t(ds.labels[i]);
+    if (int(count[k]++) == o.nth) chosen[k] = i;
+  }
+  if (std::find_if(chosen.begin(), chosen.end(), [&](std::size_t e) { return e < ds.num_episodes(); }) == chosen.end())
+    throw Error(o.data + ": no class has an episode " + std::to_string(o.nth) + " (--nth counts from 0; the most " +
+                "episodes of one class: " + std::to_string(count.empty() ? 0 : *std::max_element(count.begin(), count.end())) + ")");
   make_output_directory(o.out_dir);
   const std::size_t C = ds.num_channels();
   const std::string tag = ds.is_simulated() ? " [simulated]" : "";
   std::vector<plot::Panel> overview;
   for (std::size_t k = 0; k < ds.num_classes(); ++k) {
-    std::size_t e = ds.num_episodes();
-    for (std::size_t i = 0, seen = 0; i < ds.num_episodes(); ++i)
-      if (std::size_t(ds.labels[i]) == k && int(seen++) == o.nth) {
-        e = i;
-        break;
-      }
+    const std::size_t e = chosen[k];
     if (e == ds.num_episodes()) {
       std::fprintf(stderr, "plies plot: no episode %d of class '%s'; skipped\n", o.nth, ds.classes[k].c_str());
       continue;
@@ -135,6 +140,12 @@ void plot_confusion(const std::string& json_path, const std::string& png, std::s
   if (j.value("simulated", false)) title += " [simulated]";
   // The heatmap would name the PNG in its complaint; the fault is in the JSON.
   if (classes.empty()) throw Error(json_path + ": \"classes\" is empty");
+  // A readable heatmap has a label per row; past this it would be a picture
+  // of gigabytes no one can read.
+  constexpr std::size_t kMaxHeatmapClasses = 100;
+  if (classes.size() > kMaxHeatmapClasses)
+    throw Error(json_path + ": " + std::to_string(classes.size()) + " classes; plot confusion draws up to " +
+                std::to_string(kMaxHeatmapClasses));
   if (cm.size() != classes.size())
     throw Error(json_path + ": \"confusion\" has " + std::to_string(cm.size()) + " rows, expected one per class (" +
                 std::to_string(classes.size()) + ")");

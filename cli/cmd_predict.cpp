@@ -6,6 +6,7 @@
 
 #include "cli/commands.hpp"
 #include "src/atomic_file.hpp"
+#include "src/csv.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
 #include "src/progress.hpp"
@@ -49,7 +50,7 @@ class EpisodeDecisions {
     if (!f_) return;
     const int d = vote_.decide(rule_);
     std::fprintf(f_, "%zu,%d,%d,%s,%s,%zu\n", e, ds_.labels.empty() ? -1 : ds_.labels[e], d,
-                 d >= 0 ? ds_.classes[std::size_t(d)].c_str() : "", episode_rule_name(rule_), vote_.size());
+                 d >= 0 ? csv_cell(ds_.classes[std::size_t(d)]).c_str() : "", episode_rule_name(rule_), vote_.size());
   }
   void commit() {
     if (!f_) return;
@@ -103,7 +104,7 @@ static void predict_deep_csv(const ModelFile& file, const std::string& model, co
   std::FILE* f = std::fopen(ao.temp_path().c_str(), "w");
   if (!f) throw Error(out + ": cannot write");
   std::fprintf(f, "episode,index,predicted");
-  for (const auto& c : m.classes) std::fprintf(f, ",p_%s", c.c_str());
+  for (const auto& c : m.classes) std::fprintf(f, ",%s", csv_cell("p_" + c).c_str());
   std::fprintf(f, "\n");
   std::vector<float> p;
   Progress bar("predict", ds.num_readings(), "readings");
@@ -152,7 +153,7 @@ static void predict_image_csv(const ModelFile& file, const std::string& model, c
   std::FILE* f = std::fopen(ao.temp_path().c_str(), "w");
   if (!f) throw Error(out + ": cannot write");
   std::fprintf(f, "episode,frame,reading,time,predicted");
-  for (const auto& c : m.classes) std::fprintf(f, ",p_%s", c.c_str());
+  for (const auto& c : m.classes) std::fprintf(f, ",%s", csv_cell("p_" + c).c_str());
   std::fprintf(f, "\n");
   constexpr int64_t kBatch = 32;  // frames per forward pass
   std::vector<Image> batch;
@@ -227,7 +228,7 @@ void add_predict(CLI::App& app) {
     std::FILE* f = std::fopen(ao.temp_path().c_str(), "w");
     if (!f) throw Error(*out + ": cannot write");
     std::fprintf(f, "episode,index,predicted");
-    for (const auto& c : m.classes) std::fprintf(f, ",p_%s", c.c_str());
+    for (const auto& c : m.classes) std::fprintf(f, ",%s", csv_cell("p_" + c).c_str());
     std::fprintf(f, "\n");
     std::vector<float> z(C), p(K);
     Progress bar("predict", ds.num_readings(), "readings");

@@ -46,8 +46,9 @@ inline void add_deep_train_options(CLI::App* sub, DeepTrainOptions& o, bool chec
                          "Unweighted loss (default: weighted by inverse class frequency)")
       ->group(g);
   if (!checkpointing) return;
-  sub->add_option("--checkpoint", o.checkpoint, "Checkpoint FILE after every epoch")->check(non_empty_path())->group(g);
-  sub->add_flag("--resume", o.resume, "Continue from --checkpoint if it exists")->group(g);
+  auto* checkpoint =
+      sub->add_option("--checkpoint", o.checkpoint, "Checkpoint FILE after every epoch")->check(non_empty_path())->group(g);
+  sub->add_flag("--resume", o.resume, "Continue from --checkpoint if it exists")->needs(checkpoint)->group(g);
   sub->add_option("--metrics", o.metrics_log, "Write one JSON line per epoch to FILE")->check(non_empty_path())->group(g);
 }
 

@@ -119,6 +119,15 @@ FrameFile read_frame_file(const std::string& path) {
   FrameFile out;
   out.bytes.assign(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>());
   if (out.bytes.empty()) throw Error(path + ": empty file, expected a PNG or JPEG frame");
+  // libjpeg decodes a truncated JPEG with a grey bottom and only a warning on
+  // stderr; its end-of-image marker (FF D9) is missing then. Some cameras
+  // append a few bytes after it: look in the last KiB.
+  const auto& b = out.bytes;
+  if (b.size() >= 3 && b[0] == 0xFF && b[1] == 0xD8 && b[2] == 0xFF) {
+    bool eoi = false;
+    for (std::size_t i = b.size() - 1; i > 0 && i + 1024 >= b.size() && !eoi; --i) eoi = b[i - 1] == 0xFF && b[i] == 0xD9;
+    if (!eoi) throw Error(path + ": truncated JPEG (no end-of-image marker); copy the frame again");
+  }
   cv::Mat m;
   try {
     m = cv::imdecode(cv::Mat(1, int(out.bytes.size()), CV_8U, out.bytes.data()), cv::IMREAD_UNCHANGED);

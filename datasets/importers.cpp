@@ -310,7 +310,12 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
         if (keep) picked.push_back(c);
       }
       if (picked.empty()) throw Error(file.string() + ": no header column matches --channels");
-      for (auto c : picked) ds.channels.push_back(h[c]);
+      for (auto c : picked) {
+        // Channels are found by name: two alike would be one (the dataset refuses them).
+        if (std::find(ds.channels.begin(), ds.channels.end(), h[c]) != ds.channels.end())
+          throw Error(csv.where(0) + "column '" + h[c] + "' appears twice in the header");
+        ds.channels.push_back(h[c]);
+      }
     } else if (h != header) {
       throw Error(csv.where(0) + "header differs from the first episode's (" + (fs::path(dir) / files[0]).string() + ")");
     }

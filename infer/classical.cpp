@@ -95,10 +95,12 @@ Scaler read_scaler(const ModelFile& f, int64_t C) {
   s.scale = f.get_f32("scaler.scale", {C});
   for (std::size_t c = 0; c < s.mean.size(); ++c) {
     const float mean = s.mean[c], scale = s.scale[c];
-    if (!std::isfinite(mean) || !(std::isfinite(scale) && scale > 0))
+    // 1 / scale is what standardising multiplies by: a denormal scale (1e-40)
+    // would make it Inf and every reading NaN.
+    if (!std::isfinite(mean) || !(std::isfinite(scale) && scale > 0 && std::isfinite(1.0f / scale)))
       throw Error((f.path.empty() ? std::string("model") : f.path) + ": scaler channel " + std::to_string(c) +
                   " has mean " + std::to_string(mean) + " and scale " + std::to_string(scale) +
-                  "; expected a finite mean and a finite scale > 0");
+                  "; expected a finite mean and a finite scale > 0 (with a finite inverse)");
   }
   return s;
 }

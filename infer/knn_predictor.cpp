@@ -815,6 +815,7 @@ std::unique_ptr<KnnPredictor> KnnPredictor::load(const ModelFile& m) {
   std::size_t n = 0, C = 0, K = 0;
   std::string weights, algorithm;
   try {
+    if (!j.at("k").is_number_integer()) throw Error(where + ": knn config: k is " + j.at("k").dump() + ", expected a whole number");
     cfg.k = j.at("k").get<int>();
     weights = j.at("weights").get<std::string>();
     algorithm = j.value("algorithm", std::string("auto"));

@@ -151,13 +151,8 @@ void write_model_file(const ModelFile& m, const std::string& given) {
   std::string h = header.dump();
   while (h.size() % 8) h += ' ';  // safetensors pads the header to 8 bytes
   // Atomic: temporary beside the target, fsync, rename (infer/ may not link
-  // plies::core, so this repeats src/atomic_file's few lines).
-  const std::filesystem::path p(path);
-  if (p.filename().empty()) throw Error(path + ": output path names a directory, expected a file");
-  const auto dir = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
-  std::error_code ec;
-  if (!std::filesystem::is_directory(dir, ec)) throw Error(path + ": output directory '" + dir.string() + "' does not exist");
-  const std::string temp = (dir / ("." + p.filename().string() + ".tmp." + std::to_string(::getpid()))).string();
+  // plies::core; src/dead_temporaries.hpp is header-only for that).
+  const std::string temp = temporary_beside(path);
   remove_dead_temporaries(path);
   struct Remove {
     const std::string& t;
@@ -256,6 +251,7 @@ ModelFile read_model_file(const std::string& path, const std::string& expected_k
     throw Error(path + ": a " + m.kind + " model, expected " + expected_kind);
   m.config = nlohmann::json::parse(meta_str("config"), nullptr, false);
   if (m.config.is_discarded()) throw Error(path + ": __metadata__.config is not JSON");
+  if (!m.config.is_object()) throw Error(path + ": __metadata__.config is not a JSON object");
 
   const uint8_t* data = bytes.data() + 8 + hl;
   // The seal's own 8 bytes are not a tensor of the model.

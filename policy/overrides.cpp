@@ -1,7 +1,10 @@
 #include "policy/overrides.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <string>
+#include <vector>
 
 #include "src/error.hpp"
 
@@ -9,6 +12,7 @@ namespace plies::policy {
 
 void apply_overrides(const std::string& flag, const std::vector<OverrideField>& fields, const std::string& text) {
   std::size_t pos = 0;
+  std::vector<std::string> given;  // a key given twice would keep only its last value, silently
   while (pos < text.size()) {
     std::size_t end = text.find(',', pos);
     if (end == std::string::npos) end = text.size();
@@ -26,6 +30,9 @@ void apply_overrides(const std::string& flag, const std::vector<OverrideField>& 
       for (const auto& x : fields) known += (known.empty() ? "" : ", ") + std::string(x.key);
       throw UsageError(flag + ": unknown parameter '" + key + "' (known: " + known + ")");
     }
+    if (std::find(given.begin(), given.end(), key) != given.end())
+      throw UsageError(flag + ": " + key + " is given twice; give each parameter once");
+    given.push_back(key);
     char* e = nullptr;
     const double v = std::strtod(val.c_str(), &e);
     if (val.empty() || *e != '\0' || !std::isfinite(v)) throw UsageError(flag + ": " + key + " needs a number, got '" + val + "'");

@@ -750,6 +750,13 @@ void check_options(const Options& o) {
 
 void run(const Options& o) {
   check_options(o);
+  if (!o.image_weights.empty()) {
+    try {
+      check_image_weights(o.image_weights);  // before the hour of work that comes first
+    } catch (const Error& e) {
+      throw Error(std::string("--image-weights ") + e.what());
+    }
+  }
   try {
     Pipeline(o).run();
   } catch (const UsageError&) {

@@ -16,14 +16,7 @@ namespace plies {
 AtomicOutput::AtomicOutput(std::string target) : target_(std::move(target)) {
   if (target_.empty()) throw UsageError("the output path is empty");
   target_ = output_target(target_);
-  const std::filesystem::path p(target_);
-  if (p.filename().empty()) throw Error(target_ + ": output path names a directory, expected a file");
-  const auto dir = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
-  std::error_code ec;
-  if (!std::filesystem::is_directory(dir, ec))
-    throw Error(target_ + ": output directory '" + dir.string() + "' does not exist");
-  // pid makes concurrent writers to the same target not collide on the temporary.
-  temp_ = (dir / ("." + p.filename().string() + ".tmp." + std::to_string(::getpid()))).string();
+  temp_ = temporary_beside(target_);
   remove_dead_temporaries(target_);
   live_ = register_temporary(temp_);
 }
@@ -60,13 +53,11 @@ void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std
     } catch (const Error& e) {
       throw UsageError(out.option + " " + e.what());
     }
-    if (folders_exist) {
-      const std::filesystem::path p(out.path);
-      const auto dir = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
-      std::error_code ec;
-      if (!std::filesystem::is_directory(dir, ec))
-        throw Error(out.path + ": output directory '" + dir.string() + "' does not exist (" + out.option + ")");
-    }
+    if (folders_exist) try {
+        temporary_beside(out.path);  // the folder exists, and the name leaves room for the temporary
+      } catch (const Error& e) {
+        throw Error(std::string(e.what()) + " (" + out.option + ")");
+      }
     for (std::size_t k = 0; k < i; ++k)
       if (!outputs[k].path.empty() && same_file(outputs[k].path, out.path))
         throw UsageError(outputs[k].option + " and " + out.option + " both name " + out.path + "; give each its own file");

@@ -44,8 +44,9 @@ struct NamedPath {
 };
 // Also, before any work: an output that exists and is not a regular file (a
 // FIFO, a device: the final rename would replace it) is a UsageError, and
-// with `folders_exist` an output whose folder does not exist is an Error (a
-// command that makes its own output folder passes false).
+// with `folders_exist` an output whose folder does not exist, or whose name
+// leaves no room for its temporary, is an Error (a command that makes its own
+// output folder passes false).
 void check_outputs_spare_inputs(const std::vector<NamedPath>& outputs, const std::vector<std::string>& inputs,
                                 bool folders_exist = true);
 

@@ -86,4 +86,14 @@ long long CsvFile::integer(std::size_t r, std::size_t c, std::string_view column
   bad_cell(r, c, column_name, "is not an integer");
 }
 
+std::string csv_cell(std::string_view text) {
+  if (text.find_first_of(",\"\r\n") == std::string_view::npos) return std::string(text);
+  std::string q = "\"";
+  for (char c : text) {
+    if (c == '"') q += '"';
+    q += c;
+  }
+  return q + '"';
+}
+
 }  // namespace plies

@@ -40,4 +40,9 @@ class CsvFile {
   std::vector<std::size_t> lines_;
 };
 
+// `text` as one cell of a CSV that plies writes: as it is, or, when it holds
+// a comma, a quote or a line break (a class name from `record --label`),
+// quoted with its quotes doubled (RFC 4180, as Python's csv and pandas read).
+std::string csv_cell(std::string_view text);
+
 }  // namespace plies

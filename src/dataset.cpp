@@ -1,5 +1,6 @@
 #include "src/dataset.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -119,7 +120,19 @@ void validate_frames(const Dataset& ds, const std::string& where) {
   if (!(fr.fps >= 0) || !std::isfinite(fr.fps)) throw Error(at + "fps must be a finite number >= 0 (0: unknown)");
   if (!std::isfinite(fr.sensor_x) || !std::isfinite(fr.sensor_y))
     throw Error(at + "sensor_x and sensor_y must be finite pixel coordinates");
-  if (fr.crop < 0) throw Error(at + "crop must be >= 0 pixels (0: the whole frame), got " + std::to_string(fr.crop));
+  // The crop is cut around the sensor (its parts outside the frame repeat the
+  // border): a centre outside the frame, or a crop past the 4 x the frame's
+  // longer side that import allows, is a damaged attribute, and would ask for
+  // gigabytes of border.
+  if (fr.sensor_x < 0 || fr.sensor_x > fr.width || fr.sensor_y < 0 || fr.sensor_y > fr.height) {
+    char xy[64];
+    std::snprintf(xy, sizeof xy, "(%g, %g)", fr.sensor_x, fr.sensor_y);
+    throw Error(at + "sensor_x, sensor_y " + xy + " lie outside the " + std::to_string(fr.width) + " x " +
+                std::to_string(fr.height) + " frame");
+  }
+  if (fr.crop < 0 || fr.crop > 4 * std::max(fr.width, fr.height))
+    throw Error(at + "crop " + std::to_string(fr.crop) + " pixels, expected 0 (the whole frame) to " +
+                std::to_string(4 * std::max(fr.width, fr.height)) + " (4 x the frame's longer side)");
   if (fr.timestamps.size() != F)
     throw Error(at + "timestamps have " + std::to_string(fr.timestamps.size()) + " entries, expected one per frame (" +
                 std::to_string(F) + ")");

@@ -48,6 +48,34 @@ inline std::string output_target(const std::string& path) {
   return path;
 }
 
+// The folder an output at `target` is written in. Throws Error when `target`
+// names a folder or its folder does not exist (found before any work by
+// check_outputs_spare_inputs, and again by the writer).
+inline std::filesystem::path output_folder(const std::string& target) {
+  const std::filesystem::path p(target);
+  if (p.filename().empty()) throw Error(target + ": output path names a directory, expected a file");
+  const auto dir = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
+  std::error_code ec;
+  if (!std::filesystem::is_directory(dir, ec))
+    throw Error(target + ": output directory '" + dir.string() + "' does not exist");
+  return dir;
+}
+// The temporary an atomic writer of `target` (already through output_target)
+// writes: ".NAME.tmp.PID" in the target's own folder, so that the rename
+// stays within one file system; the pid keeps concurrent writers of one
+// target apart. Throws as output_folder, or when NAME is too long for it.
+inline std::string temporary_beside(const std::string& target) {
+  const auto dir = output_folder(target);
+  const std::string file = std::filesystem::path(target).filename().string();
+  const std::string name = "." + file + ".tmp." + std::to_string(::getpid());
+  const std::size_t extra = name.size() - file.size();
+  if (name.size() > 255)  // NAME_MAX of every Linux file system
+    throw Error(target + ": a file name of " + std::to_string(file.size()) + " characters leaves no room for the " +
+                std::to_string(extra) + " more of the temporary plies writes first; give a name of at most " +
+                std::to_string(255 - extra));
+  return (dir / name).string();
+}
+
 // The temporaries being written now, so that SIGINT, SIGTERM or SIGHUP (a
 // user's Ctrl-C, a scheduler's kill) removes them before the process dies:
 // a fixed table, filled and read without allocating, the handler only

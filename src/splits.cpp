@@ -29,7 +29,19 @@ const char* split_scheme_name(SplitScheme s) {
   return "?";
 }
 
+void require_two_classes(const Dataset& ds) {
+  const ClassCounts c = count_classes(ds);
+  std::vector<std::string> seen;
+  for (std::size_t k = 0; k < c.readings.size(); ++k)
+    if (c.readings[k]) seen.push_back(ds.classes[k]);
+  if (seen.size() >= 2) return;
+  throw Error(seen.empty() ? std::string("no labelled reading: nothing to learn from")
+                           : "every labelled reading is of class '" + seen[0] +
+                                 "'; a classifier needs labelled readings of at least 2 classes");
+}
+
 Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, double train_frac, uint64_t seed) {
+  require_two_classes(ds);
   if (train_frac >= 1.0) {
     Split split;
     for (std::size_t e = 0; e < ds.num_episodes(); ++e)

@@ -66,6 +66,11 @@ std::vector<int64_t> episode_groups(const Dataset& ds, const std::string& column
 // `sizes` from labelled_sizes. Throws as make_splits.
 Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, double train_frac, uint64_t seed);
 
+// A classifier learns to tell classes apart: throws Error unless labelled
+// readings of at least 2 classes are in `ds` (train_split and run_cv call it;
+// with one class every score would be 1.000 and mean nothing).
+void require_two_classes(const Dataset& ds);
+
 // Labelled readings (reading_label >= 0) per episode.
 std::vector<std::size_t> labelled_sizes(const Dataset& ds);
 // The episodes without a labelled reading (`sizes` from labelled_sizes):

@@ -142,6 +142,7 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
   const auto t0 = std::chrono::steady_clock::now();
   const ModelSpec spec = ModelSpec::parse(opt.spec);
   if (!opt.fold_fn) check_classical_spec(spec);
+  require_two_classes(ds);
   const std::size_t K = ds.num_classes();
   const auto groups = episode_groups(ds, opt.group_column);
   const auto sizes = labelled_sizes(ds);

@@ -241,6 +241,13 @@ void require_frames(const Dataset& ds, const std::string& where) {
   if (ds.frames.empty()) throw Error(where + ": no camera frames (plies simulate --camera, or import --frames)");
 }
 
+void check_image_weights(const std::string& path) {
+  at::Generator gen = at::detail::createCPUGenerator(0);
+  ResNet18 net{2};
+  net->init_parameters(gen);
+  load_torchvision_weights(net, path, gen);
+}
+
 ImageGeometry image_geometry(const Frames& fr, int input) {
   ImageGeometry g;
   if (fr.crop > 0) {
@@ -515,7 +522,9 @@ ImageModel image_model_from_file(const ModelFile& f) {
   if (m.classes.size() < 2 || m.classes.size() > kMaxClasses)
     throw Error(where + ": " + std::to_string(m.classes.size()) + " classes, expected 2.." + std::to_string(kMaxClasses));
   if (m.input < 16 || m.input > 2048 || m.resize < m.input || m.resize > 4096 || m.crop < 1 || m.frame_width < 1 ||
-      m.frame_height < 1 || !std::isfinite(m.sensor_x) || !std::isfinite(m.sensor_y))
+      m.frame_height < 1 || m.frame_width > 16384 || m.frame_height > 16384 ||
+      m.crop > 4 * std::max(m.frame_width, m.frame_height) || !(m.sensor_x >= 0 && m.sensor_x <= m.frame_width) ||
+      !(m.sensor_y >= 0 && m.sensor_y <= m.frame_height))
     throw Error(where + ": resnet18 sizes out of range (input " + std::to_string(m.input) + ", resize " +
                 std::to_string(m.resize) + ", crop " + std::to_string(m.crop) + ", frame " +
                 std::to_string(m.frame_width) + " x " + std::to_string(m.frame_height) + ")");

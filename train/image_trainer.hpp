@@ -82,6 +82,11 @@ ImageTrainOptions image_options_from_spec(const ModelSpec& spec, ImageTrainOptio
 // Throws Error("<where>: no camera frames (plies simulate --camera, or import --frames)").
 void require_frames(const Dataset& ds, const std::string& where);
 
+// Reads torchvision weights FILE as training would (models/resnet18.hpp), so
+// that a command with a long way to go before its image model (plies
+// reproduce) fails at once on a file that is no weights. Throws Error.
+void check_image_weights(const std::string& path);
+
 // The crop, resize and input sides the recipe gives for these frames (and
 // an input side, 0 = from the crop).
 struct ImageGeometry {

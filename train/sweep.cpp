@@ -142,6 +142,11 @@ SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& w
       } catch (const UsageError& e) {  // name the config, as every other config error does
         throw UsageError(where + ": cell '" + label + "': " + e.what());
       }
+      // The ranking and winner.txt name cells by label: two alike would be one.
+      for (const auto& other : c.cells)
+        if (other.label == label)
+          throw UsageError(where + ": two cells are labelled '" + label + "' (" + other.spec + " and " + spec +
+                           "); give each its own label");
       c.cells.push_back(cell);
     };
     if (j.contains("base")) {
@@ -348,7 +353,15 @@ std::vector<SweepJob> sweep_jobs(const SweepConfig& c) {
 
 std::vector<std::vector<Split>> sweep_splits(const Dataset& ds, const SweepConfig& c) {
   std::vector<std::vector<Split>> out;
-  const auto groups = episode_groups(ds, c.group_column);
+  require_two_classes(ds);
+  std::vector<int64_t> groups;
+  try {
+    groups = episode_groups(ds, c.group_column);
+  } catch (const UsageError& e) {  // it names the CLI's option; a sweep's is its config key
+    std::string m = e.what();
+    if (m.rfind("--group-column", 0) == 0) m.replace(0, 14, "the config's cv.group_column");
+    throw UsageError(m);
+  }
   const auto sizes = labelled_sizes(ds);
   for (const uint64_t seed : c.seeds) {
     SplitOptions so = c.split;

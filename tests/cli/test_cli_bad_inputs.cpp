@@ -58,11 +58,18 @@ const std::vector<Case>& cases() {
       {"options", "an output folder that does not exist (found before training)",
        "plies train --model mlp:hidden=4 --epochs 1 good.h5 -o nodir/mlp.plies --metrics m.jsonl", 1, "m.jsonl"},
       {"options", "the emulator's link over an existing file", "plies emulate --replay good.h5 --link notes.txt", 2},
+      {"options", "--resume without --checkpoint (nothing to resume from)",
+       "plies train --model mlp:hidden=4 --epochs 1 --resume good.h5 -o mlp.plies", 2, "mlp.plies"},
+      {"options", "ResNet-18 weights that are no weights (found before the long pipeline)",
+       "plies reproduce --quick --image-weights notes.txt -o rep", 1, "rep"},
+      {"options", "a confusion matrix too large to draw", "plies plot confusion big.json -o big.png", 1, "big.png"},
+      {"options", "an episode number no class has", "plies plot episodes good.h5 --nth 100 -o plots", 1, "plots"},
 
       {"sweep config", "misspelt key", "plies sweep typo.json good.h5 -o sweep", 2, "sweep"},
       {"sweep config", "not JSON", "plies sweep broken.json good.h5 -o sweep", 2, "sweep"},
       {"sweep config", "grid without a base", "plies sweep nobase.json good.h5 -o sweep", 2, "sweep"},
       {"sweep config", "a cell's SPEC is bad", "plies sweep badcell.json good.h5 -o sweep", 2, "sweep"},
+      {"sweep config", "two cells of one label", "plies sweep duplabel.json good.h5 -o sweep", 2, "sweep"},
       {"dataset file", "missing", "plies info missing.h5", 1},
       {"dataset file", "not HDF5", "plies info notes.txt", 1},
       {"dataset file", "truncated", "plies info cut.h5", 1},
@@ -70,6 +77,9 @@ const std::vector<Case>& cases() {
       {"dataset file", "one bit flipped in /readings", "plies info flipped.h5", 1},
       {"dataset file", "a directory given as the dataset", "plies info csvok", 1},
       {"dataset file", "two classes of one name", "plies info dupclass.h5", 1},
+      {"dataset file", "camera frames whose sensor lies outside the frame", "plies info farsensor.h5", 1},
+      {"dataset file", "one class only (nothing to tell apart)", "plies train --model knn oneclass.h5 -o one.plies", 1,
+       "one.plies"},
       {"readings", "a NaN reading in the dataset", "plies info nan.h5", 1},
       {"readings", "CSV cell that is not a number",
        "plies import csv badcell --labels badcell/labels.csv --label-column slip -o x.h5", 1, "x.h5"},
@@ -83,6 +93,8 @@ const std::vector<Case>& cases() {
        "plies import csv csvok --labels csvok/labels.csv --label-column layers -o x.h5", 1, "x.h5"},
       {"CSV import", "labels file names a missing episode file",
        "plies import csv nofile --labels nofile/labels.csv --label-column slip -o x.h5", 1, "x.h5"},
+      {"CSV import", "a header that names a column twice",
+       "plies import csv dupcol --labels dupcol/labels.csv --label-column slip -o x.h5", 1, "x.h5"},
       {"CSV import", "directory does not exist", "plies import reskin-dir nodir -o x.h5", 1, "x.h5"},
       {"model file", "missing", "plies evaluate missing.plies good.h5", 1},
       {"model file", "a dataset given as the model", "plies evaluate good.h5 good.h5", 1},
@@ -144,6 +156,12 @@ void make_fixtures(const fs::path& d) {
                       "g = h5py.File('nan.h5', 'r+'); g['readings'][3, 2] = float('nan'); g.close(); "
                       "shutil.copy('good.h5', 'dupclass.h5'); g = h5py.File('dupclass.h5', 'r+'); "
                       "c = list(g.attrs['classes']); c[1] = c[0]; g.attrs['classes'] = c; g.close()\"");
+  ASSERT_EQ(run("cd " + d.string() + " && " + plies_bin() +
+                " simulate --camera --camera-width 48 --episodes-per-class 1 -q -o cam.h5").exit_code, 0);
+  const auto far = run("cd " + d.string() + " && /usr/bin/python3 -c \"import h5py, shutil; "
+                       "shutil.copy('cam.h5', 'farsensor.h5'); g = h5py.File('farsensor.h5', 'r+'); "
+                       "g['frames'].attrs['sensor_x'] = -1e9; g.close()\"");
+  ASSERT_EQ(far.exit_code, 0) << far.output;
   ASSERT_EQ(py.exit_code, 0) << py.output;
   const auto tr = run("cd " + d.string() + " && " + plies_bin() + " train --model knn:k=3 good.h5 -o knn.plies");
   ASSERT_EQ(tr.exit_code, 0) << tr.output;
@@ -169,9 +187,16 @@ void make_fixtures(const fs::path& d) {
   write(d / "broken.json", "{\"cells\": [\"knn\",]\n");
   write(d / "nobase.json", R"({"grid": {"k": [1, 3]}})");
   write(d / "badcell.json", R"({"cells": ["knn:k=1", "svm:C=-1,kernel=poly"]})");
+  write(d / "duplabel.json", R"({"cells": ["knn:k=1", {"spec": "knn:k=3", "label": "knn:k=1"}]})");
+  std::string big;  // 101 classes (the size is refused before the cells are read)
+  for (int k = 0; k < 101; ++k) big += (k ? ",\"" : "\"") + std::to_string(k) + "\"";
+  write(d / "big.json", "{\"classes\": [" + big + "], \"confusion\": []}");
+  plies::Dataset one = good;
+  for (auto& l : one.labels) l = 0;
+  plies::write_dataset(one, (d / "oneclass.h5").string());
   // CSV folders: one CSV per episode plus labels.csv.
   const std::string header = "t,m0_x,m0_y,m0_z\n", rows = "0,1.5,2.5,3.5\n1,1.6,2.4,3.6\n2,1.7,2.3,3.7\n";
-  for (const char* dir : {"csvok", "badcell", "nancell", "nofile"}) {
+  for (const char* dir : {"csvok", "badcell", "nancell", "nofile", "dupcol"}) {
     write(d / dir / "labels.csv", "file,slip\na.csv,0\nb.csv,1\n");
     write(d / dir / "a.csv", header + rows);
     write(d / dir / "b.csv", header + rows);
@@ -179,6 +204,8 @@ void make_fixtures(const fs::path& d) {
   write(d / "badcell" / "b.csv", header + "0,1.5,2.5,3.5\n1,1.6,abc,3.6\n");
   write(d / "nancell" / "b.csv", header + "0,1.5,2.5,3.5\n1,1.6,nan,3.6\n");
   fs::remove(d / "nofile" / "b.csv");
+  write(d / "dupcol" / "a.csv", "t,m0_x,m0_x,m0_z\n" + rows);
+  write(d / "dupcol" / "b.csv", "t,m0_x,m0_x,m0_z\n" + rows);
   // reskin-dir: CLASS/EPISODE/reskin_data_cmd.csv, 15 values, label, one more.
   std::string row15;
   for (int c = 0; c < 15; ++c) row15 += std::to_string(100 + c) + ".5,";

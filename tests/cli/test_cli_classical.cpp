@@ -3,8 +3,10 @@
 // exit code for bad input, leaving no partial output file.
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <fstream>
 #include <iterator>
+#include <vector>
 #include <nlohmann/json.hpp>
 
 #include "tests/cli/cli_test_util.hpp"
@@ -227,4 +229,60 @@ TEST(CliClassical, ClassWithTooFewEpisodes) {
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("class '0' has 1 episode"), std::string::npos) << r.output;
   EXPECT_EQ(count_lines(r.output), 1) << r.output;
+}
+
+namespace {
+// Imports the first n slip recordings with the given labels (a labels column
+// of free text) into DIR/name.h5.
+std::string import_labelled(const fs::path& dir, const std::string& name, const std::vector<std::string>& labels) {
+  fs::create_directories(dir / name);
+  std::ofstream lab(dir / name / "labels.csv");
+  lab << "file,kind\n";
+  for (std::size_t i = 0; i < labels.size(); ++i) {
+    char file[32];
+    std::snprintf(file, sizeof file, "seq_%03zu.csv", i);
+    fs::copy_file(slip_dir() + "/" + file, dir / name / file);
+    lab << file << "," << labels[i] << "\n";
+  }
+  lab.close();
+  const auto h5 = (dir / (name + ".h5")).string();
+  const auto r = run(plies_bin() + " import csv " + (dir / name).string() + " --labels " +
+                     (dir / name / "labels.csv").string() + " --label-column kind --channels 'b1_*' -o " + h5);
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  return h5;
+}
+}  // namespace
+
+// A class name that CSV must quote (a quote here; a comma alike) is quoted in
+// predict's two files, so that a CSV reader sees one cell (RFC 4180).
+TEST(CliClassical, PredictQuotesClassNamesThatNeedIt) {
+  const auto dir = fresh_dir("quoted");
+  const auto h5 = import_labelled(dir, "seq", {"5\"", "b", "5\"", "b"});
+  const auto model = (dir / "knn.plies").string();
+  auto r = run(plies_bin() + " train --model knn:k=1 " + h5 + " --train-frac 1 -o " + model);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run(plies_bin() + " predict " + model + " " + h5 + " -o " + (dir / "p.csv").string() + " --episodes " +
+          (dir / "e.csv").string() + " --rule mode");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream p(dir / "p.csv"), e(dir / "e.csv");
+  std::string line;
+  std::getline(p, line);
+  EXPECT_EQ(line, "episode,index,predicted,\"p_5\"\"\",p_b");
+  std::getline(e, line);
+  std::getline(e, line);
+  EXPECT_EQ(line.rfind("0,0,0,\"5\"\"\",mode,", 0), 0u) << line;
+}
+
+// One class is nothing to tell apart: train and cv refuse it (cv scored it 1.000).
+TEST(CliClassical, OneClassIsRefused) {
+  const auto dir = fresh_dir("one_class");
+  const auto h5 = import_labelled(dir, "seq", {"0", "0", "0"});
+  for (const std::string cmd : {"train --model knn " + h5 + " -o " + (dir / "m.plies").string(),
+                                "cv --model knn " + h5 + " --folds 3"}) {
+    const auto r = run(plies_bin() + " " + cmd);
+    EXPECT_EQ(r.exit_code, 1) << cmd << ": " << r.output;
+    EXPECT_EQ(r.output, "plies: error: every labelled reading is of class '0'; a classifier needs labelled readings of "
+                        "at least 2 classes\n") << cmd;
+  }
+  EXPECT_FALSE(fs::exists(dir / "m.plies"));
 }

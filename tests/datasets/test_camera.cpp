@@ -271,13 +271,19 @@ TEST(Camera, ClothAppearanceIsCheckedLikeTheOtherFields) {
   fs::remove_all(dir);
 }
 
-TEST(Camera, SimulatedDatasetStoresTheFramesAndRoundTrips) {
+// One episode per class with 48 x 36 frames.
+static SimOptions small_camera_run() {
   SimOptions o;
   o.episodes_per_class = 1;
   o.seed = 4;
   o.progress = false;
   o.camera = true;
   o.camera_options.width = 48;
+  return o;
+}
+
+TEST(Camera, SimulatedDatasetStoresTheFramesAndRoundTrips) {
+  SimOptions o = small_camera_run();
   const Dataset ds = simulate_dataset(config(), o);
   const Frames& fr = ds.frames;
   ASSERT_FALSE(fr.empty());
@@ -307,4 +313,49 @@ TEST(Camera, SimulatedDatasetStoresTheFramesAndRoundTrips) {
   EXPECT_EQ(back.frames.sensor_x, fr.sensor_x);
   EXPECT_EQ(back.frames.crop, fr.crop);
   fs::remove(path);
+}
+
+// A stored sensor centre outside the frame, or a crop past 4 x its longer
+// side, is refused when the data is read (it asked OpenCV for 144 GB of
+// border); a truncated JPEG is refused on import (libjpeg decoded it grey
+// with a warning on stderr).
+TEST(Camera, DamagedGeometryAndTruncatedFramesAreRefused) {
+  const Dataset good = simulate_dataset(config(), small_camera_run());
+  const auto refused = [](Dataset ds) {
+    try {
+      ds.validate("cam.h5");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_EQ(refused(good), "accepted");
+  Dataset d = good;
+  d.frames.sensor_x = -1e9;
+  EXPECT_EQ(refused(d), "cam.h5: frames: sensor_x, sensor_y (-1e+09, 18) lie outside the 48 x 36 frame");
+  d = good;
+  d.frames.crop = 4 * 48 + 1;
+  EXPECT_EQ(refused(d), "cam.h5: frames: crop 193 pixels, expected 0 (the whole frame) to 192 (4 x the frame's longer side)");
+  d.frames.crop = 4 * 48;
+  EXPECT_EQ(refused(d), "accepted");
+
+  const auto f0 = std::size_t(good.frames.byte_offsets[0]), f1 = std::size_t(good.frames.byte_offsets[1]);
+  const std::vector<uint8_t> jpeg(good.frames.encoded.begin() + long(f0), good.frames.encoded.begin() + long(f1));
+  ASSERT_EQ(jpeg[0], 0xFF);
+  ASSERT_EQ(jpeg[1], 0xD8);
+  const auto dir = fs::temp_directory_path() / ("plies_test_frames_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const auto write = [&](const std::string& name, std::size_t n) {
+    std::ofstream(dir / name, std::ios::binary).write(reinterpret_cast<const char*>(jpeg.data()), std::streamsize(n));
+    return (dir / name).string();
+  };
+  EXPECT_EQ(read_frame_file(write("whole.jpg", jpeg.size())).image.width, 48);
+  const std::string cut = write("cut.jpg", jpeg.size() * 2 / 3);
+  try {
+    read_frame_file(cut);
+    ADD_FAILURE() << "a truncated JPEG was read";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), cut + ": truncated JPEG (no end-of-image marker); copy the frame again");
+  }
+  fs::remove_all(dir);
 }

@@ -210,3 +210,51 @@ TEST(ModelFileDamage, VersionOneFilesStillLoadAndTheSealIsXxh3) {
   bad.tensors["__checksum__"] = Tensor{DType::U8, {8}, std::vector<uint8_t>(eight, eight + 8)};
   EXPECT_THROW(write_model_file(bad, old.string()), Error);
 }
+
+// Version 1 files carry no checksum, so a crafted one reaches the checks of
+// the content: each of these loaded or failed without naming the file.
+TEST(ModelFileDamage, CraftedVersionOneFilesAreRefusedNamingTheFile) {
+  const auto p = test::temp_file("plies_damage", "knn2.plies");
+  save_classical("knn:k=3", p);
+  const std::string v2 = read_bytes(p);
+  const uint64_t hl2 = header_length(v2);
+  // The model as version 1, its header edited by `edit`, then its data by `poke`.
+  const auto v1 = [&](const std::function<void(nlohmann::json&)>& edit,
+                      const std::function<void(const nlohmann::json&, std::string&)>& poke = nullptr) {
+    auto header = nlohmann::json::parse(v2.substr(8, hl2));
+    header.erase("__checksum__");
+    header["__metadata__"]["format_version"] = "1";
+    edit(header);
+    std::string data = v2.substr(8 + hl2, v2.size() - 8 - hl2 - 8);
+    if (poke) poke(header, data);
+    std::string h = header.dump();
+    while (h.size() % 8) h += ' ';
+    const uint64_t hl = h.size();
+    const auto out = test::temp_file("plies_damage", "crafted.plies");
+    write_bytes(out, std::string(reinterpret_cast<const char*>(&hl), 8) + h + data);
+    try {
+      load_classical_model(out.string());
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("loaded");
+  };
+  const std::string where = test::temp_file("plies_damage", "crafted.plies").string();
+  EXPECT_EQ(v1([](nlohmann::json&) {}), "loaded");
+  EXPECT_EQ(v1([](nlohmann::json& h) { h["__metadata__"]["config"] = "[1, 2]"; }),
+            where + ": __metadata__.config is not a JSON object");
+  EXPECT_EQ(v1([](nlohmann::json& h) {
+              auto c = nlohmann::json::parse(h["__metadata__"]["config"].get<std::string>());
+              c["knn"]["k"] = 2.5;
+              h["__metadata__"]["config"] = c.dump();
+            }),
+            where + ": knn config: k is 2.5, expected a whole number");
+  const std::string tiny_scale = v1([](nlohmann::json&) {}, [](const nlohmann::json& h, std::string& data) {
+    const float tiny = 1e-40f;  // > 0 and finite, but 1 / tiny is Inf: every reading would be NaN
+    std::memcpy(data.data() + h["scaler.scale"]["data_offsets"][0].get<std::size_t>(), &tiny, 4);
+  });
+  EXPECT_EQ(tiny_scale.rfind(where + ": scaler channel 0 has mean ", 0), 0u) << tiny_scale;
+  EXPECT_NE(tiny_scale.find(" and scale 0.000000; expected a finite mean and a finite scale > 0 (with a finite inverse)"),
+            std::string::npos)
+      << tiny_scale;
+}

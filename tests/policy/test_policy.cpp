@@ -257,7 +257,21 @@ TEST(TrialWorld, PinchesWhatTheGeometrySaysAndStreamsTheHold) {
 }
 
 TEST(World, PolicyParameterOverrides) {
+  // A key given twice kept only its last value.
+  TrialWorldParams wp;
+  try {
+    apply_world_overrides(wp, "slip=0.05,slip=0.5");
+    ADD_FAILURE() << "a key given twice was taken";
+  } catch (const UsageError& e) {
+    EXPECT_STREQ(e.what(), "--world: slip is given twice; give each parameter once");
+  }
   PolicyParams p;
+  try {
+    apply_policy_overrides(p, "step_mm=1.5,step_mm=2");
+    ADD_FAILURE() << "a key given twice was taken";
+  } catch (const UsageError& e) {
+    EXPECT_STREQ(e.what(), "--policy: step_mm is given twice; give each parameter once");
+  }
   EXPECT_NO_THROW(check_policy_params(p));  // the defaults are valid
   apply_policy_overrides(p, "step_mm=1.5,stack_layers=5,accept_posterior=0.9");
   EXPECT_DOUBLE_EQ(p.step_mm, 1.5);

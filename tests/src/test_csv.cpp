@@ -47,3 +47,11 @@ TEST(Csv, ErrorsNameFileLineAndColumn) {
   EXPECT_THROW(f.number(3, 1), Error);
   EXPECT_THROW(CsvFile("/nonexistent/plies.csv"), Error);
 }
+
+TEST(Csv, CellsThatNeedQuotesAreQuoted) {
+  EXPECT_EQ(csv_cell("2 layers"), "2 layers");
+  EXPECT_EQ(csv_cell("a,b"), "\"a,b\"");
+  EXPECT_EQ(csv_cell("5\" cloth"), "\"5\"\" cloth\"");
+  EXPECT_EQ(csv_cell("two\nlines"), "\"two\nlines\"");
+  EXPECT_EQ(csv_cell(""), "");
+}

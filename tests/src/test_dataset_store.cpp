@@ -143,6 +143,22 @@ TEST(Store, OutputsWriteThroughSymlinksAndRefuseFifos) {
   EXPECT_EQ(fs::status(fifo).type(), fs::file_type::fifo);
 }
 
+// A name that fits NAME_MAX but not the temporary's longer one is named as
+// such, not as a write that failed.
+TEST(Store, ANameTooLongForItsTemporaryIsNamed) {
+  const auto dir = temp_dir();
+  const std::string name = std::string(250, 'x') + ".h5";  // 253 characters
+  try {
+    write_dataset(small_dataset(3, 2), (dir / name).string());
+    FAIL() << "written";
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find(": a file name of 253 characters leaves no room for the "), std::string::npos) << m;
+    EXPECT_NE(m.find(" more of the temporary plies writes first; give a name of at most "), std::string::npos) << m;
+  }
+  EXPECT_FALSE(fs::exists(dir / name));
+}
+
 TEST(Store, RejectsNonHdf5AndTruncatedFiles) {
   const auto dir = temp_dir();
   const auto text = (dir / "text.h5").string();
