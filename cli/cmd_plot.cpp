@@ -50,9 +50,10 @@ void plot_episodes(const EpisodePlotOptions& o) {
     const auto k = std::size_t(ds.labels[i]);
     if (int(count[k]++) == o.nth) chosen[k] = i;
   }
-  if (std::find_if(chosen.begin(), chosen.end(), [&](std::size_t e) { return e < ds.num_episodes(); }) == chosen.end())
-    throw Error(o.data + ": no class has an episode " + std::to_string(o.nth) + " (--nth counts from 0; the most " +
-                "episodes of one class: " + std::to_string(count.empty() ? 0 : *std::max_element(count.begin(), count.end())) + ")");
+  const std::size_t most = count.empty() ? 0 : *std::max_element(count.begin(), count.end());
+  if (most <= std::size_t(o.nth))  // --nth is checked >= 0
+    throw Error(o.data + ": no class has an episode " + std::to_string(o.nth) +
+                " (--nth counts from 0; the most episodes of one class: " + std::to_string(most) + ")");
   make_output_directory(o.out_dir);
   const std::size_t C = ds.num_channels();
   const std::string tag = ds.is_simulated() ? " [simulated]" : "";

@@ -466,7 +466,9 @@ reference policy), 'log-proba' (highest mean log-probability, floored at
             if (!index) throw py::error_already_set();
             int overflow = 0;
             const long long l = PyLong_AsLongLongAndOverflow(index.ptr(), &overflow);
-            const int cls = overflow || l < -1 || l > static_cast<long long>(kMaxClasses) ? -1 : int(l);  // out of range: skipped
+            // Vote::add skips a label outside 0..K-1; only the int range is ours to keep.
+            const bool fits = !overflow && l >= std::numeric_limits<int>::min() && l <= std::numeric_limits<int>::max();
+            const int cls = fits ? int(l) : -1;
             const FloatArray proba = as_float_array(proba_.h, "plies.Vote.add");
             require_1d(proba, "plies.Vote.add", "proba");
             if (std::size_t(proba.size()) != v.classes())
