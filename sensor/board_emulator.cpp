@@ -108,13 +108,7 @@ BoardEmulator::BoardEmulator(const float* readings, std::size_t n, EmulatorOptio
   open_pty();
 }
 
-BoardEmulator::~BoardEmulator() {
-  close_pty();
-  // Only our own link: another emulator may have taken the path since.
-  char to[4096];
-  const ssize_t n = ::readlink(options_.link.c_str(), to, sizeof to - 1);
-  if (n > 0 && std::string(to, std::size_t(n)) == device_) ::unlink(options_.link.c_str());
-}
+BoardEmulator::~BoardEmulator() { close_pty(); }
 
 void BoardEmulator::open_pty() {
   const int m = ::posix_openpt(O_RDWR | O_NOCTTY | O_CLOEXEC);
@@ -149,7 +143,15 @@ void BoardEmulator::open_pty() {
 }
 
 void BoardEmulator::close_pty() {
-  if (master_ >= 0) ::close(master_);
+  if (master_ < 0) return;
+  // The link goes first, as a USB port's node does: Linux gives a freed
+  // /dev/pts number to the next process that opens a terminal, and a reader
+  // retrying a link to it would "reconnect" to that stranger. Only our own
+  // link: another emulator may have taken the path since.
+  char to[4096];
+  const ssize_t n = ::readlink(options_.link.c_str(), to, sizeof to - 1);
+  if (n > 0 && std::string(to, std::size_t(n)) == device_) ::unlink(options_.link.c_str());
+  ::close(master_);
   master_ = -1;
 }
 

@@ -95,7 +95,7 @@ class BoardEmulator {
 
  private:
   void open_pty();
-  void close_pty();
+  void close_pty();  // removes our link first: an unplugged board has no path
   bool wait_reader(const std::atomic<bool>* stop);
   void drain();
   bool write_all(const uint8_t* p, std::size_t n, const std::atomic<bool>* stop);

@@ -1,5 +1,6 @@
 // The reader against the board emulator over a real pseudo-terminal: a
 // minute at 400 Hz with every fault kind, and the bad ports and streams.
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -147,6 +148,59 @@ TEST(SerialLink, AMinuteOfEveryFaultLosesAndInventsNothing) {
   if (!test::kSanitized) {
     EXPECT_LE(late_calls, 5u);
   }
+}
+
+// While the board is unplugged, its path must lead nowhere. Linux hands a
+// freed /dev/pts number to the next process that asks for a terminal (under
+// ctest --parallel, another test): a link left pointing at the closed one
+// let the reader "reconnect" to that stranger and read its bytes. Here the
+// test itself takes the freed number the moment the board is unplugged.
+TEST(SerialLink, AnUnpluggedBoardLeavesNoPathToAStrangersTerminal) {
+  const std::vector<float> readings = walk(800, 5, 5);
+  EmulatorOptions eo;
+  eo.link = temp_link("board-unplugged");
+  eo.rate_hz = 400;
+  eo.duration_s = 1.5;
+  eo.log_sent = true;
+  eo.wait_reader_s = 2;  // without a reader on the new terminal, run() gives up
+  eo.faults = EmulatorFaults::parse("disconnect=0.5,disconnect-s=0.5");
+  BoardEmulator em(readings.data(), 800, eo);
+  std::vector<int> squatters;  // masters of the terminals the "stranger" took
+  bool took_the_freed_number = false;
+  em.set_on_status([&](const std::string& msg) {
+    if (msg.rfind("unplugged", 0) != 0) return;
+    // Called after the board's terminal closed; device() is still its name.
+    for (int i = 0; i < 64 && !took_the_freed_number; ++i) {
+      const int m = ::posix_openpt(O_RDWR | O_NOCTTY | O_CLOEXEC);
+      if (m < 0 || ::grantpt(m) != 0 || ::unlockpt(m) != 0) break;
+      squatters.push_back(m);
+      took_the_freed_number = em.device() == ::ptsname(m);
+    }
+  });
+  ReaderOptions ro;
+  ro.reconnect_ms = 50;
+  SerialReader reader(eo.link, {Variant::Binary, 5}, ro);
+  std::atomic<bool> done{false};
+  bool streamed_to_the_end = false;
+  std::jthread board([&] {
+    streamed_to_the_end = em.run();
+    done = true;
+  });
+  std::vector<Sample> got;
+  Sample s;
+  double quiet_since = monotonic_s();
+  while (!(done && monotonic_s() - quiet_since > 0.25))
+    if (reader.next(s, 10)) {
+      got.push_back(s);
+      quiet_since = monotonic_s();
+    }
+  board.join();
+  for (int m : squatters) ::close(m);
+  EXPECT_TRUE(took_the_freed_number) << "the test could not take the freed terminal: it shows nothing";
+  EXPECT_TRUE(streamed_to_the_end) << "the reader never opened the replugged board";
+  EXPECT_EQ(reader.counters().reconnects, 1u);
+  ASSERT_EQ(got.size(), em.sent().size());
+  EXPECT_GT(got.size(), 500u);
 }
 
 TEST(SerialLink, PortsThatAreNotPortsAreRefusedByName) {
