@@ -2,9 +2,12 @@
 // minute at 400 Hz with every fault kind, and the bad ports and streams.
 #include <fcntl.h>
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <thread>
@@ -154,7 +157,9 @@ TEST(SerialLink, AMinuteOfEveryFaultLosesAndInventsNothing) {
 // freed /dev/pts number to the next process that asks for a terminal (under
 // ctest --parallel, another test): a link left pointing at the closed one
 // let the reader "reconnect" to that stranger and read its bytes. Here the
-// test itself takes the freed number the moment the board is unplugged.
+// test itself tries to take the freed number the moment the board is
+// unplugged; another process may take it first, so the link's absence is
+// checked too.
 TEST(SerialLink, AnUnpluggedBoardLeavesNoPathToAStrangersTerminal) {
   const std::vector<float> readings = walk(800, 5, 5);
   EmulatorOptions eo;
@@ -166,15 +171,29 @@ TEST(SerialLink, AnUnpluggedBoardLeavesNoPathToAStrangersTerminal) {
   eo.faults = EmulatorFaults::parse("disconnect=0.5,disconnect-s=0.5");
   BoardEmulator em(readings.data(), 800, eo);
   std::vector<int> squatters;  // masters of the terminals the "stranger" took
-  bool took_the_freed_number = false;
+  bool took_the_freed_number = false, link_gone = false;
   em.set_on_status([&](const std::string& msg) {
     if (msg.rfind("unplugged", 0) != 0) return;
     // Called after the board's terminal closed; device() is still its name.
-    for (int i = 0; i < 64 && !took_the_freed_number; ++i) {
+    struct stat st;
+    link_gone = ::lstat(eo.link.c_str(), &st) != 0 && errno == ENOENT;
+    // The number is free once the reader has closed its end too. Linux gives
+    // the lowest free number: hold those below it, give back those above.
+    const int freed = std::atoi(em.device().c_str() + std::strlen("/dev/pts/"));
+    const double give_up = monotonic_s() + 0.3;
+    while (!took_the_freed_number && squatters.size() < 64 && monotonic_s() < give_up) {
       const int m = ::posix_openpt(O_RDWR | O_NOCTTY | O_CLOEXEC);
-      if (m < 0 || ::grantpt(m) != 0 || ::unlockpt(m) != 0) break;
+      if (m < 0) break;
+      const int got = std::atoi(::ptsname(m) + std::strlen("/dev/pts/"));
+      if (got > freed) {
+        ::close(m);
+        ::usleep(1000);
+        continue;
+      }
+      ::grantpt(m);
+      ::unlockpt(m);
       squatters.push_back(m);
-      took_the_freed_number = em.device() == ::ptsname(m);
+      took_the_freed_number = got == freed;
     }
   });
   ReaderOptions ro;
@@ -196,7 +215,8 @@ TEST(SerialLink, AnUnpluggedBoardLeavesNoPathToAStrangersTerminal) {
     }
   board.join();
   for (int m : squatters) ::close(m);
-  EXPECT_TRUE(took_the_freed_number) << "the test could not take the freed terminal: it shows nothing";
+  EXPECT_TRUE(link_gone) << eo.link << " still there while the board was unplugged";
+  std::printf("the test %s the freed terminal\n", took_the_freed_number ? "took" : "could not take");
   EXPECT_TRUE(streamed_to_the_end) << "the reader never opened the replugged board";
   EXPECT_EQ(reader.counters().reconnects, 1u);
   ASSERT_EQ(got.size(), em.sent().size());
