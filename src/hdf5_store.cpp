@@ -272,7 +272,12 @@ void write_dataset(const Dataset& ds, const std::string& path) {
   ds.validate(path);
   AtomicOutput out(path);
   {
-    Handle file(H5Fcreate(out.temp_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+    // The 1.8 file format (2008; h5py and every HDF5 since read it) stores
+    // an attribute past 64 KiB densely: the names of ~4,000+ channels are
+    // one. Not "latest": a file must stay readable by older HDF5 releases.
+    Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    H5Pset_libver_bounds(fapl, H5F_LIBVER_V18, H5F_LIBVER_V18);
+    Handle file(H5Fcreate(out.temp_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl), H5Fclose);
     if (!file.ok()) throw Error(path + ": cannot create file");
     Writer w(file, path);
     const hsize_t N = ds.num_readings(), C = ds.num_channels(), E = ds.num_episodes();
@@ -334,8 +339,18 @@ Dataset read_dataset(const std::string& path) {
   if (!file.ok()) throw Error(path + ": cannot open HDF5 file (truncated or damaged?)");
   Reader r(file, path, std::filesystem::file_size(path, ec));
   Dataset ds;
+  // Both are optional (a file written by hand may carry neither), but when
+  // present they must say plies: another tool's HDF5 with arrays of the same
+  // names would otherwise be read as readings.
+  if (r.has_attr("format")) {
+    const std::vector<std::string> f = r.strings(file, "format", true);
+    if (f.size() != 1 || f[0] != kDatasetFormat)
+      throw Error(path + ": its 'format' attribute is '" + (f.empty() ? std::string() : f[0]) + "', expected '" +
+                  kDatasetFormat + "': not a plies dataset");
+  }
   if (r.has_attr("format_version")) {
     const int v = r.scalar_attr<int>("format_version", H5T_NATIVE_INT);
+    if (v < 1) throw Error(path + ": dataset format version " + std::to_string(v) + " (expected 1 or more): damaged");
     if (v > kDatasetFormatVersion)
       throw Error(path + ": dataset format version " + std::to_string(v) + " is newer than this plies reads (" +
                   std::to_string(kDatasetFormatVersion) + "); upgrade plies");

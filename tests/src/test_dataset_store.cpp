@@ -190,6 +190,60 @@ TEST(Store, RejectsHdf5WithoutPliesSchema) {
   }
 }
 
+// A 64 x 64 taxel skin has 4,096 channels. Their names are an attribute,
+// and HDF5's compact attributes stop at 64 KiB (16 bytes per
+// variable-length name: about 4,000 of them), so the file stores them densely.
+TEST(Store, ThousandsOfChannelNamesFit) {
+  const auto path = (temp_dir() / "taxels.h5").string();
+  const Dataset ds = small_dataset(5000, 2);
+  write_dataset(ds, path);
+  const Dataset back = read_dataset(path);
+  EXPECT_EQ(back.channels, ds.channels);
+  EXPECT_EQ(back.readings, ds.readings);
+}
+
+// Another tool's file that happens to hold arrays of plies' names, and
+// version numbers a plies never wrote.
+TEST(Store, FormatAttributesMustSayPlies) {
+  const auto dir = temp_dir();
+  const auto set_attr = [](const std::string& path, const char* name, hid_t type, const void* value) {
+    const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    H5Adelete(f, name);
+    const hid_t space = H5Screate(H5S_SCALAR);
+    const hid_t a = H5Acreate2(f, name, type, space, H5P_DEFAULT, H5P_DEFAULT);
+    H5Awrite(a, type, value);
+    H5Aclose(a);
+    H5Sclose(space);
+    H5Fclose(f);
+  };
+  const auto error_of = [](const std::string& path) -> std::string {
+    try {
+      read_dataset(path);
+    } catch (const Error& e) {
+      return e.what();
+    }
+    return "read without an error";
+  };
+  const auto other = (dir / "other_tool.h5").string();
+  write_dataset(small_dataset(3, 2), other);
+  const hid_t vlen = H5Tcopy(H5T_C_S1);
+  H5Tset_size(vlen, H5T_VARIABLE);
+  const char* name = "mne-raw";
+  set_attr(other, "format", vlen, &name);
+  H5Tclose(vlen);
+  EXPECT_NE(error_of(other).find("other_tool.h5: its 'format' attribute is 'mne-raw', expected 'plies-dataset'"),
+            std::string::npos)
+      << error_of(other);
+  for (const int v : {0, 2}) {
+    const auto path = (dir / ("version" + std::to_string(v) + ".h5")).string();
+    write_dataset(small_dataset(3, 2), path);
+    set_attr(path, "format_version", H5T_NATIVE_INT, &v);
+    const std::string want = v == 0 ? "version0.h5: dataset format version 0 (expected 1 or more): damaged"
+                                    : "version2.h5: dataset format version 2 is newer than this plies reads (1)";
+    EXPECT_NE(error_of(path).find(want), std::string::npos) << error_of(path);
+  }
+}
+
 // HDF5 would convert on read: 0.5 offsets truncated to 0, text read as bytes.
 TEST(Store, RejectsOffsetsStoredAsFloatingPoint) {
   const auto path = (temp_dir() / "float_offsets.h5").string();
