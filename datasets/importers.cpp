@@ -52,12 +52,15 @@ std::string lower(std::string s) {
 }
 
 // The number in a frame's name: after an optional non-numeric prefix, the
-// rest of the stem ("0.125", "frame_0012", "t_1.5").
+// rest of the stem ("0.125", "frame_0012", "t_1.5"). A '-' that starts the
+// stem is the number's sign ("-0.01" is before the episode), one after a
+// prefix is part of it ("frame-0012").
 bool name_number(const std::string& stem, double& v) {
   std::size_t i = 0;
   while (i < stem.size() && !std::isdigit(static_cast<unsigned char>(stem[i])) &&
          !(stem[i] == '.' && i + 1 < stem.size() && std::isdigit(static_cast<unsigned char>(stem[i + 1]))))
     ++i;
+  if (i == 1 && stem[0] == '-') i = 0;
   return i < stem.size() && is_number(stem.substr(i), v) && std::isfinite(v);
 }
 

@@ -82,8 +82,12 @@ long long CsvFile::integer(std::size_t r, std::size_t c, std::string_view column
   long long v;
   if (parse_number(rows_[r][c], v)) return v;
   double d;  // "2.0" is an integer too
-  if (parse_number(rows_[r][c], d) && std::isfinite(d) && d == std::floor(d)) return (long long)d;
-  bad_cell(r, c, column_name, "is not an integer");
+  if (!parse_number(rows_[r][c], d) || !std::isfinite(d) || d != std::floor(d))
+    bad_cell(r, c, column_name, "is not an integer");
+  // 2^63: the cast of anything at or past it is undefined (it printed as -2^63).
+  if (!(d >= -9223372036854775808.0 && d < 9223372036854775808.0))
+    bad_cell(r, c, column_name, "is an integer too large for 64 bits");
+  return (long long)d;
 }
 
 std::string csv_cell(std::string_view text) {

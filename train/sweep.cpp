@@ -443,6 +443,9 @@ void append_sweep_row(const std::string& out_dir, const nlohmann::json& row) {
 // ---------------------------------------------------------------- single process
 
 std::vector<nlohmann::json> run_sweep(const Dataset& ds, const SweepConfig& c, const SweepRunOptions& opt) {
+  // The splits first: data they refuse (one class, a missing group column,
+  // too few episodes) must leave no DIR behind.
+  const auto splits = sweep_splits(ds, c);
   fs::create_directories(opt.out_dir);
   auto rows = read_sweep_rows(opt.out_dir);
   std::set<std::string> done;
@@ -452,7 +455,6 @@ std::vector<nlohmann::json> run_sweep(const Dataset& ds, const SweepConfig& c, c
   for (const auto& j : jobs)
     if (!done.count(j.id(c))) todo.push_back(j);
   if (opt.max_jobs && todo.size() > opt.max_jobs) todo.resize(opt.max_jobs);
-  const auto splits = sweep_splits(ds, c);
 
   const int cores = int(std::max(1u, std::thread::hardware_concurrency()));
   const int tpj = std::max(1, opt.threads_per_job);

@@ -70,6 +70,9 @@ const std::vector<Case>& cases() {
       {"sweep config", "grid without a base", "plies sweep nobase.json good.h5 -o sweep", 2, "sweep"},
       {"sweep config", "a cell's SPEC is bad", "plies sweep badcell.json good.h5 -o sweep", 2, "sweep"},
       {"sweep config", "two cells of one label", "plies sweep duplabel.json good.h5 -o sweep", 2, "sweep"},
+      {"sweep config", "a CV group column the data lacks", "plies sweep nogroup.json good.h5 -o sweep", 2, "sweep"},
+      {"sweep config", "data of one class only (the sweep's own check)", "plies sweep knn.json oneclass.h5 -o sweep", 1,
+       "sweep"},
       {"dataset file", "missing", "plies info missing.h5", 1},
       {"dataset file", "not HDF5", "plies info notes.txt", 1},
       {"dataset file", "truncated", "plies info cut.h5", 1},
@@ -187,6 +190,8 @@ void make_fixtures(const fs::path& d) {
   write(d / "broken.json", "{\"cells\": [\"knn\",]\n");
   write(d / "nobase.json", R"({"grid": {"k": [1, 3]}})");
   write(d / "badcell.json", R"({"cells": ["knn:k=1", "svm:C=-1,kernel=poly"]})");
+  write(d / "nogroup.json", R"({"cells": ["knn:k=1"], "cv": {"scheme": "group-kfold", "group_column": "cloth"}})");
+  write(d / "knn.json", R"({"cells": ["knn:k=1"]})");
   write(d / "duplabel.json", R"({"cells": ["knn:k=1", {"spec": "knn:k=3", "label": "knn:k=1"}]})");
   std::string big;  // 101 classes (the size is refused before the cells are read)
   for (int k = 0; k < 101; ++k) big += (k ? ",\"" : "\"") + std::to_string(k) + "\"";

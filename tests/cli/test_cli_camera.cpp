@@ -250,6 +250,8 @@ TEST(CliCamera, ImportRefusesBadFramesWithOneLineAndNoOutput) {
        }},
       {"after the readings", "0.5.png: time 0.5 s is outside the episode's readings (0 .. 0.09 s at 100 Hz)",
        [](const ImportFixture& f) { plies::write_png(test_frame(64, 48, 0), (f.frames / "ep0" / "0.5.png").string()); }},
+      {"before the readings (a sign, not a prefix)", "-0.01.png: time -0.01 s is outside the episode's readings",
+       [](const ImportFixture& f) { plies::write_png(test_frame(64, 48, 0), (f.frames / "ep0" / "-0.01.png").string()); }},
       {"no number", "cover.png: no number in the file name",
        [](const ImportFixture& f) { plies::write_png(test_frame(64, 48, 0), (f.frames / "ep0" / "cover.png").string()); }},
       {"not an image file", "notes.txt: not a frame (frames are .png, .jpg or .jpeg files)",

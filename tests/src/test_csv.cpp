@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 
@@ -54,4 +55,18 @@ TEST(Csv, CellsThatNeedQuotesAreQuoted) {
   EXPECT_EQ(csv_cell("5\" cloth"), "\"5\"\" cloth\"");
   EXPECT_EQ(csv_cell("two\nlines"), "\"two\nlines\"");
   EXPECT_EQ(csv_cell(""), "");
+}
+
+TEST(Csv, IntegersPast64BitsAreNamedNotWrapped) {
+  CsvFile f(write_tmp("plies_csv_huge.csv", "label\n1e30\n99999999999999999999\n-9223372036854775808\n2.0\n"));
+  for (std::size_t r : {1u, 2u}) {
+    try {
+      f.integer(r, 0, "label");
+      FAIL() << "row " << r;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("is an integer too large for 64 bits"), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_EQ(f.integer(3, 0), INT64_MIN);
+  EXPECT_EQ(f.integer(4, 0), 2);
 }
