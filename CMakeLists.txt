@@ -33,6 +33,7 @@ find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(CLI11 2.1 REQUIRED CONFIG)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(PNG REQUIRED)  # frames on import: libpng's own reasons, in plies' one-line error
 # LibTorch (Debian libtorch-dev): deep models only; its headers stay in a few
 # translation units (models/deep_net.cpp, train/deep_trainer.cpp,
 # train/torchscript_export.cpp, the deep tests and benchmarks).

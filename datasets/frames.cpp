@@ -6,6 +6,9 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <png.h>
+
+#include <cstring>
 
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
@@ -113,6 +116,43 @@ Image crop_resize(const Image& im, double cx, double cy, int side, int out) {
   return res;
 }
 
+namespace {
+
+// The checks on a frame's decoded samples, one message for PNG and JPEG.
+void require_8bit_colour(const std::string& path, int bits, int channels) {
+  if (bits != 8) throw Error(path + ": " + std::to_string(bits) + "-bit samples, expected an 8-bit colour frame");
+  if (channels != 3)
+    throw Error(path + ": " + std::to_string(channels) + " channel" + (channels == 1 ? "" : "s") +
+                (channels == 1 ? " (grey)" : channels == 4 ? " (with alpha)" : "") + ", expected a 3-channel colour frame");
+}
+
+// PNGs through libpng's simplified API rather than OpenCV: under OpenCV,
+// libpng's default handler prints "libpng error: ..." on stderr beside
+// plies' own line. Here its reason (a bad CRC, a cut IDAT) is part of the
+// one line, and every chunk and the whole zlib stream are checked.
+Image read_png(const std::vector<uint8_t>& b, const std::string& path) {
+  png_image png;
+  std::memset(&png, 0, sizeof png);
+  png.version = PNG_IMAGE_VERSION;
+  struct Free {
+    png_image* p;
+    ~Free() { png_image_free(p); }
+  } free_it{&png};
+  if (!png_image_begin_read_from_memory(&png, b.data(), b.size()))
+    throw Error(path + ": damaged PNG (" + png.message + ")");
+  require_8bit_colour(path, (png.format & PNG_FORMAT_FLAG_LINEAR) ? 16 : 8, int(PNG_IMAGE_SAMPLE_CHANNELS(png.format)));
+  png.format = PNG_FORMAT_BGR;
+  Image im;
+  im.width = int(png.width);
+  im.height = int(png.height);
+  im.bgr.resize(PNG_IMAGE_SIZE(png));
+  if (!png_image_finish_read(&png, nullptr, im.bgr.data(), 0, nullptr))
+    throw Error(path + ": damaged PNG (" + png.message + ")");
+  return im;
+}
+
+}  // namespace
+
 FrameFile read_frame_file(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
   if (!f) throw Error(path + ": cannot open the frame");
@@ -128,6 +168,10 @@ FrameFile read_frame_file(const std::string& path) {
     for (std::size_t i = b.size() - 1; i > 0 && i + 1024 >= b.size() && !eoi; --i) eoi = b[i - 1] == 0xFF && b[i] == 0xD9;
     if (!eoi) throw Error(path + ": truncated JPEG (no end-of-image marker); copy the frame again");
   }
+  if (b.size() >= 8 && std::memcmp(b.data(), "\x89PNG\r\n\x1a\n", 8) == 0) {
+    out.image = read_png(b, path);
+    return out;
+  }
   cv::Mat m;
   try {
     m = cv::imdecode(cv::Mat(1, int(out.bytes.size()), CV_8U, out.bytes.data()), cv::IMREAD_UNCHANGED);
@@ -135,12 +179,7 @@ FrameFile read_frame_file(const std::string& path) {
     throw Error(path + ": not a PNG or JPEG image (" + e.what() + ")");
   }
   if (m.empty()) throw Error(path + ": not a PNG or JPEG image (corrupt or another format)");
-  if (m.depth() != CV_8U)
-    throw Error(path + ": " + std::to_string(m.elemSize1() * 8) + "-bit samples, expected an 8-bit colour frame");
-  if (m.channels() != 3)
-    throw Error(path + ": " + std::to_string(m.channels()) + " channel" + (m.channels() == 1 ? "" : "s") +
-                (m.channels() == 1 ? " (grey)" : m.channels() == 4 ? " (with alpha)" : "") +
-                ", expected a 3-channel colour frame");
+  require_8bit_colour(path, int(m.elemSize1() * 8), m.channels());
   out.image = from_mat(m);
   return out;
 }

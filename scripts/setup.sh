@@ -8,6 +8,7 @@ PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config
   libtorch-dev libopenblas0-pthread        # LibTorch; OpenBLAS or it falls back to the slow reference BLAS
   libeigen3-dev libhdf5-dev libopencv-dev
+  libpng-dev                               # frames read on import (datasets/frames.cpp)
   libxxhash-dev                            # header-only XXH3 (XXH_INLINE_ALL): the native model file's checksum
   libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev
   libsvm-dev libnanoflann-dev

@@ -254,6 +254,19 @@ TEST(CliCamera, ImportRefusesBadFramesWithOneLineAndNoOutput) {
        [](const ImportFixture& f) { plies::write_png(test_frame(64, 48, 0), (f.frames / "ep0" / "-0.01.png").string()); }},
       {"no number", "cover.png: no number in the file name",
        [](const ImportFixture& f) { plies::write_png(test_frame(64, 48, 0), (f.frames / "ep0" / "cover.png").string()); }},
+      // libpng's reason in plies' one line (under OpenCV, libpng printed a line of its own).
+      {"truncated PNG", "0.06.png: damaged PNG (",
+       [](const ImportFixture& f) {
+         std::vector<uint8_t> png = plies::encode_frame(test_frame(64, 48, 2), 0);
+         png.resize(png.size() / 2);
+         write_bytes(f.frames / "ep1" / "0.06.png", png);
+       }},
+      {"a PNG with one byte changed", "0.06.png: damaged PNG (",
+       [](const ImportFixture& f) {
+         std::vector<uint8_t> png = plies::encode_frame(test_frame(64, 48, 2), 0);
+         png[png.size() / 2] ^= 0x5a;  // inside the image data: its CRC and zlib's check both fail
+         write_bytes(f.frames / "ep0" / "0.06.png", png);
+       }},
       {"not an image file", "notes.txt: not a frame (frames are .png, .jpg or .jpeg files)",
        [](const ImportFixture& f) { std::ofstream(f.frames / "ep0" / "notes.txt") << "x"; }},
       {"two at one time", "0.030.png: the same number as",
