@@ -52,6 +52,26 @@ bool has_crlf_inside(const Packet& p) {
   return false;
 }
 
+// Runs the board on its own thread and reads until it is done and a quarter
+// second has passed without a packet; returns what the board's run() did.
+bool read_whole_run(BoardEmulator& em, SerialReader& reader, std::vector<Sample>& got) {
+  std::atomic<bool> done{false};
+  bool streamed_to_the_end = false;
+  std::jthread board([&] {
+    streamed_to_the_end = em.run();
+    done = true;
+  });
+  Sample s;
+  double quiet_since = monotonic_s();
+  while (!(done && monotonic_s() - quiet_since > 0.25))
+    if (reader.next(s, 10)) {
+      got.push_back(s);
+      quiet_since = monotonic_s();
+    }
+  board.join();
+  return streamed_to_the_end;
+}
+
 }  // namespace
 
 // Must show (#18): over a pty at 400 Hz for 60 s with every fault kind, every
@@ -199,21 +219,8 @@ TEST(SerialLink, AnUnpluggedBoardLeavesNoPathToAStrangersTerminal) {
   ReaderOptions ro;
   ro.reconnect_ms = 50;
   SerialReader reader(eo.link, {Variant::Binary, 5}, ro);
-  std::atomic<bool> done{false};
-  bool streamed_to_the_end = false;
-  std::jthread board([&] {
-    streamed_to_the_end = em.run();
-    done = true;
-  });
   std::vector<Sample> got;
-  Sample s;
-  double quiet_since = monotonic_s();
-  while (!(done && monotonic_s() - quiet_since > 0.25))
-    if (reader.next(s, 10)) {
-      got.push_back(s);
-      quiet_since = monotonic_s();
-    }
-  board.join();
+  const bool streamed_to_the_end = read_whole_run(em, reader, got);
   for (int m : squatters) ::close(m);
   EXPECT_TRUE(link_gone) << eo.link << " still there while the board was unplugged";
   std::printf("the test %s the freed terminal\n", took_the_freed_number ? "took" : "could not take");
@@ -296,20 +303,8 @@ TEST(SerialLink, TheAsciiVariantReadsWhatWasSent) {
   eo.faults = EmulatorFaults::parse("garbage=5,split=20,merge=20");
   BoardEmulator em(readings.data(), 800, eo);
   SerialReader reader(eo.link, {Variant::Ascii, 5});
-  std::atomic<bool> done{false};
-  std::thread t([&] {
-    em.run();
-    done = true;
-  });
   std::vector<Sample> got;
-  Sample s;
-  double quiet_since = monotonic_s();
-  while (!(done && monotonic_s() - quiet_since > 0.25))
-    if (reader.next(s, 10)) {
-      got.push_back(s);
-      quiet_since = monotonic_s();
-    }
-  t.join();
+  EXPECT_TRUE(read_whole_run(em, reader, got));
   // Garbage bytes can end a line early and spoil the packet after them; every
   // packet read is one that was sent (as its two decimals parse), in order.
   ASSERT_GE(got.size(), em.sent().size() - em.counters().garbage_bursts);
