@@ -141,6 +141,12 @@ Image read_png(const std::vector<uint8_t>& b, const std::string& path) {
   if (!png_image_begin_read_from_memory(&png, b.data(), b.size()))
     throw Error(path + ": damaged PNG (" + png.message + ")");
   require_8bit_colour(path, (png.format & PNG_FORMAT_FLAG_LINEAR) ? 16 : 8, int(PNG_IMAGE_SAMPLE_CHANNELS(png.format)));
+  // A header can claim any size, and the buffer is allocated before libpng
+  // finds the data missing (20000 x 20000 asked for 1.2 GB); a webcam frame
+  // is far below 8192 x 8192.
+  if (uint64_t(png.width) * png.height > (uint64_t(1) << 26))
+    throw Error(path + ": " + std::to_string(png.width) + " x " + std::to_string(png.height) +
+                " pixels, more than a camera frame can be (at most 8192 x 8192)");
   png.format = PNG_FORMAT_BGR;
   Image im;
   im.width = int(png.width);

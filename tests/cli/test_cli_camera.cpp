@@ -43,6 +43,16 @@ void write_bytes(const fs::path& p, const std::vector<uint8_t>& b) {
   std::ofstream(p, std::ios::binary).write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
 }
 
+// PNG's chunk CRC (ISO 3309, as zlib's crc32), to forge a header that libpng accepts.
+uint32_t crc32_of(const uint8_t* p, std::size_t n) {
+  uint32_t c = 0xffffffffu;
+  for (std::size_t i = 0; i < n; ++i) {
+    c ^= p[i];
+    for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xedb88320u & (0u - (c & 1u)));
+  }
+  return ~c;
+}
+
 // Two CSV episodes (10 readings at 100 Hz each) with labels, and a frames
 // folder per episode: frames at 0.00, 0.03, 0.06 s (64 x 48, PNG and JPEG).
 struct ImportFixture {
@@ -264,7 +274,18 @@ TEST(CliCamera, ImportRefusesBadFramesWithOneLineAndNoOutput) {
       {"a PNG with one byte changed", "0.06.png: damaged PNG (",
        [](const ImportFixture& f) {
          std::vector<uint8_t> png = plies::encode_frame(test_frame(64, 48, 2), 0);
-         png[png.size() / 2] ^= 0x5a;  // inside the image data: its CRC and zlib's check both fail
+         png[png.size() / 2] ^= 0x5a;  // inside the image data
+         write_bytes(f.frames / "ep0" / "0.06.png", png);
+       }},
+      {"a PNG header claiming 100000 x 100000 pixels", "100000 x 100000 pixels, more than a camera frame can be",
+       [](const ImportFixture& f) {
+         std::vector<uint8_t> png = plies::encode_frame(test_frame(64, 48, 2), 0);
+         for (int at : {16, 20}) {  // IHDR's width and height, big-endian, then its CRC again
+           const uint32_t v = 100000;
+           for (int i = 0; i < 4; ++i) png[std::size_t(at + i)] = uint8_t(v >> (24 - 8 * i));
+         }
+         const uint32_t crc = crc32_of(png.data() + 12, 17);  // "IHDR" and its 13 bytes
+         for (int i = 0; i < 4; ++i) png[std::size_t(29 + i)] = uint8_t(crc >> (24 - 8 * i));
          write_bytes(f.frames / "ep0" / "0.06.png", png);
        }},
       {"not an image file", "notes.txt: not a frame (frames are .png, .jpg or .jpeg files)",
