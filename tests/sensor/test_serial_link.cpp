@@ -54,13 +54,19 @@ bool has_crlf_inside(const Packet& p) {
 
 // Runs the board on its own thread and reads until it is done and a quarter
 // second has passed without a packet; returns what the board's run() did.
+// If the reader throws, the board is stopped and joined, and the test fails
+// on the exception instead of aborting in std::thread's destructor.
 bool read_whole_run(BoardEmulator& em, SerialReader& reader, std::vector<Sample>& got) {
-  std::atomic<bool> done{false};
+  std::atomic<bool> done{false}, stop{false};
   bool streamed_to_the_end = false;
   std::jthread board([&] {
-    streamed_to_the_end = em.run();
+    streamed_to_the_end = em.run(&stop);
     done = true;
   });
+  struct StopOnExit {  // destroyed before `board` joins
+    std::atomic<bool>& stop;
+    ~StopOnExit() { stop = true; }
+  } stop_on_exit{stop};
   Sample s;
   double quiet_since = monotonic_s();
   while (!(done && monotonic_s() - quiet_since > 0.25))
