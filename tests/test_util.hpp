@@ -1,5 +1,6 @@
-// Small helpers every test folder uses: a per-process temporary file path and
-// the largest elementwise difference of two float arrays.
+// Small helpers every test folder uses: a per-process temporary file path,
+// the largest elementwise difference of two float arrays, and the message of
+// the error a call throws.
 #pragma once
 
 #include <unistd.h>
@@ -7,8 +8,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <exception>
 #include <filesystem>
+#include <functional>
 #include <string>
+
+#include "src/error.hpp"
 
 namespace plies::test {
 
@@ -38,6 +43,22 @@ inline float max_abs_diff(const float* a, const float* b, std::size_t n) {
   float m = 0;
   for (std::size_t i = 0; i < n; ++i) m = std::max(m, std::fabs(a[i] - b[i]));
   return m;
+}
+
+// What `f` throws: the message of plies' own errors (Error, UsageError);
+// anything else (LibTorch's, std::bad_alloc) is marked, so a test that
+// expects plies' message fails on it; "no error" when none.
+inline std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  } catch (const UsageError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    return std::string("not a plies::Error: ") + e.what();
+  }
+  return "no error";
 }
 
 }  // namespace plies::test

@@ -20,6 +20,7 @@
 
 namespace fs = std::filesystem;
 using namespace plies;
+using plies::test::error_of;
 
 namespace {
 
@@ -68,16 +69,6 @@ std::vector<char> read_bytes(const fs::path& p) {
   return std::vector<char>((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
 }
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    return std::string("not a plies::Error: ") + e.what();
-  }
-  return "no error";
-}
 
 // The Python side's input: RGB uint8 [2, 64, 64, 3] -> normalised [2, 3, 64, 64].
 torch::Tensor normalised(const std::vector<char>& rgb) {

@@ -6,6 +6,7 @@
 
 #include "src/csv.hpp"
 #include "src/error.hpp"
+#include "tests/test_util.hpp"
 
 using namespace plies;
 
@@ -60,12 +61,9 @@ TEST(Csv, CellsThatNeedQuotesAreQuoted) {
 TEST(Csv, IntegersPast64BitsAreNamedNotWrapped) {
   CsvFile f(write_tmp("plies_csv_huge.csv", "label\n1e30\n99999999999999999999\n-9223372036854775808\n2.0\n"));
   for (std::size_t r : {1u, 2u}) {
-    try {
-      f.integer(r, 0, "label");
-      FAIL() << "row " << r;
-    } catch (const Error& e) {
-      EXPECT_NE(std::string(e.what()).find("is an integer too large for 64 bits"), std::string::npos) << e.what();
-    }
+    const std::string e = test::error_of([&] { f.integer(r, 0, "label"); });
+    EXPECT_NE(e.find(":" + std::to_string(r + 1) + ": column 1 (label): "), std::string::npos) << e;
+    EXPECT_NE(e.find("is an integer too large for 64 bits"), std::string::npos) << e;
   }
   EXPECT_EQ(f.integer(3, 0), INT64_MIN);
   EXPECT_EQ(f.integer(4, 0), 2);

@@ -10,6 +10,7 @@
 
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
+#include "tests/test_util.hpp"
 
 namespace fs = std::filesystem;
 using namespace plies;
@@ -216,14 +217,7 @@ TEST(Store, FormatAttributesMustSayPlies) {
     H5Sclose(space);
     H5Fclose(f);
   };
-  const auto error_of = [](const std::string& path) -> std::string {
-    try {
-      read_dataset(path);
-    } catch (const Error& e) {
-      return e.what();
-    }
-    return "read without an error";
-  };
+  const auto error_of = [](const std::string& path) { return test::error_of([&] { read_dataset(path); }); };
   const auto other = (dir / "other_tool.h5").string();
   write_dataset(small_dataset(3, 2), other);
   const hid_t vlen = H5Tcopy(H5T_C_S1);

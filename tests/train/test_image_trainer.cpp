@@ -22,6 +22,7 @@
 
 namespace fs = std::filesystem;
 using namespace plies;
+using plies::test::error_of;
 
 namespace {
 
@@ -102,14 +103,6 @@ ImageTrainOptions tiny() {
   return o;
 }
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "no error";
-}
 
 }  // namespace
 
