@@ -126,6 +126,7 @@ SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& w
   require_known_keys(j, known, where);
   if (j.contains("grid") && !j.contains("base")) throw UsageError(where + ": \"grid\" needs a \"base\" model SPEC");
   SweepConfig c;
+  c.source = where;
   std::string at;  // the key being read, for a type error's message
   try {
     at = "name";
@@ -357,9 +358,10 @@ std::vector<std::vector<Split>> sweep_splits(const Dataset& ds, const SweepConfi
   std::vector<int64_t> groups;
   try {
     groups = episode_groups(ds, c.group_column);
-  } catch (const UsageError& e) {  // it names the CLI's option; a sweep's is its config key
+  } catch (const UsageError& e) {  // it names the CLI's option; a sweep's is a key of its config file
     std::string m = e.what();
-    if (m.rfind("--group-column", 0) == 0) m.replace(0, 14, "the config's cv.group_column");
+    if (m.rfind("--group-column", 0) == 0)
+      m.replace(0, 14, (c.source.empty() ? std::string("the config's") : c.source + ":") + " cv.group_column");
     throw UsageError(m);
   }
   const auto sizes = labelled_sizes(ds);

@@ -31,6 +31,7 @@ struct SweepCell {
 
 struct SweepConfig {
   std::string name = "sweep";
+  std::string source;  // where it was read ("knn.json", "preset models"): errors found later name it
   std::string title;
   std::string reference_note;  // what `reference` means (e.g. "test accuracy, Table 3.4")
   std::vector<SweepCell> cells;
