@@ -15,9 +15,11 @@
 #include "datasets/sim_physics.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
+#include "tests/test_util.hpp"
 
 namespace fs = std::filesystem;
 using namespace plies;
+using plies::test::error_of;
 
 namespace {
 
@@ -321,15 +323,8 @@ TEST(Camera, SimulatedDatasetStoresTheFramesAndRoundTrips) {
 // with a warning on stderr).
 TEST(Camera, DamagedGeometryAndTruncatedFramesAreRefused) {
   const Dataset good = simulate_dataset(config(), small_camera_run());
-  const auto refused = [](Dataset ds) {
-    try {
-      ds.validate("cam.h5");
-    } catch (const Error& e) {
-      return std::string(e.what());
-    }
-    return std::string("accepted");
-  };
-  EXPECT_EQ(refused(good), "accepted");
+  const auto refused = [](const Dataset& ds) { return error_of([&] { ds.validate("cam.h5"); }); };
+  EXPECT_EQ(refused(good), "no error");
   Dataset d = good;
   d.frames.sensor_x = -1e9;
   EXPECT_EQ(refused(d), "cam.h5: frames: sensor_x, sensor_y (-1e+09, 18) lie outside the 48 x 36 frame");
@@ -337,7 +332,7 @@ TEST(Camera, DamagedGeometryAndTruncatedFramesAreRefused) {
   d.frames.crop = 4 * 48 + 1;
   EXPECT_EQ(refused(d), "cam.h5: frames: crop 193 pixels, expected 0 (the whole frame) to 192 (4 x the frame's longer side)");
   d.frames.crop = 4 * 48;
-  EXPECT_EQ(refused(d), "accepted");
+  EXPECT_EQ(refused(d), "no error");
 
   const auto f0 = std::size_t(good.frames.byte_offsets[0]), f1 = std::size_t(good.frames.byte_offsets[1]);
   const std::vector<uint8_t> jpeg(good.frames.encoded.begin() + long(f0), good.frames.encoded.begin() + long(f1));
@@ -351,11 +346,7 @@ TEST(Camera, DamagedGeometryAndTruncatedFramesAreRefused) {
   };
   EXPECT_EQ(read_frame_file(write("whole.jpg", jpeg.size())).image.width, 48);
   const std::string cut = write("cut.jpg", jpeg.size() * 2 / 3);
-  try {
-    read_frame_file(cut);
-    ADD_FAILURE() << "a truncated JPEG was read";
-  } catch (const Error& e) {
-    EXPECT_EQ(std::string(e.what()), cut + ": truncated JPEG (no end-of-image marker); copy the frame again");
-  }
+  EXPECT_EQ(error_of([&] { read_frame_file(cut); }),
+            cut + ": truncated JPEG (no end-of-image marker); copy the frame again");
   fs::remove_all(dir);
 }
