@@ -35,6 +35,10 @@ namespace {
 void validate_frames(const Dataset& ds, const std::string& where);
 }
 
+std::string in_file(const Dataset& ds, const std::string& message) {
+  return ds.file.empty() ? message : ds.file + ": " + message;
+}
+
 void Dataset::validate(const std::string& where) const {
   const std::size_t C = num_channels(), K = num_classes(), E = num_episodes();
   if (C == 0) throw Error(where + ": no channels");

@@ -57,11 +57,18 @@ struct Frames {
   }
 };
 
+struct Dataset;
+// MESSAGE, prefixed with the file DS was read from (if any): an error about
+// the data's contents (one class, too few episodes for the folds) names the
+// file as every other bad input does.
+std::string in_file(const Dataset& ds, const std::string& message);
+
 struct Dataset {
   std::vector<std::string> classes;   // [K] class names, index = class id
   std::vector<std::string> channels;  // [C] channel names
   double rate_hz = 0.0;               // nominal sampling rate
   std::string source;                 // provenance, e.g. "simulated: plies simulate --seed 1"
+  std::string file;                   // the file it was read from ("" if made in memory); not stored
 
   std::vector<float> readings;           // [N, C] row-major, float32
   std::vector<int64_t> episode_offsets;  // [E+1]; episode e is rows offsets[e] .. offsets[e+1]-1

@@ -410,6 +410,7 @@ Dataset read_dataset(const std::string& path) {
     fr.crop = r.scalar_attr<int>("crop", H5T_NATIVE_INT, g, "frames");
   }
   ds.validate(path);
+  ds.file = path;
   return ds;
 }
 

@@ -35,9 +35,9 @@ void require_two_classes(const Dataset& ds) {
   for (std::size_t k = 0; k < c.readings.size(); ++k)
     if (c.readings[k]) seen.push_back(ds.classes[k]);
   if (seen.size() >= 2) return;
-  throw Error(seen.empty() ? std::string("no labelled reading: nothing to learn from")
-                           : "every labelled reading is of class '" + seen[0] +
-                                 "'; a classifier needs labelled readings of at least 2 classes");
+  throw Error(in_file(ds, seen.empty() ? std::string("no labelled reading: nothing to learn from")
+                                       : "every labelled reading is of class '" + seen[0] +
+                                             "'; a classifier needs labelled readings of at least 2 classes"));
 }
 
 Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, double train_frac, uint64_t seed) {
@@ -53,7 +53,16 @@ Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, doub
   so.folds = 1;
   so.train_frac = train_frac;
   so.seed = seed;
-  return make_splits(ds.labels, episode_groups(ds, ""), sizes, ds.classes, so)[0];
+  return dataset_splits(ds, episode_groups(ds, ""), sizes, so)[0];
+}
+
+std::vector<Split> dataset_splits(const Dataset& ds, const std::vector<int64_t>& groups,
+                                  const std::vector<std::size_t>& sizes, const SplitOptions& opt) {
+  try {
+    return make_splits(ds.labels, groups, sizes, ds.classes, opt);
+  } catch (const Error& e) {
+    throw Error(in_file(ds, e.what()));
+  }
 }
 
 std::vector<std::size_t> labelled_sizes(const Dataset& ds) {

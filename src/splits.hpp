@@ -60,6 +60,11 @@ std::vector<Split> make_splits(const std::vector<int32_t>& labels, const std::ve
 // UsageError naming the column and listing the available ones.
 std::vector<int64_t> episode_groups(const Dataset& ds, const std::string& column);
 
+// make_splits over the episodes of `ds`; an Error about the data (too few
+// groups, a class in too few groups) names the file `ds` was read from.
+std::vector<Split> dataset_splits(const Dataset& ds, const std::vector<int64_t>& groups,
+                                  const std::vector<std::size_t>& sizes, const SplitOptions& opt);
+
 // The split `plies train` makes: train_frac of each class's episodes for
 // training, the rest for testing (the paper scheme, one fold), or, when
 // train_frac >= 1, every episode with a labelled reading and no test.

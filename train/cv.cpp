@@ -157,7 +157,7 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
   }
   std::vector<Split> splits;
   try {
-    splits = make_splits(ds.labels, groups, sizes, ds.classes, opt.split);
+    splits = dataset_splits(ds, groups, sizes, opt.split);
   } catch (const UsageError&) {
     throw;
   } catch (const Error& e) {  // too few groups: say what was grouped by

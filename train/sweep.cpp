@@ -368,7 +368,7 @@ std::vector<std::vector<Split>> sweep_splits(const Dataset& ds, const SweepConfi
   for (const uint64_t seed : c.seeds) {
     SplitOptions so = c.split;
     so.seed = seed;
-    out.push_back(make_splits(ds.labels, groups, sizes, ds.classes, so));
+    out.push_back(dataset_splits(ds, groups, sizes, so));
   }
   return out;
 }

@@ -281,8 +281,14 @@ TEST(CliClassical, OneClassIsRefused) {
                                 "cv --model knn " + h5 + " --folds 3"}) {
     const auto r = run(plies_bin() + " " + cmd);
     EXPECT_EQ(r.exit_code, 1) << cmd << ": " << r.output;
-    EXPECT_EQ(r.output, "plies: error: every labelled reading is of class '0'; a classifier needs labelled readings of "
-                        "at least 2 classes\n") << cmd;
+    EXPECT_EQ(r.output, "plies: error: " + h5 + ": every labelled reading is of class '0'; a classifier needs "
+                        "labelled readings of at least 2 classes\n") << cmd;
   }
   EXPECT_FALSE(fs::exists(dir / "m.plies"));
+  // A class in one episode cannot be both trained on and tested: the error names the file too.
+  const auto few = import_labelled(fresh_dir("one_of_a_class"), "seq", {"0", "0", "1"});
+  const auto r = run(plies_bin() + " cv --model knn " + few + " --scheme paper");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_EQ(r.output, "plies: error: " + few + ": class '1' has 1 episode group; the paper split needs at least 2 "
+                      "per class (one to train, one to test) (groups: episodes)\n");
 }
