@@ -47,6 +47,14 @@ cmake --build "$T/consumer" >"$T/consumer-build.log" 2>&1 || { cat "$T/consumer-
 if grep -Eq -- "(-I|-isystem )$SRC" "$T/consumer/compile_commands.json"; then fail "the consumer build reached into the source tree"; fi
 grep -q "plies_DIR:PATH=$PREFIX/lib/cmake/plies" "$T/consumer/CMakeCache.txt" || fail "find_package(plies) did not use $PREFIX"
 
+echo "== a C-only project is told to enable CXX"
+mkdir -p "$T/c_only"
+printf 'cmake_minimum_required(VERSION 3.16)\nproject(c_only LANGUAGES C)\nfind_package(plies 0.1 REQUIRED)\n' \
+  >"$T/c_only/CMakeLists.txt"
+if cmake -S "$T/c_only" -B "$T/c_only/build" -DCMAKE_PREFIX_PATH="$PREFIX" -DCMAKE_FIND_USE_PACKAGE_REGISTRY=OFF \
+     >"$T/c_only.log" 2>&1; then fail "a C-only project found plies (it cannot link it)"; fi
+grep -q "enable CXX in your project" "$T/c_only.log" || { cat "$T/c_only.log"; fail "a C-only project: no clear message"; }
+
 echo "== controller.c with pkg-config flags only"
 export PKG_CONFIG_PATH=$PREFIX/lib/pkgconfig
 cc -O2 -o "$T/controller_pc" "$SRC/infer/examples/controller.c" $(pkg-config --cflags --libs plies-infer) \

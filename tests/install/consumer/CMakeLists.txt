@@ -11,9 +11,9 @@ if(NOT PLIES_CONTROLLER_C)
   message(FATAL_ERROR "set PLIES_CONTROLLER_C to infer/examples/controller.c")
 endif()
 add_executable(controller ${PLIES_CONTROLLER_C})
+# The engine is C++ inside; with CXX enabled above, CMake links the C program
+# with the C++ driver by itself (docs/install.md).
 target_link_libraries(controller PRIVATE plies::infer m)
-# The engine is C++ inside: a C program links it with the C++ driver.
-set_target_properties(controller PROPERTIES LINKER_LANGUAGE CXX)
 
 # A C++ program over plies::Engine and plies::Vote. C++17: what the installed
 # headers promise (the ROS 1 node is built as C++17 too).
