@@ -2,6 +2,7 @@
 #include "infer/plies_infer.h"
 
 #include <exception>
+#include <limits>
 #include <string>
 
 #include "infer/engine.hpp"
@@ -77,11 +78,12 @@ int plies_push(plies_engine* e, const float* reading, int n, float* proba, int p
   if (!e || !reading) return PLIES_BAD_ARG;
   const int K = int(e->engine.classes());
   if (proba && proba_cap < K) return PLIES_BAD_ARG;
-  if (n < 0 || std::size_t(n) != e->engine.channels()) return PLIES_BAD_WIDTH;
-  if (!e->engine.push(reading, std::size_t(n), e->p)) return PLIES_INVALID;
-  if (proba)
-    for (int k = 0; k < K; ++k) proba[k] = e->p.proba[std::size_t(k)];
-  return e->p.label;
+  const bool width_ok = n >= 0 && std::size_t(n) == e->engine.channels();
+  const bool ok = width_ok && e->engine.push(reading, std::size_t(n), e->p);
+  if (proba)  // NaN when refused or invalid, as the C++ and Python engines give
+    for (int k = 0; k < K; ++k) proba[k] = ok ? e->p.proba[std::size_t(k)] : std::numeric_limits<float>::quiet_NaN();
+  if (!width_ok) return PLIES_BAD_WIDTH;
+  return ok ? e->p.label : PLIES_INVALID;
 }
 
 plies_vote* plies_vote_new(int window, int classes) {

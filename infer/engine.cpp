@@ -327,13 +327,21 @@ void lstm_run(const stream::PanelMatrix& ih, const PackedMatrix& hh, const float
   }
 }
 
+// A refused or invalid reading: no label, and NaN probabilities (as the
+// Python binding and predict_window give), so a caller that reads proba
+// without checking `valid` gets NaN, not the previous reading's answer.
+void mark_invalid(Prediction& out, std::size_t K) noexcept PLIES_NONBLOCKING {
+  out.valid = false;
+  out.label = -1;
+  out.classes = int(K);
+  std::fill_n(out.proba.data(), K, std::numeric_limits<float>::quiet_NaN());
+}
+
 }  // namespace
 
 bool Engine::push(const float* reading, std::size_t n, Prediction& out) noexcept PLIES_NONBLOCKING {
   if (n != s_->C || reading == nullptr) {
-    out.valid = false;
-    out.label = -1;
-    out.classes = int(s_->K);
+    mark_invalid(out, s_->K);
     return false;
   }
   return push(reading, out);
@@ -349,8 +357,7 @@ bool Engine::push(const float* reading, Prediction& out) noexcept PLIES_NONBLOCK
   m.scaler.apply(reading, s.z.data());
   for (std::size_t c = 0; c < s.C; ++c)
     if (!std::isfinite(reading[c]) || !(std::fabs(s.z[c]) <= kMaxAbsZ)) {
-      out.valid = false;
-      out.label = -1;
+      mark_invalid(out, s.K);
       out.step = s.step;
       return false;
     }

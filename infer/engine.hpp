@@ -22,9 +22,9 @@
 //   - classical models see each standardised reading on its own.
 //
 // Bad readings: a reading with NaN or Inf (or one that standardises beyond
-// 1e6 standard deviations: a garbled frame) gives p.valid = false and leaves
-// every state untouched; push(reading, n, p) with n != channels() returns
-// false (refused) and also leaves the state untouched.
+// 1e6 standard deviations: a garbled frame) gives p.valid = false, label -1
+// and NaN in proba[0..K), and leaves every state untouched; push(reading, n,
+// p) with n != channels() returns false (refused) the same way.
 //
 // Threads: one Engine serves one thread at a time. Engines built from one
 // shared EngineModel (Engine(model)) share its read-only packed weights, each
@@ -53,7 +53,7 @@ inline constexpr std::size_t kMaxClasses = 32;
 
 struct Prediction {
   bool valid = false;  // false: bad reading (NaN/Inf) or nothing pushed yet
-  int label = -1;      // predicted class, -1 when !valid
+  int label = -1;      // predicted class, -1 when !valid (proba is NaN then)
   int classes = 0;     // K: proba[0..K) are meaningful
   uint64_t step = 0;   // readings accepted since reset() (this one included)
   std::array<float, kMaxClasses> proba{};  // softmax (deep) or predict_proba (classical)

@@ -28,9 +28,13 @@
  *
  * Return codes of plies_push:
  *   >= 0                  the predicted class (0 .. K-1); proba[0..K) filled
- *   PLIES_INVALID (-1)    the reading holds NaN or Inf: no prediction, state untouched
- *   PLIES_BAD_WIDTH (-2)  n != plies_channels(e): refused, state untouched
- *   PLIES_BAD_ARG (-3)    e or reading is NULL, or proba_cap < K with proba non-NULL
+ *   PLIES_INVALID (-1)    the reading holds NaN or Inf, or a value beyond 1e6
+ *                         standard deviations of the training data (a garbled
+ *                         frame): no prediction, state untouched, proba[0..K) NaN
+ *   PLIES_BAD_WIDTH (-2)  n != plies_channels(e): refused, state untouched, proba[0..K) NaN
+ *   PLIES_BAD_ARG (-3)    e or reading is NULL, or proba_cap < K with proba non-NULL:
+ *                         nothing written
+ * plies_push sets no error text (it must not allocate): its return code is the error.
  *
  * Timing: plies_open allocates every buffer; plies_reset and plies_push never
  * allocate, lock or block, so they are safe in a real-time loop.
@@ -42,7 +46,7 @@
  *     deep weights (its own state): open the model once, give each thread its own
  *     engine. Close every engine; the weights go with the last one. Classical
  *     models (knn, svm, ...) give each engine its own predictor copy;
- *   - plies_last_error() is per thread.
+ *   - plies_last_error() is per thread (see its comment for which calls set it).
  */
 #ifndef PLIES_INFER_H
 #define PLIES_INFER_H
@@ -100,7 +104,10 @@ int plies_vote_decide(const plies_vote* v, int rule);
 /* "mode", "log-proba", "mean-proba", "last" -> PLIES_RULE_*; -1 if unknown or NULL. */
 int plies_rule_from_name(const char* name);
 
-/* The last error of this thread ("" if none). */
+/* The message of this thread's last failed plies_open, plies_open_precision,
+ * plies_open_shared or plies_vote_new ("" if the last of those calls
+ * succeeded). Other calls neither set nor clear it. The pointer is valid until
+ * the next of those calls on this thread: copy the text to keep it. */
 const char* plies_last_error(void);
 
 #ifdef __cplusplus

@@ -237,7 +237,7 @@ TEST_P(EngineDeep, ResetBadReadingsWidthAndSharing) {
 
   // NaN / Inf readings: invalid, state untouched (the rest of the stream is unchanged).
   eng.reset();
-  Prediction p;
+  Prediction p, last;
   std::vector<float> got(T * 3);
   std::vector<float> bad(6, 1000.0f);
   for (std::size_t t = 0; t < T; ++t) {
@@ -249,11 +249,16 @@ TEST_P(EngineDeep, ResetBadReadingsWidthAndSharing) {
       EXPECT_FALSE(eng.push(huge.data(), p));
       EXPECT_FALSE(p.valid);
       EXPECT_EQ(p.label, -1);
-      EXPECT_FALSE(eng.push(raw, 5, p)) << "wrong width is refused";
-      EXPECT_FALSE(p.valid);
+      // NaN, not the previous reading's probabilities, for a caller that skips `valid`.
+      for (int k = 0; k < 3; ++k) EXPECT_TRUE(std::isnan(p.proba[std::size_t(k)])) << k;
+      Prediction q = last;  // the previous reading's answer, valid
+      EXPECT_FALSE(eng.push(raw, 5, q)) << "wrong width is refused";
+      EXPECT_FALSE(q.valid);
+      for (int k = 0; k < 3; ++k) EXPECT_TRUE(std::isnan(q.proba[std::size_t(k)])) << k;
     }
     ASSERT_TRUE(eng.push(raw + t * 6, 6, p));
     EXPECT_TRUE(p.valid);
+    last = p;
     EXPECT_EQ(p.step, t + 1);
     std::copy_n(eng.logits(), 3, got.data() + t * 3);
     float s = 0;
@@ -520,9 +525,16 @@ TEST(EngineCApi, OpenPushResetClose) {
   const float nan_reading[6] = {1, 2, std::numeric_limits<float>::quiet_NaN(), 4, 5, 6};
   for (std::size_t t = 0; t < 30; ++t) {
     const float* r = data().reading(t);
+    // A refused or invalid reading writes NaN probabilities; a bad argument writes nothing.
+    proba[0] = 0.5f;
     EXPECT_EQ(plies_push(e, r, 5, proba, 32), PLIES_BAD_WIDTH);
+    EXPECT_TRUE(std::isnan(proba[0]) && std::isnan(proba[2]));
+    proba[0] = 0.5f;
     EXPECT_EQ(plies_push(e, nan_reading, 6, proba, 32), PLIES_INVALID);
+    EXPECT_TRUE(std::isnan(proba[0]) && std::isnan(proba[2]));
+    proba[0] = 0.5f;
     EXPECT_EQ(plies_push(e, r, 6, proba, 2), PLIES_BAD_ARG);
+    EXPECT_EQ(proba[0], 0.5f);
     const int k = plies_push(e, r, 6, proba, 32);
     ref.push(r, p);
     ASSERT_EQ(k, p.label);
