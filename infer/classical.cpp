@@ -50,8 +50,18 @@ int ClassicalPredictor::predict_with_proba(const float* z, float* proba) const n
   return first_argmax(proba, num_classes());
 }
 
-static bool is_classical_kind(const std::string& kind) {
+bool is_classical_kind(const std::string& kind) {
   return kind == "knn" || kind == "svm" || kind == "logreg" || kind == "forest";
+}
+
+void require_classical_file(const ModelFile& f) {
+  const std::string path = f.path.empty() ? std::string("classical model") : f.path;
+  if (!is_classical_kind(f.kind))
+    throw Error(path + ": a " + f.kind + " model, expected a classical model (knn, svm, logreg, forest)");
+  const std::string family = f.config.value("family", std::string());
+  if (family != "classical")
+    throw Error(path + ": a " + f.kind + " model whose config names the family '" + family +
+                "', expected 'classical' (the file is damaged; train it again)");
 }
 
 std::unique_ptr<ClassicalPredictor> load_classical_predictor(const ModelFile& m) {
@@ -107,8 +117,7 @@ Scaler read_scaler(const ModelFile& f, int64_t C) {
 
 ClassicalModel classical_model_from_file(const ModelFile& f) {
   const std::string& path = f.path.empty() ? std::string("classical model") : f.path;
-  if (!is_classical_kind(f.kind) || f.config.value("family", std::string()) != "classical")
-    throw Error(path + ": a " + f.kind + " model, expected a classical model (knn, svm, logreg, forest)");
+  require_classical_file(f);
   ClassicalModel m;
   try {
     m.spec = f.config.at("spec").get<std::string>();

@@ -80,6 +80,12 @@ void save_classical_model(const ClassicalModel& m, const std::string& path);
 ClassicalModel load_classical_model(const std::string& path);
 // The same from a file already read (messages name f.path).
 ClassicalModel classical_model_from_file(const ModelFile& f);
+// knn, svm, logreg or forest.
+bool is_classical_kind(const std::string& kind);
+// Throws Error naming f.path unless f is a classical model: a classical kind,
+// and a config whose family says so too (every reader checks both the same
+// way, so a damaged file is refused by all of them or by none).
+void require_classical_file(const ModelFile& f);
 // Rebuilds the predictor of `m.kind` from a model file (dispatch on kind).
 std::unique_ptr<ClassicalPredictor> load_classical_predictor(const ModelFile& m);
 

@@ -21,8 +21,6 @@ Aligned<float> buffer(std::size_t n) { return Aligned<float>(round_up(n, kLanes)
 
 constexpr float kMaxAbsZ = 1e6f;
 
-bool is_classical_kind(const std::string& k) { return k == "knn" || k == "svm" || k == "logreg" || k == "forest"; }
-
 }  // namespace
 
 // ---- loading and packing ------------------------------------------------------
@@ -136,6 +134,7 @@ std::shared_ptr<const EngineModel> EngineModel::from_file(const ModelFile& f, En
                         "feedback-image --image-model FILE), which run it on frames");
   if (!is_classical_kind(f.kind))
     throw Error(where + ": a " + f.kind + " model, expected a deep or classical (knn, svm, logreg, forest) model");
+  require_classical_file(f);
   auto m = std::make_shared<EngineModel>();
   m->path = f.path;
   m->kind = f.kind;

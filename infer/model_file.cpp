@@ -214,6 +214,12 @@ ModelFile read_model_file(const std::string& path, const std::string& expected_k
   if (size < 8) throw Error(not_model + ": only " + std::to_string(size) + " bytes");
   // The likeliest mix-up: a dataset where the model belongs.
   if (std::memcmp(bytes.data(), "\x89HDF\r\n\x1a\n", 8) == 0) throw Error(not_model + ": it is an HDF5 file (a dataset?)");
+  // The next: plies' own TorchScript export (a zip archive), where its source belongs.
+  if (std::memcmp(bytes.data(), "PK\x03\x04", 4) == 0)
+    throw Error(not_model + ": it is a zip archive (a TorchScript export? give the .plies file it was exported from)");
+  // A safetensors header is JSON from byte 8 on; anything else (text, another
+  // format) is not one, whatever its first 8 bytes say as a length.
+  if (size > 8 && bytes[8] != '{') throw Error(not_model + ": no JSON header at byte 8");
   const uint64_t hl = load_le64(bytes.data());
   if (hl == 0 || hl > size - 8 || hl > (uint64_t(100) << 20))
     throw Error(not_model + ": header length " + std::to_string(hl) + " does not fit the file's " +

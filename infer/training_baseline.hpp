@@ -8,7 +8,9 @@
 
 #include <cstddef>
 #include <nlohmann/json.hpp>
+#include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace plies {
@@ -32,9 +34,11 @@ struct TrainingBaseline {
     b.hi = j.at("hi").get<std::vector<float>>();
     b.centre = j.at("centre").get<std::vector<float>>();
     b.episodes = j.value("episodes", std::size_t(0));
-    if (b.lo.size() != C || b.hi.size() != C || b.centre.size() != C)
-      throw std::runtime_error("baseline has " + std::to_string(b.centre.size()) + " channels, expected " +
-                               std::to_string(C));
+    for (const auto& [name, v] : {std::pair<const char*, const std::vector<float>*>{"lo", &b.lo},
+                                  {"hi", &b.hi}, {"centre", &b.centre}})
+      if (v->size() != C)
+        throw std::runtime_error(std::string("baseline.") + name + " has " + std::to_string(v->size()) +
+                                 " values, expected one per channel (" + std::to_string(C) + ")");
     for (std::size_t c = 0; c < C; ++c)
       if (!(b.lo[c] <= b.centre[c] && b.centre[c] <= b.hi[c]))
         throw std::runtime_error("baseline of channel " + std::to_string(c) + " is not lo <= centre <= hi");

@@ -232,12 +232,23 @@ TEST(ModelFileDamage, CraftedVersionOneFilesAreRefusedNamingTheFile) {
     const uint64_t hl = h.size();
     const auto out = test::temp_file("plies_damage", "crafted.plies");
     write_bytes(out, std::string(reinterpret_cast<const char*>(&hl), 8) + h + data);
+    // evaluate's reader and the engine's (plies run) refuse a file alike.
+    const std::string by_engine = test::error_of([&] { Engine::open(out.string()); });
     try {
       load_classical_model(out.string());
     } catch (const Error& e) {
+      EXPECT_EQ(by_engine, e.what());
       return std::string(e.what());
     }
+    EXPECT_EQ(by_engine, "no error");
     return std::string("loaded");
+  };
+  const auto edit_config = [](const std::function<void(nlohmann::json&)>& f) {
+    return [f](nlohmann::json& h) {
+      auto c = nlohmann::json::parse(h["__metadata__"]["config"].get<std::string>());
+      f(c);
+      h["__metadata__"]["config"] = c.dump();
+    };
   };
   const std::string where = test::temp_file("plies_damage", "crafted.plies").string();
   EXPECT_EQ(v1([](nlohmann::json&) {}), "loaded");
@@ -249,6 +260,17 @@ TEST(ModelFileDamage, CraftedVersionOneFilesAreRefusedNamingTheFile) {
               h["__metadata__"]["config"] = c.dump();
             }),
             where + ": knn config: k is 2.5, expected a whole number");
+  // The family a knn file names: the engine had loaded a knn saying "deep".
+  EXPECT_EQ(v1(edit_config([](nlohmann::json& c) { c["family"] = "deep"; })),
+            where + ": a knn model whose config names the family 'deep', expected 'classical' (the file is damaged; "
+                    "train it again)");
+  // A baseline array of the wrong length is named (it said "15 channels, expected 15").
+  EXPECT_EQ(v1(edit_config([](nlohmann::json& c) {
+              const std::size_t C = c["channels"].size();  // 4
+              c["baseline"] = {{"lo", {1.0, 2.0}}, {"hi", std::vector<double>(C, 9.0)},
+                               {"centre", std::vector<double>(C, 5.0)}};
+            })),
+            where + ": baseline.lo has 2 values, expected one per channel (4)");
   const std::string tiny_scale = v1([](nlohmann::json&) {}, [](const nlohmann::json& h, std::string& data) {
     const float tiny = 1e-40f;  // > 0 and finite, but 1 / tiny is Inf: every reading would be NaN
     std::memcpy(data.data() + h["scaler.scale"]["data_offsets"][0].get<std::size_t>(), &tiny, 4);
