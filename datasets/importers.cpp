@@ -229,8 +229,13 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
   if (labels.rows() < 2) throw Error(opt.labels_file + ": expected a header row and at least one label row");
   const auto& head = labels.row(0);
   auto column_of = [&](const std::string& name) -> std::size_t {
+    std::vector<std::size_t> at;
     for (std::size_t c = 0; c < head.size(); ++c)
-      if (head[c] == name) return c;
+      if (head[c] == name) at.push_back(c);
+    if (at.size() > 1)  // which one is meant cannot be guessed
+      throw Error(labels.where(0) + "column '" + name + "' appears twice in the header (columns " +
+                  std::to_string(at[0] + 1) + " and " + std::to_string(at[1] + 1) + ")");
+    if (at.size() == 1) return at[0];
     std::string have;
     for (auto h : head) have += (have.empty() ? "" : ", ") + std::string(h);
     throw Error(opt.labels_file + ":" + std::to_string(labels.line(0)) + ": no column '" + name +

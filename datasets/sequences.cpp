@@ -79,8 +79,12 @@ Windowing choose_windowing(const std::vector<Segment>& segments, std::size_t win
     why += ", stride " + std::to_string(stride) + " (given)";
   } else {
     w.stride = std::max<std::size_t>(1, w.min_length / 4);
-    why += ", stride " + std::to_string(w.stride) +
-           (w.min_length == w.window ? " (a quarter of the window)" : " (a quarter of the shortest segment)");
+    const std::string basis = w.min_length == w.window ? "the window"
+                              : w.min_length == shortest
+                                  ? "the shortest segment"
+                                  : "the shortest suffix trained, " + std::to_string(w.min_length) +
+                                        " readings: a quarter of the window";
+    why += ", stride " + std::to_string(w.stride) + " (a quarter of " + basis + ")";
   }
   for (std::size_t n : lengths) w.shorter += n < w.window;
   std::sort(lengths.begin(), lengths.end());

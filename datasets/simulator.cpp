@@ -59,23 +59,24 @@ SimConfig load_sim_config(const std::string& path) {
       const char* key;
       double* dst;
       double lo, hi;
+      bool required;  // the physics' fields: a default would simulate a cloth nobody described
     };
     const Field fields[] = {
-        {"layer_thickness_mm", &c.layer_thickness_mm, 0.1, 20},
-        {"thickness_cv", &c.thickness_cv, 0, 0.5},
-        {"min_thickness_mm", &c.min_thickness_mm, 0.01, 20},
-        {"compression_kpa", &c.compression_kpa, 0.1, 1000},
-        {"creep", &c.creep, 0, 0.5},
-        {"creep_tau_s", &c.creep_tau_s, 0.01, 100},
-        {"friction", &c.friction, 0.05, 3},
-        {"shear_stiffness_n_mm", &c.shear_stiffness_n_mm, 0.01, 100},
-        {"texture_wavelength_mm", &c.texture_wavelength_mm, 0.05, 50},
-        {"texture_amplitude", &c.texture_amplitude, 0, 0.5},
-        {"edge_stagger_mm", &c.edge_stagger_mm, 0, 5},
-        {"damping", &c.damping, 0, 5},
-        {"texture_contrast", &c.texture_contrast, 0, 1},
-        {"pattern_period_mm", &c.pattern_period_mm, 0.5, 200},
-        {"sheen", &c.sheen, 0, 1},
+        {"layer_thickness_mm", &c.layer_thickness_mm, 0.1, 20, true},
+        {"thickness_cv", &c.thickness_cv, 0, 0.5, true},
+        {"min_thickness_mm", &c.min_thickness_mm, 0.01, 20, true},
+        {"compression_kpa", &c.compression_kpa, 0.1, 1000, true},
+        {"creep", &c.creep, 0, 0.5, true},
+        {"creep_tau_s", &c.creep_tau_s, 0.01, 100, true},
+        {"friction", &c.friction, 0.05, 3, true},
+        {"shear_stiffness_n_mm", &c.shear_stiffness_n_mm, 0.01, 100, true},
+        {"texture_wavelength_mm", &c.texture_wavelength_mm, 0.05, 50, true},
+        {"texture_amplitude", &c.texture_amplitude, 0, 0.5, true},
+        {"edge_stagger_mm", &c.edge_stagger_mm, 0, 5, true},
+        {"damping", &c.damping, 0, 5, true},
+        {"texture_contrast", &c.texture_contrast, 0, 1, false},
+        {"pattern_period_mm", &c.pattern_period_mm, 0.5, 200, false},
+        {"sheen", &c.sheen, 0, 1, false},
     };
     for (auto it = e.begin(); it != e.end(); ++it) {
       if (it.key() == "name") continue;
@@ -110,6 +111,9 @@ SimConfig load_sim_config(const std::string& path) {
                     ", " + std::to_string(fd->hi) + "]");
       *fd->dst = v;
     }
+    for (const auto& fl : fields)
+      if (fl.required && !e.contains(fl.key))
+        throw Error(at + ": \"" + fl.key + "\" is missing (every physical field is required; docs/simulator.md)");
     if (c.min_thickness_mm >= c.layer_thickness_mm)
       throw Error(at + ": min_thickness_mm must be below layer_thickness_mm");
     for (const auto& o : cfg.cloths)

@@ -61,10 +61,36 @@ static bool parse_number(std::string_view s, T& out) {
   return res.ec == std::errc() && res.ptr == s.data() + s.size();
 }
 
+// A well-formed number past T's range: too large is refused as such (not as
+// "not a number"); too small to tell from zero (1e-320 in a float) reads as
+// zero. Returns false if `s` is no number or too large (then `too_large`).
+template <class T>
+static bool parse_real(std::string_view s, T& out, bool& too_large) {
+  too_large = false;
+  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
+  const auto res = std::from_chars(s.data(), s.data() + s.size(), out);
+  if (res.ptr != s.data() + s.size()) return false;
+  if (res.ec == std::errc()) return true;
+  if (res.ec != std::errc::result_out_of_range) return false;
+  long double wide;  // the same text at a wider range tells overflow from underflow
+  const auto w = std::from_chars(s.data(), s.data() + s.size(), wide);
+  const bool tiny = w.ec == std::errc() ? std::fabs(wide) < 1
+                                        : s.find("e-") != s.npos || s.find("E-") != s.npos;  // 1e-5000
+  if (!tiny) {
+    too_large = true;
+    return false;
+  }
+  out = s.front() == '-' ? -T(0) : T(0);
+  return true;
+}
+
 float CsvFile::number_f(std::size_t r, std::size_t c, std::string_view column_name) const {
   if (c >= rows_[r].size()) bad_cell(r, c, column_name, "");
   float v;
-  if (!parse_number(rows_[r][c], v)) bad_cell(r, c, column_name, "is not a number");
+  bool too_large;
+  if (!parse_real(rows_[r][c], v, too_large))
+    bad_cell(r, c, column_name, too_large ? "is too large for a 32-bit float reading (at most 3.4e38 in magnitude)"
+                                          : "is not a number");
   if (!std::isfinite(v)) bad_cell(r, c, column_name, "is not finite (NaN or Inf)");
   return v;
 }
@@ -72,7 +98,10 @@ float CsvFile::number_f(std::size_t r, std::size_t c, std::string_view column_na
 double CsvFile::number(std::size_t r, std::size_t c, std::string_view column_name) const {
   if (c >= rows_[r].size()) bad_cell(r, c, column_name, "");
   double v;
-  if (!parse_number(rows_[r][c], v)) bad_cell(r, c, column_name, "is not a number");
+  bool too_large;
+  if (!parse_real(rows_[r][c], v, too_large))
+    bad_cell(r, c, column_name, too_large ? "is too large for a 64-bit float (at most 1.8e308 in magnitude)"
+                                          : "is not a number");
   if (!std::isfinite(v)) bad_cell(r, c, column_name, "is not finite (NaN or Inf)");
   return v;
 }

@@ -10,6 +10,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <nlohmann/json.hpp>
+
 #include "datasets/camera.hpp"
 #include "datasets/frames.hpp"
 #include "datasets/sim_physics.hpp"
@@ -264,7 +266,14 @@ TEST(Camera, ClothAppearanceIsCheckedLikeTheOtherFields) {
       EXPECT_NE(m.find(c.field), std::string::npos) << m;
     }
   }
-  { std::ofstream(p) << R"({"cloths": [{"name": "x", "colour_rgb": [1, 2, 3], "texture": "weave", "sheen": 0.5}]})"; }
+  {  // the physics of the shipped first cloth (required), the look of another
+    nlohmann::json x = nlohmann::json::parse(std::ifstream(default_cloths_path()))["cloths"][0];
+    x["name"] = "x";
+    x["colour_rgb"] = {1, 2, 3};
+    x["texture"] = "weave";
+    x["sheen"] = 0.5;
+    std::ofstream(p) << nlohmann::json{{"cloths", {x}}}.dump();
+  }
   const SimConfig cfg = load_sim_config(p);
   EXPECT_EQ(cfg.cloths[0].texture, "weave");
   EXPECT_EQ(cfg.cloths[0].colour_rgb[2], 3.0);

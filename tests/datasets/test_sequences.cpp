@@ -90,6 +90,9 @@ TEST(Sequences, DefaultWindowFollowsTheEpisodes) {
   EXPECT_EQ(w.min_length, 32u);
   EXPECT_EQ(w.stride, 8u);
   EXPECT_EQ(w.shorter, 1u);
+  EXPECT_NE(w.why.find("stride 8 (a quarter of the shortest suffix trained, 32 readings: a quarter of the window)"),
+            std::string::npos)
+      << w.why;
   // Given values are kept and said to be given.
   w = choose_windowing(segments_of({350}), 64, 8);
   EXPECT_EQ(w.window, 64u);

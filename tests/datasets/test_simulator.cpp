@@ -11,6 +11,8 @@
 #include <fstream>
 #include <numeric>
 
+#include <nlohmann/json.hpp>
+
 #include "datasets/sim_physics.hpp"
 #include "datasets/simulator.hpp"
 #include "src/error.hpp"
@@ -112,6 +114,26 @@ TEST(SimConfig, BadTableNamesFileClothAndField) {
   { std::ofstream(p) << "{not json"; }
   EXPECT_THROW(load_sim_config(p), Error);
   EXPECT_THROW(load_sim_config((temp_dir() / "missing.json").string()), Error);
+  // A physical field left out is refused, not filled in with a default (the
+  // shipped gray_towel without its friction simulated another cloth).
+  nlohmann::json table = nlohmann::json::parse(std::ifstream(default_cloths_path()));
+  nlohmann::json towel = table["cloths"][0];
+  towel.erase("friction");
+  { std::ofstream(p) << nlohmann::json{{"cloths", {towel}}}.dump(); }
+  try {
+    load_sim_config(p);
+    FAIL() << "no error for a missing field";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), p + ": cloth '" + towel["name"].get<std::string>() +
+                                         "': \"friction\" is missing (every physical field is required; "
+                                         "docs/simulator.md)");
+  }
+  // The appearance fields stay optional.
+  for (const char* look : {"texture", "texture_contrast", "colour_rgb", "pattern_rgb", "sheen", "pattern_period_mm"})
+    towel.erase(look);
+  towel["friction"] = 0.6;
+  { std::ofstream(p) << nlohmann::json{{"cloths", {towel}}}.dump(); }
+  EXPECT_NO_THROW(load_sim_config(p));
 }
 
 // ---- determinism ------------------------------------------------------------------

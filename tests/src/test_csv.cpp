@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -67,4 +68,24 @@ TEST(Csv, IntegersPast64BitsAreNamedNotWrapped) {
   }
   EXPECT_EQ(f.integer(3, 0), INT64_MIN);
   EXPECT_EQ(f.integer(4, 0), 2);
+}
+
+// A number past a float's range is named as such, not as "not a number"; one
+// too small to tell from zero reads as zero (both were "not a number").
+TEST(Csv, NumbersPastAFloatsRangeAreNamed) {
+  CsvFile f(write_tmp("plies_csv_range.csv", "x\n1e39\n-1e300\n1e5000\n1e-320\n-1e-5000\n3.4e38\n1e39x\n"));
+  for (std::size_t r : {1u, 2u, 3u}) {
+    const std::string e = test::error_of([&] { f.number_f(r, 0, "x"); });
+    EXPECT_NE(e.find(":" + std::to_string(r + 1) + ": column 1 (x): "), std::string::npos) << e;
+    EXPECT_NE(e.find("is too large for a 32-bit float reading"), std::string::npos) << e;
+  }
+  EXPECT_EQ(f.number_f(4, 0), 0.0f);
+  EXPECT_EQ(f.number_f(5, 0), 0.0f);
+  EXPECT_TRUE(std::signbit(f.number_f(5, 0)));
+  EXPECT_EQ(f.number_f(6, 0), 3.4e38f);
+  EXPECT_NE(test::error_of([&] { f.number_f(7, 0, "x"); }).find("'1e39x' is not a number"), std::string::npos);
+  // Doubles (timestamps) the same at their own range.
+  EXPECT_EQ(f.number(2, 0), -1e300);
+  EXPECT_NE(test::error_of([&] { f.number(3, 0, "x"); }).find("is too large for a 64-bit float"), std::string::npos);
+  EXPECT_EQ(f.number(4, 0), 1e-320);
 }
