@@ -601,6 +601,31 @@ classes: K names; channels: C names; rate_hz: nominal sampling rate.
                                  {py::ssize_t(d.episode_length(std::size_t(e))), py::ssize_t(d.num_channels())});
           },
           "e"_a, "float32 [n, C]: the rows of episode e (a read-only view).")
+      .def(
+          "grasp",
+          [](py::object self, py::ssize_t e) {
+            const auto& d = self.cast<const Dataset&>();
+            const auto E = py::ssize_t(d.num_episodes());
+            if (e < 0) e += E;
+            if (e < 0 || e >= E) throw py::index_error("episode " + std::to_string(e) + " of " + std::to_string(E));
+            const auto first = std::size_t(d.episode_offsets[std::size_t(e)]);
+            const auto last = std::size_t(d.episode_offsets[std::size_t(e) + 1]);
+            std::size_t begin = last, end = last;  // the labelled segment, as datasets/sequences.hpp cuts it
+            for (std::size_t i = first; i < last; ++i)
+              if (d.reading_label(i, std::size_t(e)) >= 0) {
+                if (begin == last) begin = i;
+                end = i + 1;
+              }
+            if (begin == last) begin = end = first;  // nothing labelled: empty
+            return readonly_view(self, d.reading(begin),
+                                 {py::ssize_t(end - begin), py::ssize_t(d.num_channels())});
+          },
+          "e"_a, R"doc(
+float32 [n, C]: episode e from its grasp onset (its first labelled reading)
+to its last labelled reading, a read-only view; empty if none is labelled.
+What plies evaluate and predict stream a deep model over, after a reset:
+push these, not the whole episode, to decide a grasp as they do.
+)doc")
       .def("__repr__", [](const Dataset& d) {
         return "<plies.Dataset " + std::to_string(d.num_episodes()) + " episodes, " + std::to_string(d.num_readings()) +
                " readings x " + std::to_string(d.num_channels()) + " channels, " + std::to_string(d.num_classes()) +

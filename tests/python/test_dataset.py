@@ -91,6 +91,25 @@ def test_real_dataset_views_and_round_trip(tmp_path):
     assert plies_cli("info", copy)[0] == 0
 
 
+def test_grasp_is_the_labelled_segment(tmp_path):
+    """ds.grasp(e): from the first labelled reading to the last, what evaluate and predict stream."""
+    a = small_arrays()
+    rl = a["reading_labels"].copy()
+    rl[5 + 4] = -1  # episode 1: a gap inside stays in (its onset is reading 1, its end reading 7)
+    rl[5 + 7] = -1  # ... and an unlabelled tail is cut: the segment ends at reading 6
+    rl[13:16] = -1  # episode 2: nothing labelled
+    a["reading_labels"] = rl
+    plies.write_dataset(str(tmp_path / "g.h5"), **a)
+    ds = plies.read_dataset(str(tmp_path / "g.h5"))
+    np.testing.assert_array_equal(ds.grasp(0), ds.episode(0)[1:])
+    np.testing.assert_array_equal(ds.grasp(1), ds.episode(1)[1:7])
+    assert ds.grasp(2).shape == (0, 3)
+    np.testing.assert_array_equal(ds.grasp(-1), ds.episode(3)[1:])
+    assert np.shares_memory(ds.grasp(3), ds.readings) and not ds.grasp(3).flags.writeable
+    with pytest.raises(IndexError):
+        ds.grasp(4)
+
+
 def test_dataset_is_checked_as_plies_checks_it():
     a = small_arrays()
     a["labels"] = np.array([0, 1, 5, 1], np.int32)
