@@ -6,6 +6,7 @@
 #include "cli/commands.hpp"
 #include "cli/deep_options.hpp"
 #include "models/classical.hpp"
+#include "models/deep_spec.hpp"
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
@@ -54,8 +55,8 @@ void add_cv(CLI::App& app) {
   sub->add_option("--group-column", opt->group_column,
                   "Group episodes by: episode (default), groups (stored), or a per-episode metadata column");
   sub->add_option("--threads", opt->threads, "Worker threads (folds run in parallel); 0 = all cores")
-      ->capture_default_str();
-  sub->add_option("--json", *json, "Write the full result as JSON to FILE")->check(non_empty_path());
+      ->capture_default_str()->check(thread_count());
+  sub->add_option("--json", *json, "Write the full result as JSON to FILE")->check(json_file());
   sub->add_option("--report", *report, "Write report.md, cv.json and confusion heatmaps (PNG) into DIR")->check(non_empty_path());
   add_rule_option(sub, opt->rule);
   add_deep_train_options(sub, *deep, false);
@@ -80,6 +81,7 @@ void add_cv(CLI::App& app) {
     const bool image = is_image_model(ms.name);
     const auto io = std::make_shared<ImageTrainOptions>(image ? image_train_options(sub, ms, *deep, *weights)
                                                               : ImageTrainOptions{});
+    if (!image && !is_deep_model(ms.name)) refuse_deep_options(sub, ms.name);
     const Dataset ds = read_dataset(*data);
     if (image) {
       require_frames(ds, *data);

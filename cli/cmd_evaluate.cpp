@@ -30,7 +30,7 @@ void add_evaluate(CLI::App& app) {
   auto json = std::make_shared<std::string>();
   sub->add_option("MODEL", *model, "Model file from 'plies train'")->required();
   sub->add_option("DATA", *data, "Dataset file (.h5)")->required();
-  sub->add_option("--json", *json, "Write the result as JSON to FILE")->check(non_empty_path());
+  sub->add_option("--json", *json, "Write the result as JSON to FILE")->check(json_file());
   auto rule = std::make_shared<EpisodeRule>(kDefaultEpisodeRule);
   add_rule_option(sub, *rule);
   sub->callback([=] {

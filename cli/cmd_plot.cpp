@@ -110,8 +110,10 @@ void plot_episodes(const EpisodePlotOptions& o) {
 }
 
 // A confusion matrix from JSON {"classes": [...], "confusion": [[...]], "title"?,
-// "simulated"?} (what scripts/check_sim_knn.py --json writes) as a heatmap.
-void plot_confusion(const std::string& json_path, const std::string& png, std::string title) {
+// "simulated"?} (what scripts/check_sim_knn.py --json writes), or the
+// normalised matrix of `level` ("reading" or "episode") in what plies cv
+// --json and plies evaluate --json write, as a heatmap.
+void plot_confusion(const std::string& json_path, const std::string& png, std::string title, const std::string& level) {
   std::ifstream f(json_path);
   if (!f) throw Error(json_path + ": cannot open");
   nlohmann::json j;
@@ -120,8 +122,22 @@ void plot_confusion(const std::string& json_path, const std::string& png, std::s
   } catch (const nlohmann::json::exception& e) {
     throw Error(json_path + ": not valid JSON: " + e.what());
   }
+  // plies' own results: cv's mean over folds, or evaluate's matrix.
+  std::string what = "normalised confusion";
+  if (j.is_object() && !j.contains("confusion") && j.contains(level) && j[level].is_object()) {
+    const nlohmann::json& l = j[level];
+    const bool cv = l.contains("confusion_normalised_mean");
+    if (cv || l.contains("confusion_normalised")) {
+      j["confusion"] = l[cv ? "confusion_normalised_mean" : "confusion_normalised"];
+      const nlohmann::json& b = l.value("balanced_accuracy", nlohmann::json());
+      if (b.is_number()) j["balanced_accuracy"] = b;
+      if (b.is_object() && b.contains("mean")) j["balanced_accuracy"] = b["mean"];
+      what += std::string(" (") + (level == "reading" ? j.value("sample", std::string("reading")) : level) + "s" +
+              (cv ? ", mean over folds)" : ")");
+    }
+  }
   if (!j.contains("classes") || !j.contains("confusion") || !j["classes"].is_array() || !j["confusion"].is_array())
-    throw Error(json_path + ": expected \"classes\" and \"confusion\" arrays");
+    throw Error(json_path + ": expected \"classes\" and \"confusion\" arrays, or plies cv or evaluate --json output");
   std::vector<std::string> classes;
   std::vector<std::vector<double>> cm;
   try {
@@ -131,7 +147,7 @@ void plot_confusion(const std::string& json_path, const std::string& png, std::s
     throw Error(json_path + ": \"classes\" must be strings and \"confusion\" rows of numbers");
   }
   if (title.empty()) {
-    title = "normalised confusion";
+    title = what;
     if (j.contains("balanced_accuracy") && j["balanced_accuracy"].is_number()) {
       char buf[64];
       std::snprintf(buf, sizeof buf, ", balanced accuracy %.3f", j["balanced_accuracy"].get<double>());
@@ -154,6 +170,14 @@ void plot_confusion(const std::string& json_path, const std::string& png, std::s
     if (cm[r].size() != classes.size())
       throw Error(json_path + ": \"confusion\" row " + std::to_string(r) + " has " + std::to_string(cm[r].size()) +
                   " cells, expected " + std::to_string(classes.size()));
+  for (std::size_t r = 0; r < cm.size(); ++r)
+    for (std::size_t c = 0; c < cm[r].size(); ++c)
+      if (!(cm[r][c] >= 0 && cm[r][c] < 1e15)) {  // counts or fractions; NaN and overflow fail too
+        char v[32];
+        std::snprintf(v, sizeof v, "%g", cm[r][c]);
+        throw Error(json_path + ": \"confusion\" row " + std::to_string(r) + " cell " + std::to_string(c) + " is " + v +
+                    ", expected a count or a fraction (>= 0)");
+      }
   plot::write_heatmap(png, cm, classes, classes, title);
   std::printf("wrote %s\n", png.c_str());
 }
@@ -266,16 +290,22 @@ void add_plot(CLI::App& app) {
     plot_frames(*fo);
   });
 
-  auto* cm = plt->add_subcommand("confusion", "A confusion matrix (JSON with \"classes\" and \"confusion\", as "
-                                              "scripts/check_sim_knn.py --json writes) as an annotated heatmap.\n"
-                                              "Example: plies plot confusion knn.json -o docs/img/knn_confusion_gray.png");
+  auto* cm = plt->add_subcommand("confusion", "A normalised confusion matrix as an annotated heatmap, from what plies cv "
+                                              "--json or plies evaluate --json writes, or from JSON with \"classes\" and "
+                                              "\"confusion\" (scripts/check_sim_knn.py --json).\n"
+                                              "Example: plies cv --model knn data.h5 --json cv.json && "
+                                              "plies plot confusion cv.json --level episode -o cv_episodes.png");
   auto in = std::make_shared<std::string>(), out = std::make_shared<std::string>(), title = std::make_shared<std::string>();
+  auto level = std::make_shared<std::string>("reading");
   cm->add_option("JSON", *in, "Confusion JSON file")->required();
   cm->add_option("-o,--output", *out, "PNG file to write")->check(non_empty_path())->required();
   cm->add_option("--title", *title, "Title (default: from the file)");
+  cm->add_option("--level", *level, "From cv or evaluate JSON: the readings' matrix (reading) or the episodes' (episode)")
+      ->check(CLI::IsMember({"reading", "episode"}))
+      ->capture_default_str();
   cm->callback([=] {
     check_outputs_spare_inputs({{"-o", *out}}, {*in});
-    plot_confusion(*in, *out, *title);
+    plot_confusion(*in, *out, *title, *level);
   });
 }
 

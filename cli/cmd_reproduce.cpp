@@ -20,7 +20,7 @@ void add_reproduce(CLI::App& app) {
       ->capture_default_str()
       ->check(whole_number(0));
   sub->add_option("--trials", o->trials, "Trials per policy cell (method x cloth x layers)")->capture_default_str();
-  sub->add_option("--threads", o->threads, "Worker threads (0 = all cores)")->capture_default_str();
+  sub->add_option("--threads", o->threads, "Worker threads (0 = all cores)")->capture_default_str()->check(thread_count());
   sub->add_flag("-q,--quiet", o->quiet, "No progress bars");
   sub->add_flag("--skip-sweeps", o->skip_sweeps,
                 "Leave out Tables 3.4-3.6 (the deep sweeps, most of the time); the report says they were skipped");

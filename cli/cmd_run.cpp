@@ -128,8 +128,9 @@ void run_replay(const RunOptions& o, Engine& eng) {
   if (ds.num_channels() != eng.channels())
     throw Error(o.replay + ": " + std::to_string(ds.num_channels()) + " channels per reading, the model " + o.model +
                 " expects " + std::to_string(eng.channels()));
-  if (ds.channels != eng.model().channels)
-    std::fprintf(stderr, "plies run: warning: the dataset's channel names differ from the model's\n");
+  // Refused as evaluate and predict refuse it (it was a warning here): the
+  // model reads channels by position, and other names mean other sensors.
+  check_channel_names(eng.model().channels, ds, o.model, o.replay);
   const std::size_t N = ds.num_readings(), E = ds.num_episodes(), C = ds.num_channels();
   if (N == 0) throw Error(o.replay + ": no readings to replay");
   // Episode of each reading's start and grasp onset (first labelled reading; start if none).
@@ -402,7 +403,9 @@ void run(const RunOptions& o) {
   if (!stream::parse_precision(o.precision.c_str(), eo.precision))
     throw UsageError("--precision: '" + o.precision + "' is not one of fp32, bf16, int8");
   if (o.duration < 0) throw UsageError("--duration: must be >= 0 seconds");
-  if (o.vote < 1) throw UsageError("--vote: must be >= 1");
+  if (o.vote < 1 || std::size_t(o.vote) > kMaxVoteWindow)
+    throw UsageError("--vote: must be 1.." + std::to_string(kMaxVoteWindow) + " predictions, not " +
+                     std::to_string(o.vote));
   if (o.replay.empty() == o.port.empty()) throw UsageError("give one of --replay FILE and --port DEV");
   if (o.json == "-" && !o.replay.empty()) throw UsageError("--json -: JSON lines are for --port; give a file with --replay");
   check_outputs_spare_inputs({{"--json", o.json == "-" ? "" : o.json}}, {o.model, o.replay});

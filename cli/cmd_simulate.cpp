@@ -45,7 +45,7 @@ void add_simulate(CLI::App& app) {
                   "Seconds the squeeze takes to sweep a thick stack's top fold off the skin (time constant after "
                   "contact); 0 = swept by the time the tips meet")
       ->capture_default_str();
-  sub->add_option("--threads", opt->threads, "Worker threads (0 = all cores)")->capture_default_str();
+  sub->add_option("--threads", opt->threads, "Worker threads (0 = all cores)")->capture_default_str()->check(thread_count());
   sub->add_flag("--camera", opt->camera,
                 "Also render a webcam's frames of every labelled grasp (JPEG, stored in /frames of the file)");
   auto* o_cw = sub->add_option("--camera-width", opt->camera_options.width,

@@ -49,8 +49,8 @@ void add_sweep(CLI::App& app) {
   sub->add_flag("--quick", *quick, "Shrink a preset (2 folds, 1 seed, 6 epochs; models: 3): for the main job, tests");
   sub->add_option("-o,--output", opt->out_dir, "Folder for results.jsonl and the report")->check(non_empty_path())->required();
   sub->add_option("--workers", opt->workers, "Jobs at once in this process (0 = cores / threads-per-job)")
-      ->capture_default_str()->check(whole_number(0));
-  sub->add_option("--threads-per-job", opt->threads_per_job, "Intra-op threads of each job")->capture_default_str()->check(whole_number(1));
+      ->capture_default_str()->check(thread_count());
+  sub->add_option("--threads-per-job", opt->threads_per_job, "Intra-op threads of each job")->capture_default_str()->check(thread_count(1));
   sub->add_option("--max-jobs", opt->max_jobs, "Run at most N new jobs (N >= 1), then stop (rerun to continue); default: all")->check(whole_number(1));
   sub->add_option("--folds", *folds, "Override the config's folds")->check(whole_number(1, kMaxFolds));
   sub->add_option("--epochs", *epochs, "Override the config's epochs for deep cells")->check(whole_number(1));

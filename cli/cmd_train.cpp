@@ -1,5 +1,7 @@
 // plies train --model SPEC data.h5 [--train-frac 0.95] -o model
 #include <cstdio>
+#include <nlohmann/json.hpp>
+#include <string>
 
 #include "cli/commands.hpp"
 #include "datasets/sequences.hpp"
@@ -16,6 +18,24 @@
 #include "train/image_trainer.hpp"
 
 namespace plies::cli {
+
+namespace {
+
+// "best validation balanced accuracy 0.912 (epoch 7)", or what was kept when
+// nothing was validated (--val-frac 0, or under 3 episodes of a class: the
+// trainer keeps the last epoch).
+std::string validation_summary(const nlohmann::json& training) {
+  const double best = training.value("best_val_bacc", -1.0);
+  const int epoch = training.value("best_epoch", 0);
+  char line[160];
+  if (best < 0)
+    std::snprintf(line, sizeof line, "no validation episodes (--val-frac 0, or too few to spare one): kept the last epoch (%d)",
+                  epoch);
+  else std::snprintf(line, sizeof line, "best validation balanced accuracy %.3f (epoch %d)", best, epoch);
+  return line;
+}
+
+}  // namespace
 
 void add_train(CLI::App& app) {
   auto* sub = app.add_subcommand(
@@ -45,7 +65,7 @@ void add_train(CLI::App& app) {
   sub->add_option("--seed", *seed, "Seed of the split and the model")->capture_default_str()->check(whole_number(0));
   sub->add_option("--threads", *threads,
                   "Threads for fitting; default 1 for classical models, all cores (intra-op) for deep models")
-      ->check(whole_number(0));
+      ->check(thread_count());
   add_deep_train_options(sub, *deep, true);
   auto weights = std::make_shared<std::string>();
   add_image_train_options(sub, *weights);
@@ -60,22 +80,21 @@ void add_train(CLI::App& app) {
     // Usage errors before the data is read.
     const ImageTrainOptions image = is_image_model(ms.name) ? image_train_options(sub, ms, *deep, *weights)
                                                             : ImageTrainOptions{};
+    if (!is_image_model(ms.name) && !is_deep_model(ms.name)) refuse_deep_options(sub, ms.name);
     const Dataset ds = read_dataset(*data);
     if (is_image_model(ms.name)) require_frames(ds, *data);
     const auto sizes = labelled_sizes(ds);
+    const Split split = train_split(ds, sizes, *frac, *seed);  // first: data it refuses gets one line, no notice
     if (const auto unlabelled = unlabelled_episodes(sizes); !unlabelled.empty())
       std::fprintf(stderr, "train: %s\n", left_out_message(unlabelled, ds.num_episodes(), "no labelled reading").c_str());
-    const Split split = train_split(ds, sizes, *frac, *seed);
     if (is_image_model(ms.name)) {
       ImageTrainOptions o = image;
       o.seed = *seed;
       o.threads = sub->count("--threads") ? *threads : 0;
       const ImageModel m = train_image_model(ds, split.train, o);
-      std::printf("trained resnet18 (%d x %d input) on %zu episodes (%lld frames): %d epochs, best validation balanced "
-                  "accuracy %.3f (epoch %d); weights %s%s\n",
+      std::printf("trained resnet18 (%d x %d input) on %zu episodes (%lld frames): %d epochs, %s; weights %s%s\n",
                   m.input, m.input, split.train.size(), m.training.value("train_frames", 0LL),
-                  m.training.value("epochs_run", 0), m.training.value("best_val_bacc", -1.0),
-                  m.training.value("best_epoch", 0), m.weights_source.c_str(),
+                  m.training.value("epochs_run", 0), validation_summary(m.training).c_str(), m.weights_source.c_str(),
                   ds.is_simulated() ? "  [SIMULATED DATA]" : "");
       if (!split.test.empty()) {
         const Evaluation ev = evaluate_image(m, ds, split.test, kDefaultEpisodeRule, *data, o.threads);
@@ -94,9 +113,8 @@ void add_train(CLI::App& app) {
       const DeepArch arch = deep_arch_from_spec(ms, int(ds.num_channels()), int(ds.num_classes()));
       DeepModel m = train_deep(ds, split.train, arch, o, ms.str());
       m.baseline = training_baseline(ds, split.train);  // for the live loop's drift check
-      std::printf("trained %s on %zu episodes: %d epochs, best validation balanced accuracy %.3f (epoch %d)%s\n",
-                  m.spec.c_str(), split.train.size(), m.training.value("epochs_run", 0),
-                  m.training.value("best_val_bacc", -1.0), m.training.value("best_epoch", 0),
+      std::printf("trained %s on %zu episodes: %d epochs, %s%s\n", m.spec.c_str(), split.train.size(),
+                  m.training.value("epochs_run", 0), validation_summary(m.training).c_str(),
                   ds.is_simulated() ? "  [SIMULATED DATA]" : "");
       if (!split.test.empty()) {
         const Evaluation ev = evaluate_deep(m, ds, split.test);

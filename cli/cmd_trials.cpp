@@ -63,7 +63,7 @@ void add_trials(CLI::App& app) {
   sub->add_option("--vote", spec->trial.vote, "Predictions the mode is taken over")->capture_default_str();
   sub->add_option("--threads", spec->threads, "Trials in parallel (0 = all cores; --realtime: 1)")
       ->capture_default_str()
-      ->check(whole_number(0));
+      ->check(thread_count());
   sub->add_flag("--realtime", spec->realtime,
                 "Pace the readings at 400 Hz on absolute deadlines and report latency and deadline misses");
   sub->add_option("--spin-us", spec->spin_us,
@@ -74,7 +74,7 @@ void add_trials(CLI::App& app) {
                   "Trial-world parameters to change, key=value,... (docs/policy.md), e.g. position_sd_mm=0.8,slip=0.05");
   sub->add_option("--policy", *policy_set,
                   "Policy parameters to change, key=value,... (docs/policy.md), e.g. step_mm=1.5,accept_posterior=0.9");
-  sub->add_option("--json", *json, "Write the cell (and every trial's attempts) as JSON to FILE")->check(non_empty_path());
+  sub->add_option("--json", *json, "Write the cell (and every trial's attempts) as JSON to FILE")->check(json_file());
   sub->add_flag("--log", *log, "Print one line per trial: outcome and heights");
   sub->callback([=] {
     check_outputs_spare_inputs({{"--json", *json}}, {*model, *image_model, *cloths});

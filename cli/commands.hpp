@@ -22,6 +22,18 @@ inline CLI::Validator non_empty_path() {
       [](std::string& v) { return v.empty() ? std::string("the path is empty") : std::string(); }, "PATH");
 }
 
+// A --json FILE of a command that prints its table on stdout: '-' would be a
+// file named '-' (where `run --port --json -` means stdout), so it is refused.
+inline CLI::Validator json_file() {
+  return CLI::Validator(
+      [](std::string& v) {
+        return v.empty() ? std::string("the path is empty")
+               : v == "-" ? std::string("'-' is not stdout here (the table is); give a file name")
+                          : std::string();
+      },
+      "FILE");
+}
+
 // A whole-number option in [lo, hi]; checked on the text, so "-1" is not
 // wrapped to 2^64 - 1 by an unsigned option (CLI11's own range checks print
 // the whole double range in their message). With lo >= 0 and no hi, the
@@ -54,6 +66,13 @@ inline CLI::Validator whole_number(long long lo, long long hi = LLONG_MAX) {
       },
       shown);
 }
+
+// --threads and the like: 0 (all cores, where allowed) to kMaxThreads. More
+// threads than cores only slow a run down (a deep `train --threads 100000`
+// had started 17,479 threads when it was stopped), so a count past any
+// machine's cores is a typo, refused as one.
+inline constexpr long long kMaxThreads = 1024;
+inline CLI::Validator thread_count(long long lo = 0) { return whole_number(lo, kMaxThreads); }
 
 // A finite real option >= lo (or > lo when `above`): refuses nan and inf.
 inline CLI::Validator finite_number(double lo, bool above = false) {

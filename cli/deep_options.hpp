@@ -90,4 +90,16 @@ inline ImageTrainOptions image_train_options(const CLI::App* sub, const ModelSpe
   return o;
 }
 
+// A classical model (knn, svm, logreg, forest) trains no epochs: a deep
+// training option given with one is a usage error, as a tactile option is for
+// resnet18 above, never silently ignored.
+inline void refuse_deep_options(const CLI::App* sub, const std::string& model) {
+  for (const char* flag : {"--epochs", "--batch", "--lr", "--window", "--stride", "--burn-in", "--patience", "--val-frac",
+                           "--clip", "--weight-decay", "--aug-offset", "--aug-gain", "--aug-noise", "--no-balance",
+                           "--checkpoint", "--resume", "--metrics"})
+    if (sub->get_option_no_throw(flag) && sub->count(flag))
+      throw UsageError(std::string(flag) + " does not apply to " + model +
+                       " (a classical model: its SPEC holds its parameters, e.g. knn:k=10)");
+}
+
 }  // namespace plies::cli

@@ -213,6 +213,19 @@ ChannelStats channel_stats(const Dataset& ds) {
   return s;
 }
 
+void check_channel_names(const std::vector<std::string>& model_channels, const Dataset& ds,
+                         const std::string& model_path, const std::string& data_path) {
+  if (model_channels == ds.channels) return;
+  const auto list = [](const std::vector<std::string>& v) {
+    std::string s;
+    for (const auto& c : v) s += (s.empty() ? "" : ",") + c;
+    return s;
+  };
+  throw Error(model_path + ": trained on " + std::to_string(model_channels.size()) + " channels (" +
+              list(model_channels) + "), " + data_path + " has " + std::to_string(ds.channels.size()) + " (" +
+              list(ds.channels) + ")");
+}
+
 void check_class_names(const std::vector<std::string>& model_classes, const Dataset& ds, const std::string& model_path,
                        const std::string& data_path) {
   if (model_classes == ds.classes) return;

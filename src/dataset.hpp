@@ -128,5 +128,9 @@ ChannelStats channel_stats(const Dataset& ds);
 // <data_path> has b, a" otherwise.
 void check_class_names(const std::vector<std::string>& model_classes, const Dataset& ds, const std::string& model_path,
                        const std::string& data_path);
+// The same for channels, which a model reads by position: "<model_path>:
+// trained on 15 channels (m0_x,...), <data_path> has 3 (a,b,c)".
+void check_channel_names(const std::vector<std::string>& model_channels, const Dataset& ds,
+                         const std::string& model_path, const std::string& data_path);
 
 }  // namespace plies

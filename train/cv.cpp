@@ -63,13 +63,7 @@ ClassicalModel fit_classical_model(const Dataset& ds, const std::vector<std::siz
 
 void check_model_matches(const ClassicalModel& m, const Dataset& ds, const std::string& model_path,
                          const std::string& data_path) {
-  if (m.channels != ds.channels) {
-    std::string a, b;
-    for (const auto& c : m.channels) a += (a.empty() ? "" : ",") + c;
-    for (const auto& c : ds.channels) b += (b.empty() ? "" : ",") + c;
-    throw Error(model_path + ": trained on " + std::to_string(m.channels.size()) + " channels (" + a + "), " +
-                data_path + " has " + std::to_string(ds.channels.size()) + " (" + b + ")");
-  }
+  check_channel_names(m.channels, ds, model_path, data_path);
   check_class_names(m.classes, ds, model_path, data_path);
 }
 

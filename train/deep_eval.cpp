@@ -9,9 +9,7 @@ namespace plies {
 
 void check_deep_model_matches(const DeepModel& m, const Dataset& ds, const std::string& model_path,
                               const std::string& data_path) {
-  if (m.channels != ds.channels)
-    throw Error(model_path + ": trained on " + std::to_string(m.channels.size()) + " channels, " + data_path +
-                " has " + std::to_string(ds.channels.size()) + " (or other names)");
+  check_channel_names(m.channels, ds, model_path, data_path);
   check_class_names(m.classes, ds, model_path, data_path);
 }
 

@@ -64,6 +64,12 @@ const std::vector<Case>& cases() {
        "plies reproduce --quick --image-weights notes.txt -o rep", 1, "rep"},
       {"options", "a confusion matrix too large to draw", "plies plot confusion big.json -o big.png", 1, "big.png"},
       {"options", "an episode number no class has", "plies plot episodes good.h5 --nth 100 -o plots", 1, "plots"},
+      {"options", "more threads than any machine has cores (a deep fit started 17,479)",
+       "plies train --model mlp:hidden=4 --epochs 1 --threads 100000 good.h5 -o mlp.plies", 2, "mlp.plies"},
+      {"options", "a vote window past the engine's", "plies run --model knn.plies --replay good.h5 --vote 100000000", 2},
+      {"options", "--json - where the table is on stdout", "plies evaluate knn.plies good.h5 --json -", 2, "-"},
+      {"options", "a deep training option for a classical model (it was ignored)",
+       "plies train --model knn good.h5 --epochs 3 -o k.plies", 2, "k.plies"},
 
       {"sweep config", "misspelt key", "plies sweep typo.json good.h5 -o sweep", 2, "sweep"},
       {"sweep config", "not JSON", "plies sweep broken.json good.h5 -o sweep", 2, "sweep"},
@@ -86,21 +92,28 @@ const std::vector<Case>& cases() {
       {"readings", "a NaN reading in the dataset", "plies info nan.h5", 1},
       {"readings", "CSV cell that is not a number",
        "plies import csv badcell --labels badcell/labels.csv --label-column slip -o x.h5", 1, "x.h5"},
+      {"readings", "CSV cell past a 32-bit float's range",
+       "plies import csv bigcell --labels bigcell/labels.csv --label-column slip -o x.h5", 1, "x.h5"},
       {"readings", "CSV cell that is NaN",
        "plies import csv nancell --labels nancell/labels.csv --label-column slip -o x.h5", 1, "x.h5"},
       {"readings", "reskin-dir row with 16 columns", "plies import reskin-dir shortrow -o x.h5", 1, "x.h5"},
       {"readings", "reskin-dir label out of range", "plies import reskin-dir badlabel -o x.h5", 1, "x.h5"},
       {"readings", "data with 3 channels, model with 15", "plies evaluate knn.plies three.h5", 1},
       {"readings", "replay with 3 channels, model with 15", "plies run --model knn.plies --replay three.h5", 1},
+      {"readings", "replay of 15 channels, not the model's (it was a warning)",
+       "plies run --model knn.plies --replay taxels.h5", 1},
       {"CSV import", "labels file lacks the label column",
        "plies import csv csvok --labels csvok/labels.csv --label-column layers -o x.h5", 1, "x.h5"},
       {"CSV import", "labels file names a missing episode file",
        "plies import csv nofile --labels nofile/labels.csv --label-column slip -o x.h5", 1, "x.h5"},
       {"CSV import", "a header that names a column twice",
        "plies import csv dupcol --labels dupcol/labels.csv --label-column slip -o x.h5", 1, "x.h5"},
+      {"CSV import", "labels file names the label column twice",
+       "plies import csv duplabel --labels duplabel/labels.csv --label-column slip -o x.h5", 1, "x.h5"},
       {"CSV import", "directory does not exist", "plies import reskin-dir nodir -o x.h5", 1, "x.h5"},
       {"model file", "missing", "plies evaluate missing.plies good.h5", 1},
       {"model file", "a dataset given as the model", "plies evaluate good.h5 good.h5", 1},
+      {"model file", "a zip archive (a TorchScript export) given as the model", "plies evaluate model.pt good.h5", 1},
       {"model file", "one bit flipped in the weights", "plies evaluate flipped.plies good.h5", 1},
       {"model file", "one bit flipped in the JSON header", "plies evaluate header.plies good.h5", 1},
       {"model file", "truncated", "plies evaluate cut.plies good.h5", 1},
@@ -144,6 +157,9 @@ void make_fixtures(const fs::path& d) {
   plies::Dataset renamed = good;
   renamed.classes = {"none", "one", "two", "three"};
   plies::write_dataset(renamed, (d / "renamed.h5").string());
+  plies::Dataset other_sensor = good;  // 15 channels, not the model's
+  for (std::size_t c = 0; c < other_sensor.channels.size(); ++c) other_sensor.channels[c] = "taxel" + std::to_string(c);
+  plies::write_dataset(other_sensor, (d / "taxels.h5").string());
   ASSERT_EQ(::mkfifo((d / "fifo.csv").c_str(), 0600), 0);
   const std::string h5 = read(d / "good.h5");
   write(d / "cut.h5", h5.substr(0, h5.size() / 2));
@@ -201,13 +217,17 @@ void make_fixtures(const fs::path& d) {
   plies::write_dataset(one, (d / "oneclass.h5").string());
   // CSV folders: one CSV per episode plus labels.csv.
   const std::string header = "t,m0_x,m0_y,m0_z\n", rows = "0,1.5,2.5,3.5\n1,1.6,2.4,3.6\n2,1.7,2.3,3.7\n";
-  for (const char* dir : {"csvok", "badcell", "nancell", "nofile", "dupcol"}) {
+  for (const char* dir : {"csvok", "badcell", "bigcell", "nancell", "nofile", "dupcol", "duplabel"}) {
     write(d / dir / "labels.csv", "file,slip\na.csv,0\nb.csv,1\n");
     write(d / dir / "a.csv", header + rows);
     write(d / dir / "b.csv", header + rows);
   }
   write(d / "badcell" / "b.csv", header + "0,1.5,2.5,3.5\n1,1.6,abc,3.6\n");
   write(d / "nancell" / "b.csv", header + "0,1.5,2.5,3.5\n1,1.6,nan,3.6\n");
+  write(d / "bigcell" / "b.csv", header + "0,1.5,2.5,3.5\n1,1.6,1e39,3.6\n");
+  write(d / "duplabel" / "labels.csv", "file,slip,slip\na.csv,0,1\nb.csv,1,0\n");
+  // A zip archive's signature, as plies export --format torchscript writes one.
+  write(d / "model.pt", std::string("PK\x03\x04\x14\x00\x00\x00\x08\x00", 10) + std::string(200, 'z'));
   fs::remove(d / "nofile" / "b.csv");
   write(d / "dupcol" / "a.csv", "t,m0_x,m0_x,m0_z\n" + rows);
   write(d / "dupcol" / "b.csv", "t,m0_x,m0_x,m0_z\n" + rows);

@@ -52,6 +52,14 @@ TEST(CliClassical, CvWritesJsonAndReport) {
   EXPECT_TRUE(fs::exists(dir / "rep" / "report.md"));
   EXPECT_TRUE(fs::exists(dir / "rep" / "cv.json"));
   EXPECT_GT(fs::file_size(dir / "rep" / "confusion.png"), 1000u);
+  // plot confusion reads cv's own JSON, either level.
+  for (const std::string level : {"reading", "episode"}) {
+    const auto png = dir / ("cv_" + level + ".png");
+    const auto p = run(plies_bin() + " plot confusion " + (dir / "cv.json").string() + " --level " + level + " -o " +
+                       png.string());
+    ASSERT_EQ(p.exit_code, 0) << p.output;
+    EXPECT_GT(fs::file_size(png), 1000u);
+  }
   // The same seed gives the same result; group k-fold runs too.
   const auto again = run(plies_bin() + " cv --model knn:k=10,weights=distance " + slip_h5().string() +
                          " --folds 4 --seed 1 --threads 1 --json " + (dir / "cv2.json").string());
@@ -73,6 +81,17 @@ TEST(CliClassical, TrainEvaluatePredict) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto j = nlohmann::json::parse(std::ifstream(dir / "eval.json"));
   EXPECT_GT(j["reading"]["balanced_accuracy"].get<double>(), 0.9);  // mostly its own training data
+  r = run(plies_bin() + " plot confusion " + (dir / "eval.json").string() + " --level episode -o " +
+          (dir / "eval.png").string());  // evaluate's JSON plots too
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_GT(fs::file_size(dir / "eval.png"), 1000u);
+  // A negative cell is refused naming it (it was drawn).
+  std::ofstream(dir / "neg.json") << R"({"classes": ["a", "b"], "confusion": [[1, -5], [0, 1]]})";
+  r = run(plies_bin() + " plot confusion " + (dir / "neg.json").string() + " -o " + (dir / "neg.png").string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output, "plies: error: " + (dir / "neg.json").string() +
+                          ": \"confusion\" row 0 cell 1 is -5, expected a count or a fraction (>= 0)\n");
+  EXPECT_FALSE(fs::exists(dir / "neg.png"));
   r = run(plies_bin() + " predict " + model + " " + slip_h5().string() + " -o " + (dir / "pred.csv").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   std::ifstream f(dir / "pred.csv");
@@ -147,7 +166,7 @@ TEST(CliClassical, BadInputIsOneLineError) {
       {"evaluate " + data + " " + data, 1, "not a plies model file"},
       {"train --model knn " + data + " --train-frac 1.5 -o " + (dir / "m.plies").string(), 2, "--train-frac"},
       {"train --model knn " + data + " --threads -1 -o " + (dir / "m.plies").string(), 2,
-       "--threads: must be a whole number >= 0, not '-1'"},
+       "--threads: must be a whole number in [0, 1024], not '-1'"},
   };
   for (const auto& c : cases) {
     const bool json = c.args.rfind("train", 0) != 0;  // cv and evaluate take --json
