@@ -161,6 +161,13 @@ py::array readonly_view(py::object owner, const T* data, std::vector<py::ssize_t
   a.attr("setflags")("write"_a = false);
   return a;
 }
+// Episode e of d, Python's way: -1 is the last; IndexError past either end.
+std::size_t episode_index(const Dataset& d, py::ssize_t e) {
+  const auto E = py::ssize_t(d.num_episodes());
+  if (e < 0) e += E;
+  if (e < 0 || e >= E) throw py::index_error("episode " + std::to_string(e) + " of " + std::to_string(E));
+  return std::size_t(e);
+}
 template <class T>
 py::object view(py::object owner, const std::vector<T>& v, std::vector<py::ssize_t> shape) {
   if (v.empty()) return py::none();
@@ -592,29 +599,24 @@ classes: K names; channels: C names; rate_hz: nominal sampling rate.
       .def_property_readonly("simulated", &Dataset::is_simulated, "True if the source says 'simulated'.")
       .def(
           "episode",
-          [](py::object self, py::ssize_t e) {
+          [](py::object self, py::ssize_t i) {
             const auto& d = self.cast<const Dataset&>();
-            const auto E = py::ssize_t(d.num_episodes());
-            if (e < 0) e += E;
-            if (e < 0 || e >= E) throw py::index_error("episode " + std::to_string(e) + " of " + std::to_string(E));
-            return readonly_view(self, d.reading(std::size_t(d.episode_offsets[std::size_t(e)])),
-                                 {py::ssize_t(d.episode_length(std::size_t(e))), py::ssize_t(d.num_channels())});
+            const std::size_t e = episode_index(d, i);
+            return readonly_view(self, d.reading(std::size_t(d.episode_offsets[e])),
+                                 {py::ssize_t(d.episode_length(e)), py::ssize_t(d.num_channels())});
           },
           "e"_a, "float32 [n, C]: the rows of episode e (a read-only view).")
       .def(
           "grasp",
-          [](py::object self, py::ssize_t e) {
+          [](py::object self, py::ssize_t i) {
             const auto& d = self.cast<const Dataset&>();
-            const auto E = py::ssize_t(d.num_episodes());
-            if (e < 0) e += E;
-            if (e < 0 || e >= E) throw py::index_error("episode " + std::to_string(e) + " of " + std::to_string(E));
-            const auto first = std::size_t(d.episode_offsets[std::size_t(e)]);
-            const auto last = std::size_t(d.episode_offsets[std::size_t(e) + 1]);
+            const std::size_t e = episode_index(d, i);
+            const auto first = std::size_t(d.episode_offsets[e]), last = std::size_t(d.episode_offsets[e + 1]);
             std::size_t begin = last, end = last;  // the labelled segment, as datasets/sequences.hpp cuts it
-            for (std::size_t i = first; i < last; ++i)
-              if (d.reading_label(i, std::size_t(e)) >= 0) {
-                if (begin == last) begin = i;
-                end = i + 1;
+            for (std::size_t r = first; r < last; ++r)
+              if (d.reading_label(r, e) >= 0) {
+                if (begin == last) begin = r;
+                end = r + 1;
               }
             if (begin == last) begin = end = first;  // nothing labelled: empty
             return readonly_view(self, d.reading(begin),
