@@ -430,8 +430,11 @@ class Pipeline {
        << " epochs (the reference: 30; best epoch " << tr.value("best_epoch", 0) << "), batch " << io.batch
        << ", Adam lr 1e-3, random crops and horizontal flips; weights " << image_model_->weights_source
        << " (the reference: ImageNet-pretrained). Training took " << fmt("%.1f", train_s) << " s, "
-       << fmt("%.1f", per_epoch) << " s per epoch (" << fmt("%.0f", tr.value("images_per_s", 0.0))
-       << " images/s, " << tr.value("threads", 0) << " threads)";
+       << fmt("%.1f", per_epoch) << " s per epoch ("
+       // A model read back from its file has no throughput (the file keeps no
+       // wall-clock figures, so a rerun writes the same bytes): none is shown.
+       << (tr.contains("images_per_s") ? fmt("%.0f", tr["images_per_s"].get<double>()) + " images/s, " : std::string())
+       << tr.value("threads", 0) << " threads)";
     if (input != 224)
       md << "; the reference recipe (input 224) costs about " << fmt("%.0f", full_scale)
          << " x as much per epoch, about " << fmt("%.0f", per_epoch * full_scale * 30 / 60.0)
