@@ -13,8 +13,10 @@ namespace plies::cli {
 // Adds --epochs, --batch, --lr, --window, --stride, --burn-in, --patience, --val-frac,
 // --clip, --weight-decay, --aug-offset/gain/noise, --no-balance under a "Deep models" group; with
 // `checkpointing`, also --checkpoint, --resume and --metrics.
+inline constexpr const char* kDeepOptionsGroup =
+    "Deep models (mlp, cnn, lstm, bilstm, gru, cnn-lstm, cnn-gru; resnet18 where noted)";
 inline void add_deep_train_options(CLI::App* sub, DeepTrainOptions& o, bool checkpointing) {
-  const std::string g = "Deep models (mlp, cnn, lstm, bilstm, gru, cnn-lstm, cnn-gru; resnet18 where noted)";
+  const std::string g = kDeepOptionsGroup;
   sub->add_option("--epochs", o.epochs, "Maximum epochs (resnet18: 30, every one run unless --patience is given)")->capture_default_str()->group(g);
   sub->add_option("--batch", o.batch, "Windows per batch (resnet18: images, default 64)")->capture_default_str()->group(g);
   sub->add_option("--lr", o.lr, "Adam learning rate (cosine-annealed to lr/20; resnet18: constant, default 1e-3)")->capture_default_str()->group(g);
@@ -93,12 +95,11 @@ inline ImageTrainOptions image_train_options(const CLI::App* sub, const ModelSpe
 // A classical model (knn, svm, logreg, forest) trains no epochs: a deep
 // training option given with one is a usage error, as a tactile option is for
 // resnet18 above, never silently ignored.
+// Every option add_deep_train_options put in its group, so a new one is covered.
 inline void refuse_deep_options(const CLI::App* sub, const std::string& model) {
-  for (const char* flag : {"--epochs", "--batch", "--lr", "--window", "--stride", "--burn-in", "--patience", "--val-frac",
-                           "--clip", "--weight-decay", "--aug-offset", "--aug-gain", "--aug-noise", "--no-balance",
-                           "--checkpoint", "--resume", "--metrics"})
-    if (sub->get_option_no_throw(flag) && sub->count(flag))
-      throw UsageError(std::string(flag) + " does not apply to " + model +
+  for (const CLI::Option* opt : sub->get_options())
+    if (opt->get_group() == kDeepOptionsGroup && opt->count())
+      throw UsageError(opt->get_name() + " does not apply to " + model +
                        " (a classical model: its SPEC holds its parameters, e.g. knn:k=10)");
 }
 
