@@ -386,9 +386,8 @@ void BM_PrecisionAccuracy(benchmark::State& state) {
       std::size_t n = 0, correct = 0, agree = 0, j = 0;
       float max_diff = 0;
       for (std::size_t e : test) {
-        const auto lo = std::size_t(ds.episode_offsets[e]), hi = std::size_t(ds.episode_offsets[e + 1]);
-        std::size_t onset = lo;
-        while (onset < hi && ds.reading_label(onset, e) < 0) ++onset;
+        const auto hi = std::size_t(ds.episode_offsets[e + 1]);
+        const std::size_t onset = ds.labelled_range(e).first;
         eng.reset();
         for (std::size_t i = onset; i < hi; ++i) {
           eng.push(ds.reading(i), pr);

@@ -292,12 +292,8 @@ Replay make_replay(const Dataset& ds, const std::string& source, bool real) {
   for (std::size_t e = 0; e < ds.num_episodes(); ++e) {
     const auto lo = std::size_t(ds.episode_offsets[e]), hi = std::size_t(ds.episode_offsets[e + 1]);
     if (lo == hi) continue;
-    r.reset_at[lo] = 1;  // episode start
-    for (std::size_t i = lo; i < hi; ++i)
-      if (ds.reading_label(i, e) >= 0) {
-        r.reset_at[i] = 1;  // grasp onset: the first labelled reading (plies run does the same)
-        break;
-      }
+    r.reset_at[lo] = 1;                        // episode start
+    r.reset_at[ds.labelled_range(e).first] = 1;  // grasp onset: the first labelled reading (plies run does the same)
     for (std::size_t i = lo; i < hi; ++i) {
       const int32_t y = ds.reading_label(i, e);
       if (y < 0) continue;

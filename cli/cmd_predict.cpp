@@ -110,9 +110,7 @@ static void predict_deep_csv(const ModelFile& file, const std::string& model, co
   Progress bar("predict", ds.num_readings(), "readings");
   for (std::size_t e = 0; e < ds.num_episodes(); ++e) {
     const std::size_t b = std::size_t(ds.episode_offsets[e]), n = ds.episode_length(e);
-    std::size_t onset = 0;
-    while (onset < n && ds.reading_label(b + onset, e) < 0) ++onset;
-    if (onset == n) onset = 0;  // no labelled reading: stream the whole episode
+    const std::size_t onset = ds.labelled_range(e).first - b;  // no labelled reading: 0, the whole episode
     p.resize((n - onset) * K);
     pred.predict(ds.reading(b + onset), n - onset, p.data());
     decisions.begin(e);

@@ -12,15 +12,8 @@ namespace plies {
 std::vector<Segment> labelled_segments(const Dataset& ds, const std::vector<std::size_t>& episodes) {
   std::vector<Segment> out;
   for (const std::size_t e : episodes) {
-    Segment s{e, 0, 0, ds.labels[e]};
-    bool any = false;
-    for (auto i = std::size_t(ds.episode_offsets[e]); i < std::size_t(ds.episode_offsets[e + 1]); ++i) {
-      if (ds.reading_label(i, e) < 0) continue;
-      if (!any) s.begin = i;
-      s.end = i + 1;
-      any = true;
-    }
-    if (any) out.push_back(s);
+    const auto [begin, end] = ds.labelled_range(e);
+    if (begin < end) out.push_back(Segment{e, begin, end, ds.labels[e]});
   }
   return out;
 }

@@ -611,14 +611,7 @@ classes: K names; channels: C names; rate_hz: nominal sampling rate.
           [](py::object self, py::ssize_t i) {
             const auto& d = self.cast<const Dataset&>();
             const std::size_t e = episode_index(d, i);
-            const auto first = std::size_t(d.episode_offsets[e]), last = std::size_t(d.episode_offsets[e + 1]);
-            std::size_t begin = last, end = last;  // the labelled segment, as datasets/sequences.hpp cuts it
-            for (std::size_t r = first; r < last; ++r)
-              if (d.reading_label(r, e) >= 0) {
-                if (begin == last) begin = r;
-                end = r + 1;
-              }
-            if (begin == last) begin = end = first;  // nothing labelled: empty
+            const auto [begin, end] = d.labelled_range(e);  // what datasets/sequences.hpp cuts and streams
             return readonly_view(self, d.reading(begin),
                                  {py::ssize_t(end - begin), py::ssize_t(d.num_channels())});
           },

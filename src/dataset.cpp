@@ -31,6 +31,18 @@ void Dataset::add_episode(const float* rows, std::size_t n, int32_t label, const
   if (row_labels) reading_labels.insert(reading_labels.end(), row_labels, row_labels + n);
 }
 
+std::pair<std::size_t, std::size_t> Dataset::labelled_range(std::size_t e) const {
+  const auto first = std::size_t(episode_offsets[e]), last = std::size_t(episode_offsets[e + 1]);
+  std::size_t begin = last, end = last;
+  for (std::size_t i = first; i < last; ++i)
+    if (reading_label(i, e) >= 0) {
+      if (begin == last) begin = i;
+      end = i + 1;
+    }
+  if (begin == last) return {first, first};
+  return {begin, end};
+}
+
 namespace {
 void validate_frames(const Dataset& ds, const std::string& where);
 }

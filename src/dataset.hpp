@@ -9,6 +9,7 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace plies {
@@ -93,6 +94,11 @@ struct Dataset {
   int32_t reading_label(std::size_t i, std::size_t episode) const {
     return reading_labels.empty() ? labels[episode] : reading_labels[i];
   }
+  // Episode e's labelled span, rows [first, second): from its first labelled
+  // reading to its last, unlabelled ones between them included; empty (first ==
+  // second) when none is labelled. What training cuts windows from and what
+  // evaluation streams a model over, after a reset at its start.
+  std::pair<std::size_t, std::size_t> labelled_range(std::size_t e) const;
   // The CV group of episode e.
   int64_t group(std::size_t e) const { return groups.empty() ? int64_t(e) : groups[e]; }
   // The metadata column of that name, or nullptr.

@@ -15,9 +15,8 @@ TrainingBaseline training_baseline(const Dataset& ds, const std::vector<std::siz
   std::size_t n_rest = 0;
   for (std::size_t e : episodes) {
     const std::size_t first = std::size_t(ds.episode_offsets[e]), n = ds.episode_length(e);
-    std::size_t onset = 0;
-    while (onset < n && ds.reading_label(first + onset, e) < 0) ++onset;
-    const std::size_t m = onset >= 8 && onset < n ? onset : std::min<std::size_t>(20, n);
+    const std::size_t onset = ds.labelled_range(e).first - first;  // 0 when nothing is labelled
+    const std::size_t m = onset >= 8 ? onset : std::min<std::size_t>(20, n);
     for (std::size_t i = 0; i < m; ++i)
       for (std::size_t c = 0; c < C; ++c) {
         const float v = ds.reading(first + i)[c];
