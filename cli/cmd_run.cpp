@@ -135,14 +135,7 @@ void run_replay(const RunOptions& o, Engine& eng) {
   if (N == 0) throw Error(o.replay + ": no readings to replay");
   // Episode of each reading's start and grasp onset (first labelled reading; start if none).
   std::vector<std::size_t> onset(E);
-  for (std::size_t e = 0; e < E; ++e) {
-    onset[e] = std::size_t(ds.episode_offsets[e]);
-    for (auto i = std::size_t(ds.episode_offsets[e]); i < std::size_t(ds.episode_offsets[e + 1]); ++i)
-      if (ds.reading_label(i, e) >= 0) {
-        onset[e] = i;
-        break;
-      }
-  }
+  for (std::size_t e = 0; e < E; ++e) onset[e] = ds.labelled_range(e).first;
   const uint64_t ticks = o.duration > 0 ? uint64_t(o.duration * o.rate) : (o.loop ? UINT64_MAX : N);
   const bool wrap = o.loop || o.duration > 0;
 
@@ -150,7 +143,7 @@ void run_replay(const RunOptions& o, Engine& eng) {
               eng.kind().c_str(), stream::precision_name(eng.model().precision),
               eng.streaming_window() ? (", trailing window " + std::to_string(eng.streaming_window())).c_str() : "",
               o.replay.c_str(), E, N, o.rate,
-              o.duration > 0 ? (", " + std::to_string(o.duration) + " s").c_str() : (o.loop ? ", looping" : ""));
+              o.duration > 0 ? (", " + CLI::detail::to_string(o.duration) + " s").c_str() : (o.loop ? ", looping" : ""));
   const std::string rt = realtime_setup(o.realtime, 80, o.cpu);
   if (!rt.empty()) std::fprintf(stderr, "plies run: could not set up: %s(running without)\n", rt.c_str());
   std::signal(SIGINT, on_sigint);
@@ -410,6 +403,9 @@ void run(const RunOptions& o) {
   if (o.json == "-" && !o.replay.empty()) throw UsageError("--json -: JSON lines are for --port; give a file with --replay");
   check_outputs_spare_inputs({{"--json", o.json == "-" ? "" : o.json}}, {o.model, o.replay});
   Engine eng = Engine::open(o.model, eo);
+  if (!eng.model().deep && eo.precision != stream::Precision::F32)
+    throw UsageError("--precision " + o.precision + ": " + o.model + " is a " + eng.kind() +
+                     " model, which runs exactly; bf16 and int8 are for deep weights");
   if (!o.port.empty()) return run_port(o, eng);
   run_replay(o, eng);
 }
@@ -432,34 +428,55 @@ void add_run(CLI::App& app) {
   auto* replay = sub->add_option("--replay", o->replay, "Dataset to replay (.h5)");
   auto* port = sub->add_option("--port", o->port, "The board's serial port (e.g. /dev/ttyACM0, or plies emulate's --link)");
   replay->excludes(port);
-  sub->add_option("--variant", o->variant, "--port: stream variant, binary (82-byte packets) or ascii")->capture_default_str();
-  sub->add_option("--chips", o->chips, "--port: chips on the board (0 = the model's channels / 3)")
-      ->capture_default_str()->check(whole_number(0, sensor::kMaxChips));
-  sub->add_flag("--each-reading", o->each_reading, "--port: print every reading's prediction while a grasp is on");
+  auto* variant = sub->add_option("--variant", o->variant, "--port: stream variant, binary (82-byte packets) or ascii")
+                      ->capture_default_str();
+  auto* chips = sub->add_option("--chips", o->chips, "--port: chips on the board (0 = the model's channels / 3)")
+                    ->capture_default_str()
+                    ->check(whole_number(0, sensor::kMaxChips));
+  auto* each = sub->add_flag("--each-reading", o->each_reading, "--port: print every reading's prediction while a grasp is on");
   sub->add_flag("--rebaseline", o->rebaseline,
                 "Follow the no-contact field and give the model x - (baseline - training centre), so drift does not "
                 "reach it (docs/sensor.md); without it the drift is only reported");
   sub->add_option("--contact-threshold", o->contact_threshold, "Field change of a chip that means contact, uT (baseline tracking)")
       ->capture_default_str()->check(finite_number(0, true));
-  sub->add_option("--rate", o->rate, "Readings per second")->capture_default_str()->check(finite_number(0, true));
-  sub->add_option("--duration", o->duration, "Replay for this many seconds, wrapping around the dataset (0 = one pass)")
+  auto* rate = sub->add_option("--rate", o->rate, "--replay: readings per second (the board sets its own)")
+                   ->capture_default_str()
+                   ->check(finite_number(0, true));
+  sub->add_option("--duration", o->duration,
+                  "Seconds to run: --replay wraps around the dataset (0 = one pass); --port stops (0 = until 'quit')")
       ->capture_default_str()->check(finite_number(0));
-  sub->add_flag("--loop", o->loop, "Wrap around the dataset until --duration ends or Ctrl-C");
+  auto* loop = sub->add_flag("--loop", o->loop, "--replay: wrap around the dataset until --duration ends or Ctrl-C");
   sub->add_option("--precision", o->precision, "Deep weights: fp32, bf16 or int8")->capture_default_str();
   sub->add_option("--vote", o->vote, "Predictions per vote (the policy's mode window)")->capture_default_str();
   add_rule_option(sub, o->rule)->description(std::string("Episode decision over the last --vote predictions: ") +
                                              kEpisodeRuleNames + " (default mode, the grasp policy's rule)");
-  sub->add_option("--cpu", o->cpu, "Pin the loop to this CPU (-1 = no pinning)")->capture_default_str()->check(whole_number(-1));
-  sub->add_flag("--realtime", o->realtime, "SCHED_FIFO priority 80 and mlockall (needs privileges)");
-  sub->add_option("--spin-us", o->spin_us,
-                  "Wake this many us before each release and busy-wait to it (hides kernel wake-up latency)")
-      ->capture_default_str()->check(finite_number(0));
-  sub->add_option("--episodes-shown", o->episodes_shown, "Episodes listed in the per-episode table")
-      ->capture_default_str()->check(whole_number(0));
+  auto* cpu = sub->add_option("--cpu", o->cpu, "--replay: pin the loop to this CPU (-1 = no pinning)")
+                  ->capture_default_str()
+                  ->check(whole_number(-1));
+  auto* realtime =
+      sub->add_flag("--realtime", o->realtime, "--replay: SCHED_FIFO priority 80 and mlockall (needs privileges)");
+  auto* spin = sub->add_option("--spin-us", o->spin_us,
+                               "--replay: wake this many us before each release and busy-wait to it (hides kernel "
+                               "wake-up latency)")
+                   ->capture_default_str()
+                   ->check(finite_number(0));
+  auto* shown = sub->add_option("--episodes-shown", o->episodes_shown, "--replay: episodes listed in the per-episode table")
+                    ->capture_default_str()
+                    ->check(whole_number(0));
   sub->add_option("--json", o->json, "Also write the results as JSON to this file; with --port, '-' prints JSON lines "
                                      "on stdout instead (events ready, start, reading, decision, link, summary)")
       ->check(non_empty_path());
-  sub->callback([o] { run(*o); });
+  // An option of the other mode did nothing without a word (--replay read
+  // --chips as given); with neither mode given, run() says to give one.
+  const std::vector<CLI::Option*> port_only = {variant, chips, each}, replay_only = {rate, loop, cpu, realtime, spin, shown};
+  sub->callback([=] {
+    if (replay->count() != port->count())
+      for (CLI::Option* x : replay->count() ? port_only : replay_only)
+        if (x->count())
+          throw UsageError(x->get_name() + " is for " + (replay->count() ? "--port" : "--replay") + ", not " +
+                           (replay->count() ? "--replay" : "--port"));
+    run(*o);
+  });
 }
 
 }  // namespace plies::cli
