@@ -87,9 +87,14 @@ void add_evaluate(CLI::App& app) {
     std::printf("%s\n", confusion_markdown(ev.reading.normalised(), ds.classes).c_str());
     std::printf("| class | %ss correct / total | accuracy |\n|---|---|---|\n", unit.c_str());
     const auto rec = ev.reading.recall();
-    for (std::size_t k = 0; k < K; ++k)
-      std::printf("| %s | %lld / %lld | %.3f |\n", ds.classes[k].c_str(), static_cast<long long>(ev.reading.at(k, k)),
-                  static_cast<long long>(ev.reading.support(k)), rec[k]);
+    for (std::size_t k = 0; k < K; ++k) {
+      // A class with no labelled reading here has no accuracy (and no part in
+      // the balanced accuracy): '-', not a 0.000 that reads as all wrong.
+      char acc[16] = "-";
+      if (ev.reading.support(k) > 0) std::snprintf(acc, sizeof acc, "%.3f", rec[k]);
+      std::printf("| %s | %lld / %lld | %s |\n", ds.classes[k].c_str(), static_cast<long long>(ev.reading.at(k, k)),
+                  static_cast<long long>(ev.reading.support(k)), acc);
+    }
     if (!json->empty()) {
       nlohmann::json j;
       j["model"] = *model;

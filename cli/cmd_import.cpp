@@ -27,8 +27,10 @@ std::vector<std::string> comma_list(const std::string& flag, const std::string& 
 }  // namespace
 
 static void report(const Dataset& ds, const std::string& out) {
-  std::printf("wrote %s: %zu episodes, %zu readings, %zu channels, %zu classes, %g Hz\n", out.c_str(),
-              ds.num_episodes(), ds.num_readings(), ds.num_channels(), ds.num_classes(), ds.rate_hz);
+  std::printf("wrote %s: %s, %s, %s, %s, %g Hz\n", out.c_str(), count_of((long long)ds.num_episodes(), "episode").c_str(),
+              count_of((long long)ds.num_readings(), "reading").c_str(),
+              count_of((long long)ds.num_channels(), "channel").c_str(),
+              count_of((long long)ds.num_classes(), "class", "classes").c_str(), ds.rate_hz);
   if (!ds.frames.empty())
     std::printf("frames: %zu of %d x %d (%.1f KiB each), %g fps, crop %d around (%g, %g)\n", ds.frames.size(),
                 ds.frames.width, ds.frames.height, double(ds.frames.encoded.size()) / 1024.0 / double(ds.frames.size()),

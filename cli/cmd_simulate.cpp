@@ -93,9 +93,9 @@ void add_simulate(CLI::App& app) {
     write_dataset(ds, *out);
     std::size_t labelled = 0;
     for (auto l : ds.reading_labels) labelled += l >= 0;
-    std::printf("wrote %s: %zu episodes, %zu readings (%zu labelled), %zu classes, %g Hz, cloth %s [SIMULATED] "
-                "in %.2f s (%.0f readings/s)\n",
-                out->c_str(), ds.num_episodes(), ds.num_readings(), labelled, ds.num_classes(), ds.rate_hz,
+    std::printf("wrote %s: %s, %zu readings (%zu labelled), %s, %g Hz, cloth %s [SIMULATED] in %.2f s (%.0f readings/s)\n",
+                out->c_str(), count_of((long long)ds.num_episodes(), "episode").c_str(), ds.num_readings(), labelled,
+                count_of((long long)ds.num_classes(), "class", "classes").c_str(), ds.rate_hz,
                 opt->cloth.c_str(), secs, double(ds.num_readings()) / std::max(secs, 1e-9));
     const std::size_t relabelled = count_relabelled(ds);
     std::printf("relabelled %zu of %zu episodes: a layer swept past the skin left the pinch, so each is labelled with "

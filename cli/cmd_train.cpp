@@ -92,9 +92,9 @@ void add_train(CLI::App& app) {
       o.seed = *seed;
       o.threads = sub->count("--threads") ? *threads : 0;
       const ImageModel m = train_image_model(ds, split.train, o);
-      std::printf("trained resnet18 (%d x %d input) on %zu episodes (%lld frames): %d epochs, %s; weights %s%s\n",
-                  m.input, m.input, split.train.size(), m.training.value("train_frames", 0LL),
-                  m.training.value("epochs_run", 0), validation_summary(m.training).c_str(), m.weights_source.c_str(),
+      std::printf("trained resnet18 (%d x %d input) on %s (%lld frames): %s, %s; weights %s%s\n", m.input, m.input,
+                  count_of((long long)split.train.size(), "episode").c_str(), m.training.value("train_frames", 0LL),
+                  count_of(m.training.value("epochs_run", 0), "epoch").c_str(), validation_summary(m.training).c_str(), m.weights_source.c_str(),
                   ds.is_simulated() ? "  [SIMULATED DATA]" : "");
       if (!split.test.empty()) {
         const Evaluation ev = evaluate_image(m, ds, split.test, kDefaultEpisodeRule, *data, o.threads);
@@ -113,8 +113,9 @@ void add_train(CLI::App& app) {
       const DeepArch arch = deep_arch_from_spec(ms, int(ds.num_channels()), int(ds.num_classes()));
       DeepModel m = train_deep(ds, split.train, arch, o, ms.str());
       m.baseline = training_baseline(ds, split.train);  // for the live loop's drift check
-      std::printf("trained %s on %zu episodes: %d epochs, %s%s\n", m.spec.c_str(), split.train.size(),
-                  m.training.value("epochs_run", 0), validation_summary(m.training).c_str(),
+      std::printf("trained %s on %s: %s, %s%s\n", m.spec.c_str(),
+                  count_of((long long)split.train.size(), "episode").c_str(),
+                  count_of(m.training.value("epochs_run", 0), "epoch").c_str(), validation_summary(m.training).c_str(),
                   ds.is_simulated() ? "  [SIMULATED DATA]" : "");
       if (!split.test.empty()) {
         const Evaluation ev = evaluate_deep(m, ds, split.test);

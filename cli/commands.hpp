@@ -92,6 +92,11 @@ inline CLI::Validator finite_number(double lo, bool above = false) {
       shown);
 }
 
+// "1 epoch", "3 epochs": a count as plies prints it.
+inline std::string count_of(long long n, const std::string& one, const std::string& many = "") {
+  return std::to_string(n) + " " + (n == 1 ? one : many.empty() ? one + "s" : many);
+}
+
 // --rule RULE: the episode decision (infer/vote.hpp) that a command reports.
 inline CLI::Option* add_rule_option(CLI::App* sub, EpisodeRule& rule) {
   return sub

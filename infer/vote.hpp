@@ -79,8 +79,12 @@ class Vote {
     size_ = head_ = 0;
   }
 
-  // Adds one prediction; an invalid one is skipped. Returns whether it was counted.
-  bool add(const Prediction& p) noexcept PLIES_NONBLOCKING { return p.valid && add(p.label, p.proba.data()); }
+  // Adds one prediction. Skipped (false): an invalid one, or one of another
+  // class count than this vote's K (an engine of another model; its proba
+  // past its own classes would be read as zeros).
+  bool add(const Prediction& p) noexcept PLIES_NONBLOCKING {
+    return p.valid && std::size_t(p.classes) == K_ && add(p.label, p.proba.data());
+  }
   // The same from a label and its probabilities [K]. Skipped (false): a label
   // out of range, or a probability that is negative, NaN or infinite (one
   // such value would decide mean-proba and log-proba for as long as it is held).

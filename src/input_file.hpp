@@ -12,12 +12,16 @@
 namespace plies {
 
 // Throws Error "PATH: no such file" / "PATH: is a directory, not WHAT" /
-// "PATH: not a regular file (a FIFO, socket or device), not WHAT".
+// "PATH: not a regular file (a FIFO, socket or device), not WHAT" /
+// "PATH: cannot read it (REASON)" when the path cannot be followed (a symlink
+// loop, a folder without search permission: "no such file" would mislead).
 inline void require_regular_file(const std::string& path, const std::string& what) {
   namespace fs = std::filesystem;
   std::error_code ec;
   const auto st = fs::status(path, ec);
   if (st.type() == fs::file_type::regular) return;
+  if (ec && ec != std::errc::no_such_file_or_directory && ec != std::errc::not_a_directory)
+    throw Error(path + ": cannot read it (" + ec.message() + ")");
   if (st.type() == fs::file_type::not_found || st.type() == fs::file_type::none || ec)
     throw Error(path + ": no such file");
   if (st.type() == fs::file_type::directory) throw Error(path + ": is a directory, not " + what);

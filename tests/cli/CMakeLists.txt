@@ -1,7 +1,7 @@
 # These tests run the real binary; build it first.
 plies_add_test(test_cli_import_info SOURCES test_cli_import_info.cpp DEPS nlohmann_json::nlohmann_json)
 add_dependencies(test_cli_import_info plies)
-plies_add_test(test_cli_classical SOURCES test_cli_classical.cpp DEPS nlohmann_json::nlohmann_json)
+plies_add_test(test_cli_classical SOURCES test_cli_classical.cpp DEPS plies::core nlohmann_json::nlohmann_json)
 add_dependencies(test_cli_classical plies)
 plies_add_test(test_cli_sweep SOURCES test_cli_sweep.cpp DEPS nlohmann_json::nlohmann_json)
 add_dependencies(test_cli_sweep plies)

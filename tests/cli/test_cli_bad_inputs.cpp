@@ -67,6 +67,10 @@ const std::vector<Case>& cases() {
       {"options", "more threads than any machine has cores (a deep fit started 17,479)",
        "plies train --model mlp:hidden=4 --epochs 1 --threads 100000 good.h5 -o mlp.plies", 2, "mlp.plies"},
       {"options", "a vote window past the engine's", "plies run --model knn.plies --replay good.h5 --vote 100000000", 2},
+      {"options", "a board option with --replay (it was ignored)", "plies run --model knn.plies --replay good.h5 --chips 5",
+       2},
+      {"options", "reduced precision for a classical model (it was ignored)",
+       "plies run --model knn.plies --replay good.h5 --precision int8", 2},
       {"options", "--json - where the table is on stdout", "plies evaluate knn.plies good.h5 --json -", 2, "-"},
       {"options", "a deep training option for a classical model (it was ignored)",
        "plies train --model knn good.h5 --epochs 3 -o k.plies", 2, "k.plies"},
@@ -85,6 +89,7 @@ const std::vector<Case>& cases() {
       {"dataset file", "HDF5 but not a plies dataset", "plies info other.h5", 1},
       {"dataset file", "one bit flipped in /readings", "plies info flipped.h5", 1},
       {"dataset file", "a directory given as the dataset", "plies info csvok", 1},
+      {"dataset file", "a symbolic link to itself (it said 'no such file')", "plies info loop.h5", 1},
       {"dataset file", "two classes of one name", "plies info dupclass.h5", 1},
       {"dataset file", "camera frames whose sensor lies outside the frame", "plies info farsensor.h5", 1},
       {"dataset file", "one class only (nothing to tell apart)", "plies train --model knn oneclass.h5 -o one.plies", 1,
@@ -161,6 +166,7 @@ void make_fixtures(const fs::path& d) {
   for (std::size_t c = 0; c < other_sensor.channels.size(); ++c) other_sensor.channels[c] = "taxel" + std::to_string(c);
   plies::write_dataset(other_sensor, (d / "taxels.h5").string());
   ASSERT_EQ(::mkfifo((d / "fifo.csv").c_str(), 0600), 0);
+  fs::create_symlink("loop.h5", d / "loop.h5");
   const std::string h5 = read(d / "good.h5");
   write(d / "cut.h5", h5.substr(0, h5.size() / 2));
   // A flipped bit in the first reading (found by its bytes).

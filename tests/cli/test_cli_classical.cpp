@@ -9,6 +9,7 @@
 #include <vector>
 #include <nlohmann/json.hpp>
 
+#include "src/hdf5_store.hpp"
 #include "tests/cli/cli_test_util.hpp"
 
 namespace fs = std::filesystem;
@@ -92,6 +93,26 @@ TEST(CliClassical, TrainEvaluatePredict) {
   EXPECT_EQ(r.output, "plies: error: " + (dir / "neg.json").string() +
                           ": \"confusion\" row 0 cell 1 is -5, expected a count or a fraction (>= 0)\n");
   EXPECT_FALSE(fs::exists(dir / "neg.png"));
+  // Data of one class: the other class has no accuracy ('-'; it printed 0.000).
+  {
+    const plies::Dataset slip = plies::read_dataset(slip_h5().string());
+    plies::Dataset only = slip;
+    only.readings.clear();
+    only.labels.clear();
+    only.reading_labels.clear();
+    only.timestamps.clear();
+    only.groups.clear();
+    only.episode_meta.clear();
+    only.episode_offsets = {0};
+    for (std::size_t e = 0; e < slip.num_episodes(); ++e)
+      if (slip.labels[e] == 0)
+        only.add_episode(slip.reading(std::size_t(slip.episode_offsets[e])), slip.episode_length(e), 0);
+    plies::write_dataset(only, (dir / "only0.h5").string());
+  }
+  r = run(plies_bin() + " evaluate " + model + " " + (dir / "only0.h5").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const plies::Dataset slip = plies::read_dataset(slip_h5().string());
+  EXPECT_NE(r.output.find("| " + slip.classes[1] + " | 0 / 0 | - |"), std::string::npos) << r.output;
   r = run(plies_bin() + " predict " + model + " " + slip_h5().string() + " -o " + (dir / "pred.csv").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   std::ifstream f(dir / "pred.csv");

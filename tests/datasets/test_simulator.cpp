@@ -111,6 +111,14 @@ TEST(SimConfig, BadTableNamesFileClothAndField) {
   }
   { std::ofstream(p) << R"({"cloths": [{"name": "x", "friction": -1}]})"; }
   EXPECT_THROW(load_sim_config(p), Error);
+  // The value and the range as given, not std::to_string's 309 digits for 1e308.
+  { std::ofstream(p) << R"({"cloths": [{"name": "x", "friction": 1e308}]})"; }
+  try {
+    load_sim_config(p);
+    FAIL() << "no error for friction 1e308";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), p + ": cloth 'x': \"friction\" = 1e+308 outside [0.05, 3]");
+  }
   { std::ofstream(p) << "{not json"; }
   EXPECT_THROW(load_sim_config(p), Error);
   EXPECT_THROW(load_sim_config((temp_dir() / "missing.json").string()), Error);
@@ -412,6 +420,7 @@ TEST(SimCli, BadArgumentsGiveOneLineAndExit2) {
       {"--episodes-per-class 2 --readings 100", "readings"},
       {"--rate 0", "--rate"},
       {"--sweep-tau -1", "--sweep-tau"},
+      {"--sweep-tau nan", "--sweep-tau must be in [0, 10] s, got nan"},  // JSON's dump had said 'null'
   };
   for (const auto& c : cases) {
     const auto [rc, text] = run_plies("simulate " + c.args + " -q -o " + out);

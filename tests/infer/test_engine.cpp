@@ -403,6 +403,10 @@ TEST(Vote, ModeAndMeanOverTheLastM) {
   EXPECT_EQ(v.mode(), 2);
   Prediction invalid;
   EXPECT_FALSE(v.add(invalid));
+  Prediction other = pred(0);  // from an engine of 3 classes: skipped, as plies_vote_add skips a wrong n
+  other.classes = 3;
+  EXPECT_FALSE(v.add(other));
+  EXPECT_EQ(v.size(), 3u);
   v.add(pred(1));  // window now 1, 2, 1
   v.add(pred(1));  // 2, 1, 1
   EXPECT_EQ(v.mode(), 1);
