@@ -46,7 +46,7 @@ void add_sweep(CLI::App& app) {
                   "models: every model family under 5-fold stratified episode-grouped CV, ranked, the winner's\n"
                   "training command in DIR/winner.txt (new recordings: docs/new-data.md); table3.4 | table3.5 |\n"
                   "table3.6: the reference work's grids");
-  sub->add_flag("--quick", *quick, "Shrink a preset (2 folds, 1 seed, 6 epochs; models: 3): for the main job, tests");
+  sub->add_flag("--quick", *quick, "Shrink a preset (2 folds, 1 seed, 6 epochs; models: 2 folds, 3 epochs): for the main job, tests");
   sub->add_option("-o,--output", opt->out_dir, "Folder for results.jsonl and the report")->check(non_empty_path())->required();
   sub->add_option("--workers", opt->workers, "Jobs at once in this process (0 = cores / threads-per-job)")
       ->capture_default_str()->check(thread_count());
@@ -86,16 +86,17 @@ void add_sweep(CLI::App& app) {
       }
     }
     if (opt->threads_per_job < 1) throw UsageError("--threads-per-job must be at least 1");
-    if (*dry) {
-      std::filesystem::create_directories(opt->out_dir);
+    const Dataset ds = read_dataset(data_path);
+    check_sweep_against_data(c, ds);
+    check_sweep_resume(c, ds, data_path, opt->out_dir, false);  // refused before anything runs
+    opt->data_path = data_path;
+    if (*dry) {  // lists the jobs and makes no folder
       std::set<std::string> done;
       for (const auto& r : read_sweep_rows(opt->out_dir)) done.insert(r.value("job", ""));
       for (const auto& j : sweep_jobs(c))
         std::printf("%s %s\n", done.count(j.id(c)) ? "done" : "todo", j.id(c).c_str());
       return;
     }
-    const Dataset ds = read_dataset(data_path);
-    check_sweep_against_data(c, ds);
     bool root = true;
     std::vector<nlohmann::json> rows =
         launched_by_mpi() ? run_sweep_mpi(ds, c, *opt, root) : run_sweep(ds, c, *opt);

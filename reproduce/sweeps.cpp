@@ -119,6 +119,7 @@ SweepOutcome run_table_sweep(const Dataset& gray, const std::string& table, cons
   }
   SweepRunOptions ro;
   ro.out_dir = dir.string();
+  ro.data_path = "data/gray_towel.h5";
   ro.workers = o.threads;  // 0 = one job per core
   ro.threads_per_job = 1;
   ro.progress = o.progress;

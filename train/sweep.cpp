@@ -20,6 +20,7 @@
 #include <tuple>
 #include <type_traits>
 
+#include "infer/detail/xxh3.hpp"
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
 #include "src/metrics.hpp"
@@ -431,6 +432,96 @@ std::vector<nlohmann::json> read_sweep_rows(const std::string& out_dir) {
   return rows;
 }
 
+namespace {
+
+// A checksum of everything a job reads from the data (not the file's bytes:
+// a copy or a re-write of the same recordings is the same data).
+std::string dataset_fingerprint(const Dataset& ds) {
+  XXH3_state_t st;
+  XXH3_64bits_reset(&st);
+  auto add = [&](const auto& v) {
+    const uint64_t n = v.size();
+    XXH3_64bits_update(&st, &n, sizeof n);
+    if (n) XXH3_64bits_update(&st, v.data(), n * sizeof(v[0]));
+  };
+  add(ds.readings);
+  add(ds.episode_offsets);
+  add(ds.labels);
+  add(ds.reading_labels);
+  add(ds.groups);
+  for (const auto* names : {&ds.classes, &ds.channels})
+    for (const auto& s : *names) add(s);
+  for (const auto& m : ds.episode_meta) {
+    add(m.name);
+    add(m.numbers);
+    for (const auto& t : m.texts) add(t);
+  }
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(XXH3_64bits_digest(&st)));
+  return hex;
+}
+
+nlohmann::json run_identity(const SweepConfig& c, const Dataset& ds, const std::string& data_path) {
+  const nlohmann::json cfg = c.to_json();
+  nlohmann::json j = {{"data",
+                       {{"file", fs::path(data_path).filename().string()},
+                        {"checksum", dataset_fingerprint(ds)},
+                        {"episodes", ds.num_episodes()},
+                        {"readings", ds.num_readings()}}},
+                      {"cv", cfg["cv"]}};
+  // The training options reach deep cells only (an image cell's are in its SPEC, part of the job id).
+  for (const auto& cell : c.cells)
+    if (is_deep_spec(cell.spec)) j["train"] = cfg["train"];
+  return j;
+}
+
+}  // namespace
+
+void check_sweep_resume(const SweepConfig& c, const Dataset& ds, const std::string& data_path,
+                        const std::string& out_dir, bool write) {
+  const fs::path p = fs::path(out_dir) / "run.json";
+  const nlohmann::json now = run_identity(c, ds, data_path);
+  std::ifstream in(p);
+  bool record = !in.is_open();
+  if (!record) {
+    nlohmann::json was;
+    try {
+      in >> was;
+    } catch (const nlohmann::json::exception&) {
+    }
+    const auto is_object = [&](const char* k) { return !was.contains(k) || was[k].is_object(); };
+    if (!was.is_object() || !was.contains("data") || !is_object("data") || !is_object("cv") || !is_object("train"))
+      throw Error(p.string() + ": not a sweep's run record (a damaged sweep folder: delete it, or give another -o)");
+    std::string diff;
+    const auto differs = [&](const std::string& what, const nlohmann::json& a, const nlohmann::json& b) {
+      if (a != b) diff += (diff.empty() ? "" : "; ") + what + " " + a.dump() + " -> " + b.dump();
+    };
+    if (was.value("data", nlohmann::json()).value("checksum", "") != now["data"]["checksum"]) {
+      const auto& d = was.value("data", nlohmann::json::object());
+      diff += "other data (" + d.value("file", std::string("?")) + ", " +
+              std::to_string(d.value("episodes", 0)) + " episodes -> " + now["data"]["file"].get<std::string>() +
+              ", " + std::to_string(ds.num_episodes()) + " episodes)";
+    }
+    for (const char* part : {"cv", "train"}) {
+      if (!now.contains(part)) continue;
+      if (!was.contains(part)) {  // the first deep cells of this DIR: no rows they could disagree with
+        record = true;
+        continue;
+      }
+      const nlohmann::json a = was[part], b = now[part];
+      for (auto it = b.begin(); it != b.end(); ++it)
+        differs(std::string(part) + "." + it.key(), a.value(it.key(), nlohmann::json()), it.value());
+    }
+    if (!diff.empty())
+      throw UsageError(out_dir + ": its rows are of another sweep: " + diff +
+                       ". Give another -o, or delete the folder to start over");
+  }
+  if (write && record) {
+    fs::create_directories(out_dir);
+    write_text_atomic(p.string(), now.dump(2) + "\n");
+  }
+}
+
 void append_sweep_row(const std::string& out_dir, const nlohmann::json& row) {
   const std::string p = (fs::path(out_dir) / kResults).string();
   const std::string line = row.dump() + "\n";
@@ -449,6 +540,7 @@ std::vector<nlohmann::json> run_sweep(const Dataset& ds, const SweepConfig& c, c
   // too few episodes) must leave no DIR behind.
   const auto splits = sweep_splits(ds, c);
   fs::create_directories(opt.out_dir);
+  check_sweep_resume(c, ds, opt.data_path, opt.out_dir, true);
   auto rows = read_sweep_rows(opt.out_dir);
   std::set<std::string> done;
   for (const auto& r : rows) done.insert(r.value("job", ""));

@@ -65,6 +65,7 @@ std::vector<SweepJob> sweep_jobs(const SweepConfig& c);
 
 struct SweepRunOptions {
   std::string out_dir;
+  std::string data_path;    // the data's file (DIR/run.json names it)
   int workers = 0;          // jobs at once in this process; 0 = cores / threads_per_job
   int threads_per_job = 1;  // intra-op threads of each job
   std::size_t max_jobs = 0; // run at most this many new jobs, then stop (0 = all): time-slicing, tests
@@ -82,6 +83,16 @@ std::vector<std::vector<Split>> sweep_splits(const Dataset& ds, const SweepConfi
 // Rows already in DIR/results.jsonl (a torn last line from a kill is cut off).
 std::vector<nlohmann::json> read_sweep_rows(const std::string& out_dir);
 // Appends one row as one line (one write(2) on an O_APPEND file).
+// The resume guard. DIR/run.json records what DIR/results.jsonl's rows were
+// computed from: the data (its file name and a checksum of its contents) and
+// the settings that change a job's result (cv, train). A sweep into a DIR of
+// other data or settings is refused naming what differs (rows are matched by
+// job id alone, so they had been reused under the new data's name).
+// No run.json (a DIR from before it, or a new one): nothing to compare.
+// write: record this run's run.json (the MPI root, or a single process).
+void check_sweep_resume(const SweepConfig& c, const Dataset& ds, const std::string& data_path,
+                        const std::string& out_dir, bool write);
+
 void append_sweep_row(const std::string& out_dir, const nlohmann::json& row);
 
 // Runs the jobs that have no row yet, in this process; returns all rows.

@@ -47,6 +47,7 @@ std::vector<nlohmann::json> run_sweep_mpi(const Dataset& ds, const SweepConfig& 
   std::vector<nlohmann::json> rows;
   if (rank == 0) {
     std::filesystem::create_directories(opt.out_dir);
+    check_sweep_resume(c, ds, opt.data_path, opt.out_dir, true);
     rows = read_sweep_rows(opt.out_dir);
     std::set<std::string> done;
     for (const auto& r : rows) done.insert(r.value("job", ""));

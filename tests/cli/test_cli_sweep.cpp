@@ -2,6 +2,7 @@
 // only the missing jobs, and `mpirun -np 2` giving the single-process rows.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <iterator>
 #include <map>
@@ -104,6 +105,41 @@ TEST(CliSweep, RerunFromItsOwnConfigKeepsTheFile) {
   EXPECT_EQ(r.exit_code, 0) << r.output;
   std::ifstream again(out / "config.json");
   EXPECT_EQ(std::string((std::istreambuf_iterator<char>(again)), {}), saved);
+}
+
+// Rows are matched by job id; DIR/run.json says what they were computed
+// from, so a rerun into DIR with other data or settings is refused (the rows
+// of the first data had been reported under the second's name), while the
+// same data and settings resume, and --dry-run makes no folder.
+TEST(CliSweep, RerunWithOtherDataOrSettingsIsRefused) {
+  const auto dir = fresh_dir("other_run");
+  const auto out = dir / "out";
+  std::ofstream(dir / "mix.json") << R"({"cells": ["knn", {"spec": "mlp:hidden=4", "label": "MLP"}],
+                                         "cv": {"folds": 2}, "seeds": [0], "train": {"epochs": 1}})";
+  const std::string cfg = (dir / "mix.json").string(), data = fixture().data.string();
+  auto r = run(plies_bin() + " sweep " + cfg + " " + data + " -q -o " + out.string() + " --dry-run");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_FALSE(fs::exists(out)) << "--dry-run made the folder";
+  ASSERT_EQ(run(plies_bin() + " sweep " + cfg + " " + data + " -q -o " + out.string()).exit_code, 0);
+  const auto rows = rows_of(out).size();
+  r = run(plies_bin() + " sweep " + cfg + " " + data + " -q -o " + out.string());  // the same: resumes, runs nothing
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(rows_of(out).size(), rows);
+  const auto other = (dir / "other.h5").string();
+  ASSERT_EQ(run(plies_bin() + " simulate --episodes-per-class 5 --seed 4 -q -o " + other).exit_code, 0);
+  r = run(plies_bin() + " sweep " + cfg + " " + other + " -q -o " + out.string());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_EQ(r.output, "plies: " + out.string() +
+                          ": its rows are of another sweep: other data (sim.h5, 20 episodes -> other.h5, 20 episodes). "
+                          "Give another -o, or delete the folder to start over\n");
+  for (const auto& [extra, needle] : std::vector<std::pair<std::string, std::string>>{
+           {" --folds 3", "cv.folds 2 -> 3"}, {" --epochs 2", "train.epochs 1 -> 2"}}) {
+    r = run(plies_bin() + " sweep " + cfg + " " + data + " -q -o " + out.string() + extra);
+    EXPECT_EQ(r.exit_code, 2) << extra << ": " << r.output;
+    EXPECT_NE(r.output.find(needle), std::string::npos) << r.output;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  }
+  EXPECT_EQ(rows_of(out).size(), rows);  // nothing was added
 }
 
 TEST(CliSweep, MpiTwoRanksGiveTheSingleProcessRows) {
