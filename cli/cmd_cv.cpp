@@ -53,7 +53,8 @@ void add_cv(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--seed", opt->split.seed, "Seed of the splits and the models")->capture_default_str()->check(whole_number(0));
   sub->add_option("--group-column", opt->group_column,
-                  "Group episodes by: episode (default), groups (stored), or a per-episode metadata column");
+                  "Group episodes by: episode, groups (stored), or a per-episode metadata column; default: the stored "
+                  "groups if the data has them, else episode");
   sub->add_option("--threads", opt->threads, "Worker threads (folds run in parallel); 0 = all cores")
       ->capture_default_str()->check(thread_count());
   sub->add_option("--json", *json, "Write the full result as JSON to FILE")->check(json_file());

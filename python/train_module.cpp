@@ -101,7 +101,10 @@ void set_deep_options(DeepTrainOptions& o, const py::kwargs& kw, bool checkpoint
       {"metrics", [&](py::handle v) { o.metrics_log = v.cast<std::string>(); }},
   };
   apply_keywords(kw, set, checkpointing ? ckpt : Setters{}, [](const std::string& key, const std::string& known) {
-    return "unknown option '" + key + "'; deep training options are: " + known;
+    // The function's own arguments (folds, scheme, group_column, ...) are bound by name before this: say so,
+    // as a misspelt one lands here.
+    return "unknown option '" + key + "': not an argument of this function (help() lists them), nor a deep "
+           "training option: " + known;
   });
 }
 
@@ -325,8 +328,9 @@ Cross-validates a model with episode-grouped splits, as `plies cv --model SPEC D
 
 spec: a model SPEC (see plies.train). data: a dataset file name or a plies.Dataset.
 folds: default 100 for scheme "paper", 5 otherwise. scheme: "paper", "group-kfold" or
-    "stratified-group-kfold". train_frac: "paper" only. group_column: "" (episodes),
-    "groups" or a per-episode metadata column. rule: the episode decision reported first
+    "stratified-group-kfold". train_frac: "paper" only. group_column: "" (the stored
+    groups if the data has them, else episodes), "episode", "groups" or a per-episode
+    metadata column. rule: the episode decision reported first
     ("log-proba", "mode", "mean-proba", "last"; every rule is scored).
 threads: worker threads (0 = all cores). Deep models take the training options of plies.train
     by keyword (epochs=..., window=..., ...), resnet18 its options (epochs, batch, lr, patience,

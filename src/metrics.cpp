@@ -73,14 +73,22 @@ std::vector<double> ConfusionMatrix::normalised() const {
   return m;
 }
 
-std::vector<double> mean_matrix(const std::vector<std::vector<double>>& ms) {
-  if (ms.empty()) return {};
-  std::vector<double> out(ms[0].size(), 0.0);
-  for (const auto& m : ms) {
-    if (m.size() != out.size()) throw Error("mean_matrix: matrices of different sizes");
-    for (std::size_t i = 0; i < m.size(); ++i) out[i] += m[i];
+std::vector<double> mean_normalised(const std::vector<ConfusionMatrix>& folds) {
+  if (folds.empty()) return {};
+  const std::size_t K = folds[0].K;
+  std::vector<double> out(K * K, 0.0);
+  std::vector<std::size_t> n(K, 0);
+  for (const auto& f : folds) {
+    if (f.K != K) throw Error("mean_normalised: matrices of different sizes");
+    const auto m = f.normalised();
+    for (std::size_t t = 0; t < K; ++t) {
+      if (f.support(t) == 0) continue;
+      ++n[t];
+      for (std::size_t p = 0; p < K; ++p) out[t * K + p] += m[t * K + p];
+    }
   }
-  for (auto& v : out) v /= double(ms.size());
+  for (std::size_t t = 0; t < K; ++t)
+    for (std::size_t p = 0; n[t] && p < K; ++p) out[t * K + p] /= double(n[t]);
   return out;
 }
 

@@ -35,8 +35,11 @@ struct ConfusionMatrix {
 // A row-major [K, K] matrix as K rows (what the heatmap plot takes).
 std::vector<std::vector<double>> matrix_rows(const std::vector<double>& m, std::size_t K);
 
-// Elementwise mean of several [K, K] normalised matrices (the CV average).
-std::vector<double> mean_matrix(const std::vector<std::vector<double>>& ms);
+// The CV average of the folds' normalised matrices [K, K]: row t is the mean
+// of row t over the folds whose test set holds class t (a fold without it
+// has no row t to average; counting its zero row had put 0.8 on a diagonal
+// whose every reading was right). A class in no fold's test set: a zero row.
+std::vector<double> mean_normalised(const std::vector<ConfusionMatrix>& folds);
 
 // Mean and population std (numpy's default ddof=0).
 struct MeanStd {

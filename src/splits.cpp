@@ -86,9 +86,15 @@ std::string episode_list(const std::vector<std::size_t>& episodes) {
   return episodes.size() > 10 ? s + ", ..." : s;
 }
 
+std::string grouping_name(const Dataset& ds, const std::string& column) {
+  if (!column.empty()) return column;
+  return ds.groups.empty() ? "episode" : "groups";
+}
+
 std::vector<int64_t> episode_groups(const Dataset& ds, const std::string& column) {
   const std::size_t E = ds.num_episodes();
   std::vector<int64_t> g(E);
+  if (column.empty() && !ds.groups.empty()) return ds.groups;
   if (column.empty() || column == "episode") {
     std::iota(g.begin(), g.end(), int64_t(0));
     return g;

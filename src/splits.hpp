@@ -54,11 +54,15 @@ std::vector<Split> make_splits(const std::vector<int32_t>& labels, const std::ve
                                const std::vector<std::size_t>& sizes, const std::vector<std::string>& classes,
                                const SplitOptions& opt);
 
-// Group id of every episode from `column`: "" or "episode" = one group per
-// episode; "groups" = the dataset's stored groups; otherwise a per-episode
-// metadata column (its distinct values numbered in order of appearance).
-// UsageError naming the column and listing the available ones.
+// Group id of every episode from `column`: "" = the dataset's stored groups
+// if it has them (docs/dataset-format.md: absent, one group per episode),
+// else one group per episode; "episode" = one group per episode; "groups" =
+// the stored groups; otherwise a per-episode metadata column (its distinct
+// values numbered in order of appearance). UsageError naming the column and
+// listing the available ones.
 std::vector<int64_t> episode_groups(const Dataset& ds, const std::string& column);
+// What `column` groups DS by, as reports name it: "groups", "episode" or the column.
+std::string grouping_name(const Dataset& ds, const std::string& column);
 
 // make_splits over the episodes of `ds`; an Error about the data (too few
 // groups, a class in too few groups) names the file `ds` was read from.

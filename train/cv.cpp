@@ -155,12 +155,13 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
   } catch (const UsageError&) {
     throw;
   } catch (const Error& e) {  // too few groups: say what was grouped by
-    throw Error(std::string(e.what()) + " (groups: " +
-                (opt.group_column.empty() ? std::string("episodes") : "--group-column " + opt.group_column) + ")");
+    throw Error(std::string(e.what()) + " (grouped by " +
+                (opt.group_column.empty() ? grouping_name(ds, "") : "--group-column " + opt.group_column) + ")");
   }
 
   CvResult r;
   r.options = opt;
+  r.options.group_column = grouping_name(ds, opt.group_column);  // what the report says it grouped by
   r.options.spec = spec.str();
   // kNN folds use the spec's algorithm (auto: the tree from 4,096 training
   // readings). Both searches are exact, so the neighbours are the same; the
@@ -231,15 +232,15 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
   if (err) std::rethrow_exception(err);
 
   std::vector<double> ba, eba, acc;
-  std::vector<std::vector<double>> cms, ecms;
+  std::vector<ConfusionMatrix> cms, ecms;
   r.pooled = ConfusionMatrix(K);
   r.episode_pooled = ConfusionMatrix(K);
   for (const auto& f : r.folds) {
     ba.push_back(f.balanced_accuracy);
     eba.push_back(f.episode_balanced_accuracy);
     acc.push_back(f.accuracy);
-    cms.push_back(f.reading.normalised());
-    ecms.push_back(f.episode.normalised());
+    cms.push_back(f.reading);
+    ecms.push_back(f.episode);
     r.pooled += f.reading;
     r.episode_pooled += f.episode;
   }
@@ -251,8 +252,8 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
     for (const auto& f : r.folds) v.push_back(f.episode_balanced_accuracy_by_rule[k]);
     r.episode_by_rule[k] = mean_std(v);
   }
-  r.confusion = mean_matrix(cms);
-  r.episode_confusion = mean_matrix(ecms);
+  r.confusion = mean_normalised(cms);
+  r.episode_confusion = mean_normalised(ecms);
   r.unscored = unlabelled_episodes(sizes);
   r.elapsed_seconds = seconds_since(t0);
   return r;

@@ -326,9 +326,18 @@ TEST(CliClassical, OneClassIsRefused) {
   }
   EXPECT_FALSE(fs::exists(dir / "m.plies"));
   // A class in one episode cannot be both trained on and tested: the error names the file too.
-  const auto few = import_labelled(fresh_dir("one_of_a_class"), "seq", {"0", "0", "1"});
+  const auto few_dir = fresh_dir("one_of_a_class");
+  const auto few = import_labelled(few_dir, "seq", {"0", "0", "1"});
+  {  // the import says so (a typo in a label, most often), and goes on
+    const auto again = run(plies_bin() + " import csv " + (few_dir / "seq").string() + " --labels " +
+                           (few_dir / "seq" / "labels.csv").string() + " --label-column kind -o " +
+                           (few_dir / "again.h5").string());
+    EXPECT_EQ(again.exit_code, 0) << again.output;
+    EXPECT_NE(again.output.find("plies import: note: class '1' has 1 episode (a typo in a label?"), std::string::npos)
+        << again.output;
+  }
   const auto r = run(plies_bin() + " cv --model knn " + few + " --scheme paper");
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_EQ(r.output, "plies: error: " + few + ": class '1' has 1 episode group; the paper split needs at least 2 "
-                      "per class (one to train, one to test) (groups: episodes)\n");
+                      "per class (one to train, one to test) (grouped by episode)\n");
 }

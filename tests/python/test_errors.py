@@ -72,7 +72,7 @@ def test_bad_precision_and_spec_like_the_cli():
         plies.train("knn:k=0", fixture_file("slip.h5"), "unused.plies")
     code, _, err = plies_cli("train", "--model", "knn:k=0", fixture_file("slip.h5"), "-o", "unused.plies")
     assert code == 2 and cli_message(err) == one_line(e)
-    with pytest.raises(plies.UsageError, match="unknown option 'epoch'"):
+    with pytest.raises(plies.UsageError, match="unknown option 'epoch': not an argument of this function"):
         plies.cv("gru", fixture_file("slip.h5"), folds=2, epoch=3)
 
 

@@ -47,8 +47,15 @@ TEST(Metrics, MeanStdIsPopulationStd) {
   EXPECT_EQ(mean_std({}).mean, 0.0);
 }
 
-TEST(Metrics, MeanMatrixAndMarkdown) {
-  const auto m = mean_matrix({{1, 0, 0, 1}, {0.5, 0.5, 0, 1}});
+TEST(Metrics, MeanNormalisedAndMarkdown) {
+  ConfusionMatrix a(2), b(2), c(2);
+  a.add(0, 0);
+  a.add(1, 1);
+  b.add(0, 0);
+  b.add(0, 1);
+  b.add(1, 1);
+  c.add(1, 1);  // no class 0 in this fold: its row 0 is left out of the mean (0.75, not 0.5)
+  const auto m = mean_normalised({a, b, c});
   EXPECT_EQ(m, (std::vector<double>{0.75, 0.25, 0, 1}));
   const std::string md = confusion_markdown(m, {"0 layers", "1 layer"});
   EXPECT_NE(md.find("| true \\ predicted | 0 layers | 1 layer |"), std::string::npos) << md;

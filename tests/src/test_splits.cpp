@@ -149,3 +149,21 @@ TEST(Splits, EpisodesWithoutLabelledReadingsTakeNoPart) {
     EXPECT_EQ(std::count(f.test.begin(), f.test.end(), 0u), 0);
   }
 }
+
+// Stored groups are what an unspecified grouping means (docs/dataset-format.md:
+// "Absent: one group per episode"); cv had grouped by episode unless told
+// --group-column groups, so sessions straddled folds without a word.
+TEST(Splits, StoredGroupsAreTheDefaultGrouping) {
+  Dataset ds;
+  ds.channels = {"x"};
+  ds.classes = {"a", "b"};
+  const float r[2] = {0, 1};
+  for (int e = 0; e < 4; ++e) ds.add_episode(r, 2, e % 2);
+  EXPECT_EQ(episode_groups(ds, ""), (std::vector<int64_t>{0, 1, 2, 3}));
+  EXPECT_EQ(grouping_name(ds, ""), "episode");
+  ds.groups = {7, 7, 9, 9};
+  EXPECT_EQ(episode_groups(ds, ""), ds.groups);
+  EXPECT_EQ(grouping_name(ds, ""), "groups");
+  EXPECT_EQ(episode_groups(ds, "episode"), (std::vector<int64_t>{0, 1, 2, 3}));
+  EXPECT_EQ(grouping_name(ds, "episode"), "episode");
+}
