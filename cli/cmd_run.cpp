@@ -43,7 +43,7 @@ struct RunOptions {
   int chips = 0;
   bool each_reading = false, rebaseline = false;
   double contact_threshold = 25;
-  double rate = 400.0;
+  double rate = 0;  // --replay: readings per second; 0 = the dataset's rate (400 Hz if it has none)
   double duration = 0;  // seconds; 0 = one pass over the dataset
   bool loop = false;
   int vote = 160;
@@ -121,10 +121,14 @@ void print_histogram(const char* name, const LatencyHistogram& h) {
               double(h.max()) / 1e3, h.mean() / 1e3);
 }
 
-void run_replay(const RunOptions& o, Engine& eng) {
+void run_replay(const RunOptions& given, Engine& eng) {
+  const Dataset ds = read_dataset(given.replay);
+  // The recording's own rate unless told otherwise (a 100 Hz recording was
+  // replayed at 400 Hz, where "the real rate" was promised).
+  RunOptions o = given;
+  if (o.rate == 0) o.rate = ds.rate_hz > 0 ? ds.rate_hz : 400.0;
   if (!(o.rate >= 1 && o.rate <= 100000)) throw UsageError("--rate: must be in [1, 100000] Hz");
   if (o.spin_us < 0 || o.spin_us * 1e-6 * o.rate >= 1) throw UsageError("--spin-us: must be >= 0 and below the period");
-  const Dataset ds = read_dataset(o.replay);
   if (ds.num_channels() != eng.channels())
     throw Error(o.replay + ": " + std::to_string(ds.num_channels()) + " channels per reading, the model " + o.model +
                 " expects " + std::to_string(eng.channels()));
@@ -439,8 +443,9 @@ void add_run(CLI::App& app) {
                 "reach it (docs/sensor.md); without it the drift is only reported");
   sub->add_option("--contact-threshold", o->contact_threshold, "Field change of a chip that means contact, uT (baseline tracking)")
       ->capture_default_str()->check(finite_number(0, true));
-  auto* rate = sub->add_option("--rate", o->rate, "--replay: readings per second (the board sets its own)")
-                   ->capture_default_str()
+  auto* rate = sub->add_option("--rate", o->rate,
+                               "--replay: readings per second (default: the dataset's rate, 400 if it stores none; "
+                               "the board sets its own)")
                    ->check(finite_number(0, true));
   sub->add_option("--duration", o->duration,
                   "Seconds to run: --replay wraps around the dataset (0 = one pass); --port stops (0 = until 'quit')")

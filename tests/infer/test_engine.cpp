@@ -645,9 +645,17 @@ TEST(PliesRun, ReplaysAndReportsLatencyAndEpisodes) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   std::ifstream jf2(json);
   EXPECT_EQ(nlohmann::json::parse(jf2)["readings"].get<int>(), 800);
+  // Without --rate, the dataset's own rate (100 Hz here; it was always 400).
+  r = test::run(plies + " run --model " + model + " --replay " + h5 + " --duration 0.05 --json " + json);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("readings at 100 Hz"), std::string::npos) << r.output;
+  std::ifstream jf3(json);
+  const auto j3 = nlohmann::json::parse(jf3);
+  EXPECT_EQ(j3["rate_hz"].get<double>(), 100.0);
+  EXPECT_EQ(j3["readings"].get<int>(), 5);
   // Usage errors exit 2, a model that does not fit the data exits 1 naming the file.
   EXPECT_EQ(test::run(plies + " run --model " + model + " --replay " + h5 + " --precision fp8").exit_code, 2);
-  EXPECT_EQ(test::run(plies + " run --model " + model + " --replay " + h5 + " --spin-us 3000").exit_code, 2);
+  EXPECT_EQ(test::run(plies + " run --model " + model + " --replay " + h5 + " --rate 400 --spin-us 3000").exit_code, 2);
   const auto arch7 = test::make_arch(DeepKind::Gru, 7, 3, 8, 1);
   const auto model7 = tmp("run_model7.plies").string();
   save_deep_model(test::random_deep_model(arch7, 1), model7);
