@@ -1,5 +1,6 @@
 // plies import reskin-dir|csv: recordings on disk -> a plies dataset file.
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -13,11 +14,21 @@ namespace plies::cli {
 
 namespace {
 // "a,b,c" -> {a, b, c}; an empty name (",", "a,", "a,,b") is a usage error.
+std::string lower_copy(std::string s) {
+  for (auto& ch : s) ch = char(std::tolower(static_cast<unsigned char>(ch)));
+  return s;
+}
+
+// Names separated by commas; spaces around each are dropped ("a, b" is a and
+// b: the label ' b' had been unknown).
 std::vector<std::string> comma_list(const std::string& flag, const std::string& text) {
   std::vector<std::string> out;
   for (std::size_t b = 0;;) {
     const std::size_t e = std::min(text.find(',', b), text.size());
-    out.push_back(text.substr(b, e - b));
+    std::size_t lo = b, hi = e;
+    while (lo < hi && text[lo] == ' ') ++lo;
+    while (hi > lo && text[hi - 1] == ' ') --hi;
+    out.push_back(text.substr(lo, hi - lo));
     if (out.back().empty())
       throw UsageError(flag + " '" + text + "': expected names separated by commas, with none empty");
     if (e == text.size()) return out;
@@ -31,6 +42,20 @@ static void report(const Dataset& ds, const std::string& out) {
               count_of((long long)ds.num_readings(), "reading").c_str(),
               count_of((long long)ds.num_channels(), "channel").c_str(),
               count_of((long long)ds.num_classes(), "class", "classes").c_str(), ds.rate_hz);
+  // What is legal but is most often a slip in the labels or the files: said, not refused.
+  const ClassCounts counts = count_classes(ds);
+  for (std::size_t k = 0; k < ds.num_classes(); ++k)
+    if (counts.episodes[k] < 2)
+      std::fprintf(stderr,
+                   "plies import: note: class '%s' has %s (a typo in a label? cross-validation needs at least 2 "
+                   "per class)\n",
+                   ds.classes[k].c_str(), count_of((long long)counts.episodes[k], "episode").c_str());
+  std::size_t single = 0, first_single = 0;
+  for (std::size_t e = ds.num_episodes(); e-- > 0;)
+    if (ds.episode_length(e) == 1) ++single, first_single = e;
+  if (single)
+    std::fprintf(stderr, "plies import: note: %s of one reading (the first: episode %zu)\n",
+                 count_of((long long)single, "episode").c_str(), first_single);
   if (!ds.frames.empty())
     std::printf("frames: %zu of %d x %d (%.1f KiB each), %g fps, crop %d around (%g, %g)\n", ds.frames.size(),
                 ds.frames.width, ds.frames.height, double(ds.frames.encoded.size()) / 1024.0 / double(ds.frames.size()),
@@ -115,6 +140,9 @@ void add_import(CLI::App& app) {
     sub->add_option("--channels", *channels,
                     "Glob patterns over header names to keep as channels, comma-separated (e.g. 'b1_*'); default: all");
     sub->add_option("--classes", *classes, "Class names in order (comma-separated); other labels are errors");
+    sub->add_option("--time-column", opt->time_column,
+                    "Header column of each reading's time in seconds (e.g. Unix time): stored as the timestamps, "
+                    "from each episode's first reading, not as a channel");
     sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(finite_number(0, true));
     sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(non_empty_path())->required();
     add_frame_options(sub, opt->frames, "FRAMES/<episode file stem>/ (e.g. FRAMES/seq_002/ for seq_002.csv)");
@@ -128,6 +156,16 @@ void add_import(CLI::App& app) {
       check_outputs_spare_inputs({{"-o", *out}}, read);
       write_dataset(ds, *out);
       report(ds, *out);
+      // A clock read as a sensor value is a feature that tells episodes apart by when they were recorded.
+      if (o.time_column.empty())
+        for (const auto& c : ds.channels) {
+          const std::string n = lower_copy(c);
+          if (n == "t" || n == "time" || n == "timestamp" || n == "time_s" || n == "ts" || n == "stamp")
+            std::fprintf(stderr,
+                         "plies import: note: column '%s' is imported as a channel; if it is the time, "
+                         "--time-column %s stores it as the timestamps instead\n",
+                         c.c_str(), c.c_str());
+        }
     });
   }
 }

@@ -263,7 +263,8 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
   // Every episode CSV in DIR must have a label (the labels file itself excepted).
   const fs::path labels_abs = fs::weakly_canonical(opt.labels_file);
   for (const auto& p : sorted_entries(dir, false)) {
-    if (p.extension() != ".csv" || fs::weakly_canonical(p) == labels_abs) continue;
+    // Any case: an unlisted E12.CSV had been skipped without a word.
+    if (lower(p.extension().string()) != ".csv" || fs::weakly_canonical(p) == labels_abs) continue;
     if (!seen.count(p.filename().string()))
       throw Error(p.string() + ": no label for this episode in " + opt.labels_file);
   }
@@ -294,7 +295,9 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
   ds.source = "imported: csv " + dir;
   std::vector<std::size_t> picked;  // header columns kept as channels
   std::vector<std::string> header;  // header of the first episode, every file must match
+  std::size_t time_col = SIZE_MAX;  // --time-column's index in the header
   std::vector<float> rows;
+  std::vector<double> times;
   for (std::size_t e = 0; e < files.size(); ++e) {
     const fs::path file = fs::path(dir) / files[e];
     const auto it = class_index.find(label_text[e]);
@@ -312,7 +315,16 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
     std::vector<std::string> h(csv.row(0).begin(), csv.row(0).end());
     if (e == 0) {
       header = h;
+      if (!opt.time_column.empty()) {
+        time_col = std::size_t(std::find(h.begin(), h.end(), opt.time_column) - h.begin());
+        if (time_col == h.size()) {
+          std::string have;
+          for (const auto& c : h) have += (have.empty() ? "" : ", ") + c;
+          throw Error(csv.where(0) + "no column '" + opt.time_column + "' (--time-column; columns: " + have + ")");
+        }
+      }
       for (std::size_t c = 0; c < h.size(); ++c) {
+        if (c == time_col) continue;
         bool keep = opt.channel_patterns.empty();
         for (const auto& pat : opt.channel_patterns) keep |= fnmatch(pat.c_str(), h[c].c_str(), 0) == 0;
         if (keep) picked.push_back(c);
@@ -325,17 +337,42 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
         ds.channels.push_back(h[c]);
       }
     } else if (h != header) {
-      throw Error(csv.where(0) + "header differs from the first episode's (" + (fs::path(dir) / files[0]).string() + ")");
+      // Say how: the names one has and the other lacks, or their order.
+      auto missing = [](const std::vector<std::string>& a, const std::vector<std::string>& b) {
+        std::string s;
+        for (const auto& x : a)
+          if (std::find(b.begin(), b.end(), x) == b.end()) s += (s.empty() ? "'" : ", '") + x + "'";
+        return s;
+      };
+      const std::string lacks = missing(header, h), extra = missing(h, header);
+      std::string how = std::to_string(h.size()) + " columns, the first episode's " + std::to_string(header.size());
+      if (!lacks.empty()) how += "; lacks " + lacks;
+      if (!extra.empty()) how += "; has " + extra + " beside them";
+      if (lacks.empty() && extra.empty()) how = "the same columns in another order";
+      throw Error(csv.where(0) + "header differs from the first episode's (" + (fs::path(dir) / files[0]).string() +
+                  "): " + how);
     }
     if (csv.rows() < 2) throw Error(file.string() + ": empty episode (a header but no readings)");
     rows.clear();
+    times.clear();
     for (std::size_t r = 1; r < csv.rows(); ++r) {
       if (csv.row(r).size() != header.size())
         throw Error(csv.where(r) + "has " + std::to_string(csv.row(r).size()) + " columns, expected " +
                     std::to_string(header.size()));
       for (auto c : picked) rows.push_back(csv.number_f(r, c, header[c]));
+      if (time_col != SIZE_MAX) {
+        // Kept in double (Unix seconds lose their milliseconds in a float
+        // channel) and stored from the episode's first reading, as the format says.
+        const double t = csv.number(r, time_col, header[time_col]);
+        if (!times.empty() && t < times.back())
+          throw Error(csv.where(r) + "column " + std::to_string(time_col + 1) + " (" + header[time_col] + "): " +
+                      std::string(csv.row(r)[time_col]) + " is before the previous reading's time (--time-column must not decrease)");
+        times.push_back(t);
+      }
     }
-    ds.add_episode(rows.data(), csv.rows() - 1, it->second);
+    for (std::size_t i = 1; i < times.size(); ++i) times[i] -= times[0];
+    if (!times.empty()) times[0] = 0;
+    ds.add_episode(rows.data(), csv.rows() - 1, it->second, times.empty() ? nullptr : times.data());
   }
 
   // Remaining columns of the labels file: per-episode metadata, numeric when every value is.

@@ -119,6 +119,20 @@ TEST(ImportCsv, StringLabelsAndMetadata) {
   EXPECT_EQ(ds.meta("cloth")->texts[1], "white");
 }
 
+// --time-column: the clock is the timestamps (seconds from each episode's
+// first reading, in double: Unix time in a float channel lost its
+// milliseconds and read as a constant), not a channel.
+TEST(ImportCsv, TimeColumnFillsTheTimestamps) {
+  const auto root = csv_tree("time");
+  write(root / "a.csv", "x,y,t\n1,2,1700000000.25\n3,4,1700000000.5\n");
+  auto o = csv_opts(root);
+  o.channel_patterns.clear();  // every column but the time
+  o.time_column = "t";
+  const Dataset ds = import_csv_dir(root.string(), o);
+  EXPECT_EQ(ds.channels, (std::vector<std::string>{"x", "y"}));
+  EXPECT_EQ(ds.timestamps, (std::vector<double>{0, 0.25, 0, 0, 1}));
+}
+
 TEST(ImportCsv, BadInputsNameTheirPlace) {
   {
     const auto root = csv_tree("missing");
@@ -165,7 +179,27 @@ TEST(ImportCsv, BadInputsNameTheirPlace) {
   {
     const auto root = csv_tree("header");
     write(root / "c.csv", "x,z,t\n7,8,0\n");
-    expect_error([&] { import_csv_dir(root.string(), csv_opts(root)); }, {"c.csv:1", "header differs"});
+    expect_error([&] { import_csv_dir(root.string(), csv_opts(root)); },
+                 {"c.csv:1", "header differs", "a.csv): 3 columns, the first episode's 3; lacks 'y'; has 'z' beside them"});
+    write(root / "c.csv", "x,t\n7,0\n");
+    expect_error([&] { import_csv_dir(root.string(), csv_opts(root)); },
+                 {"c.csv:1", "2 columns, the first episode's 3; lacks 'y'"});
+    write(root / "c.csv", "y,x,t\n7,8,0\n");
+    expect_error([&] { import_csv_dir(root.string(), csv_opts(root)); }, {"the same columns in another order"});
+  }
+  {
+    const auto root = csv_tree("upper_case");  // E.CSV had been skipped without a word
+    write(root / "E.CSV", "x,y,t\n1,1,1\n");
+    expect_error([&] { import_csv_dir(root.string(), csv_opts(root)); }, {"E.CSV", "no label"});
+  }
+  {
+    const auto root = csv_tree("time_backwards");
+    write(root / "c.csv", "x,y,t\n7,8,2\n9,10,1\n");
+    auto o = csv_opts(root);
+    o.time_column = "t";
+    expect_error([&] { import_csv_dir(root.string(), o); }, {"c.csv:3", "column 3 (t): 1 is before the previous"});
+    o.time_column = "clock";
+    expect_error([&] { import_csv_dir(root.string(), o); }, {"a.csv:1", "no column 'clock' (--time-column; columns: x, y, t)"});
   }
   expect_error([&] { import_csv_dir("/nonexistent/plies", csv_opts("/nonexistent/plies")); }, {"/nonexistent/plies"});
 }
