@@ -31,7 +31,13 @@ std::string validation_summary(const nlohmann::json& training) {
   if (best < 0)
     std::snprintf(line, sizeof line, "no validation episodes (--val-frac 0, or too few to spare one): kept the last epoch (%d)",
                   epoch);
-  else std::snprintf(line, sizeof line, "best validation balanced accuracy %.3f (epoch %d)", best, epoch);
+  else {
+    // The episodes of "trained on N" include these (--val-frac): say so, as the window line counted the fitted ones.
+    const long long val = training.value("val_episodes", 0LL);
+    char held[64] = "";
+    if (val > 0) std::snprintf(held, sizeof held, "; %lld of them validated, not fitted", val);
+    std::snprintf(line, sizeof line, "best validation balanced accuracy %.3f (epoch %d%s)", best, epoch, held);
+  }
   return line;
 }
 

@@ -81,9 +81,13 @@ void Dataset::validate(const std::string& where) const {
                   ", expected 0.." + std::to_string(K - 1));
   }
   const std::size_t N = num_readings();
-  if (readings.size() != N * C)
+  if (readings.size() != N * C) {
+    if (C > 0 && readings.size() % C == 0)  // whole rows: the offsets are what is wrong
+      throw Error(where + ": readings hold " + std::to_string(readings.size() / C) + " rows, but episode_offsets end at " +
+                  std::to_string(N) + " (the last offset must be the number of rows)");
     throw Error(where + ": readings hold " + std::to_string(readings.size()) + " values, expected " +
                 std::to_string(N) + " x " + std::to_string(C));
+  }
   // A branch-free pass first (it vectorises), then find the culprit only if needed.
   bool all_finite = true;
   for (const float v : readings) all_finite &= (v - v == 0.0f);

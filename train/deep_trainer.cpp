@@ -342,6 +342,14 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
   }
   const std::string who = opt.label.empty() ? "train " + arch.name() : opt.label;
   if (opt.progress) std::fprintf(stderr, "%s: %s\n", who.c_str(), wn.why.c_str());
+  // A bilstm is deployed over its trailing `window` readings (the engine, and
+  // evaluation here), but trains bidirectionally over the windows above: say
+  // so when the two differ (give --window equal to it to train on that length).
+  if (opt.progress && arch.bidirectional() && wn.window != std::size_t(arch.window))
+    std::fprintf(stderr,
+                 "%s: note: trains on windows of up to %zu readings; evaluation and the engine run it over its "
+                 "trailing window=%d (--window %d trains on that length)\n",
+                 who.c_str(), wn.window, arch.window, arch.window);
   if (!left_out.empty())  // said even without a progress bar (sweeps): nothing is dropped silently
     std::fprintf(stderr, "%s: %s\n", who.c_str(),
                  left_out_message(left_out, train_episodes.size(), "no labelled reading").c_str());

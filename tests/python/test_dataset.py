@@ -119,3 +119,9 @@ def test_dataset_is_checked_as_plies_checks_it():
     a["readings"] = a["readings"][:, :2]
     with pytest.raises(ValueError, match=r"readings: expected an array \[N, 3\].*shape \(22, 2\)"):
         plies.Dataset(**a)
+    # Whole rows but offsets that end elsewhere: the offsets are named (it said "66 values, expected 21 x 3").
+    a = small_arrays()
+    a["episode_offsets"] = a["episode_offsets"].copy()
+    a["episode_offsets"][-1] -= 1
+    with pytest.raises(plies.Error, match=r"readings hold 22 rows, but episode_offsets end at 21 \(the last offset"):
+        plies.Dataset(**a)
