@@ -9,6 +9,7 @@
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
+#include "src/splits.hpp"
 #include "models/spec.hpp"
 #include "train/image_trainer.hpp"
 #include "train/sweep.hpp"
@@ -54,6 +55,10 @@ void add_sweep(CLI::App& app) {
   sub->add_option("--max-jobs", opt->max_jobs, "Run at most N new jobs (N >= 1), then stop (rerun to continue); default: all")->check(whole_number(1));
   sub->add_option("--folds", *folds, "Override the config's folds")->check(whole_number(1, kMaxFolds));
   sub->add_option("--epochs", *epochs, "Override the config's epochs for deep cells")->check(whole_number(1));
+  auto group = std::make_shared<std::string>();
+  auto* o_group = sub->add_option("--group-column", *group,
+                                  "Override the config's CV grouping: episode, groups (stored), or a per-episode "
+                                  "metadata column (e.g. session); default: the stored groups if the data has them");
   sub->add_flag("--dry-run", *dry, "List the jobs (and which are done) without running any");
   sub->add_flag("-q,--quiet", [opt](std::int64_t) { opt->progress = false; }, "No progress bar");
   sub->callback([=] {
@@ -74,6 +79,7 @@ void add_sweep(CLI::App& app) {
                                {cfg_path, data_path}, false);
     SweepConfig c = preset->empty() ? SweepConfig::from_file(cfg_path) : SweepConfig::preset(*preset, *quick);
     if (*folds) c.split.folds = *folds;
+    if (o_group->count()) c.group_column = *group;
     if (*epochs) {
       c.train.epochs = *epochs;
       // Image cells carry their training in the SPEC (part of each job's resume key).
@@ -87,6 +93,7 @@ void add_sweep(CLI::App& app) {
     }
     if (opt->threads_per_job < 1) throw UsageError("--threads-per-job must be at least 1");
     const Dataset ds = read_dataset(data_path);
+    if (o_group->count()) episode_groups(ds, c.group_column);  // an unknown column is named as the option it came from
     check_sweep_against_data(c, ds);
     check_sweep_resume(c, ds, data_path, opt->out_dir, false);  // refused before anything runs
     opt->data_path = data_path;

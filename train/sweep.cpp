@@ -469,6 +469,7 @@ nlohmann::json run_identity(const SweepConfig& c, const Dataset& ds, const std::
                         {"episodes", ds.num_episodes()},
                         {"readings", ds.num_readings()}}},
                       {"cv", cfg["cv"]}};
+  j["cv"]["group_column"] = grouping_name(ds, c.group_column);  // "" and "episode" group alike on data without groups
   // The training options reach deep cells only (an image cell's are in its SPEC, part of the job id).
   for (const auto& cell : c.cells)
     if (is_deep_spec(cell.spec)) j["train"] = cfg["train"];

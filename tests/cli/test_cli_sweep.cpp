@@ -133,13 +133,22 @@ TEST(CliSweep, RerunWithOtherDataOrSettingsIsRefused) {
                           ": its rows are of another sweep: other data (sim.h5, 20 episodes -> other.h5, 20 episodes). "
                           "Give another -o, or delete the folder to start over\n");
   for (const auto& [extra, needle] : std::vector<std::pair<std::string, std::string>>{
-           {" --folds 3", "cv.folds 2 -> 3"}, {" --epochs 2", "train.epochs 1 -> 2"}}) {
+           {" --folds 3", "cv.folds 2 -> 3"},
+           {" --epochs 2", "train.epochs 1 -> 2"},
+           {" --group-column layers", "cv.group_column \"episode\" -> \"layers\""}}) {
     r = run(plies_bin() + " sweep " + cfg + " " + data + " -q -o " + out.string() + extra);
     EXPECT_EQ(r.exit_code, 2) << extra << ": " << r.output;
     EXPECT_NE(r.output.find(needle), std::string::npos) << r.output;
     EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
   }
   EXPECT_EQ(rows_of(out).size(), rows);  // nothing was added
+  r = run(plies_bin() + " sweep " + cfg + " " + data + " -q -o " + out.string() + " --group-column episode");
+  EXPECT_EQ(r.exit_code, 0) << "the grouping it had: " << r.output;
+  r = run(plies_bin() + " sweep " + cfg + " " + data + " -q -o " + (dir / "never").string() + " --group-column session");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_EQ(r.output.rfind("plies: --group-column 'session': no such per-episode column (known: episode", 0), 0u)
+      << r.output;
+  EXPECT_FALSE(fs::exists(dir / "never"));
 }
 
 TEST(CliSweep, MpiTwoRanksGiveTheSingleProcessRows) {
