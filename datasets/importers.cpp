@@ -238,8 +238,11 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
     if (at.size() == 1) return at[0];
     std::string have;
     for (auto h : head) have += (have.empty() ? "" : ", ") + std::string(h);
+    // One column holding separators of another kind: a semicolon- or tab-separated file.
+    const bool other_separator = head.size() == 1 && std::string(head[0]).find_first_of(";\t") != std::string::npos;
     throw Error(opt.labels_file + ":" + std::to_string(labels.line(0)) + ": no column '" + name +
-                "' (columns: " + have + ")");
+                "' (columns: " + have + ")" +
+                (other_separator ? "; the header is one column: plies reads comma-separated files" : ""));
   };
   const std::size_t file_col = column_of(opt.file_column);
   const std::size_t label_col = column_of(opt.label_column);
@@ -331,6 +334,9 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
       }
       if (picked.empty()) throw Error(file.string() + ": no header column matches --channels");
       for (auto c : picked) {
+        if (h[c].empty())  // pandas' to_csv writes its index as an unnamed first column
+          throw Error(csv.where(0) + "column " + std::to_string(c + 1) +
+                      " has an empty name (a pandas index? write with index=False, or pick columns with --channels)");
         // Channels are found by name: two alike would be one (the dataset refuses them).
         if (std::find(ds.channels.begin(), ds.channels.end(), h[c]) != ds.channels.end())
           throw Error(csv.where(0) + "column '" + h[c] + "' appears twice in the header");

@@ -188,6 +188,19 @@ TEST(ImportCsv, BadInputsNameTheirPlace) {
     expect_error([&] { import_csv_dir(root.string(), csv_opts(root)); }, {"the same columns in another order"});
   }
   {
+    const auto root = csv_tree("pandas_index");  // to_csv without index=False: an unnamed first column
+    write(root / "a.csv", ",x,y,t\n0,1,2,0\n1,3,4,1\n");
+    auto o = csv_opts(root);
+    o.channel_patterns.clear();
+    expect_error([&] { import_csv_dir(root.string(), o); }, {"a.csv:1", "column 1 has an empty name (a pandas index?"});
+  }
+  {
+    const auto root = csv_tree("semicolons");
+    write(root / "labels.csv", "file;kind\na.csv;up\n");
+    expect_error([&] { import_csv_dir(root.string(), csv_opts(root)); },
+                 {"labels.csv:1", "no column 'file'", "the header is one column: plies reads comma-separated files"});
+  }
+  {
     const auto root = csv_tree("upper_case");  // E.CSV had been skipped without a word
     write(root / "E.CSV", "x,y,t\n1,1,1\n");
     expect_error([&] { import_csv_dir(root.string(), csv_opts(root)); }, {"E.CSV", "no label"});
