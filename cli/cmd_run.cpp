@@ -471,8 +471,8 @@ void add_run(CLI::App& app) {
   sub->add_option("--json", o->json, "Also write the results as JSON to this file; with --port, '-' prints JSON lines "
                                      "on stdout instead (events ready, start, reading, decision, link, summary)")
       ->check(non_empty_path());
-  // An option of the other mode did nothing without a word (--replay read
-  // --chips as given); with neither mode given, run() says to give one.
+  // An option of the other mode did nothing, without a word (--replay took
+  // --chips and ignored it); with neither mode given, run() says to give one.
   const std::vector<CLI::Option*> port_only = {variant, chips, each}, replay_only = {rate, loop, cpu, realtime, spin, shown};
   sub->callback([=] {
     if (replay->count() != port->count())

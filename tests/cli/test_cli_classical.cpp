@@ -317,7 +317,7 @@ TEST(CliClassical, PredictQuotesClassNamesThatNeedIt) {
 TEST(CliClassical, OneClassIsRefused) {
   const auto dir = fresh_dir("one_class");
   const auto h5 = import_labelled(dir, "seq", {"0", "0", "0"});
-  for (const std::string cmd : {"train --model knn " + h5 + " -o " + (dir / "m.plies").string(),
+  for (const std::string& cmd : {"train --model knn " + h5 + " -o " + (dir / "m.plies").string(),
                                 "cv --model knn " + h5 + " --folds 3"}) {
     const auto r = run(plies_bin() + " " + cmd);
     EXPECT_EQ(r.exit_code, 1) << cmd << ": " << r.output;
