@@ -1,6 +1,7 @@
 // plies import reskin-dir|csv: recordings on disk -> a plies dataset file.
+#include <strings.h>
+
 #include <algorithm>
-#include <cctype>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -14,11 +15,6 @@ namespace plies::cli {
 
 namespace {
 // "a,b,c" -> {a, b, c}; an empty name (",", "a,", "a,,b") is a usage error.
-std::string lower_copy(std::string s) {
-  for (auto& ch : s) ch = char(std::tolower(static_cast<unsigned char>(ch)));
-  return s;
-}
-
 // Names separated by commas; spaces around each are dropped ("a, b" is a and
 // b: the label ' b' had been unknown).
 std::vector<std::string> comma_list(const std::string& flag, const std::string& text) {
@@ -158,14 +154,13 @@ void add_import(CLI::App& app) {
       report(ds, *out);
       // A clock read as a sensor value is a feature that tells episodes apart by when they were recorded.
       if (o.time_column.empty())
-        for (const auto& c : ds.channels) {
-          const std::string n = lower_copy(c);
-          if (n == "t" || n == "time" || n == "timestamp" || n == "time_s" || n == "ts" || n == "stamp")
-            std::fprintf(stderr,
-                         "plies import: note: column '%s' is imported as a channel; if it is the time, "
-                         "--time-column %s stores it as the timestamps instead\n",
-                         c.c_str(), c.c_str());
-        }
+        for (const auto& c : ds.channels)
+          for (const char* clock : {"t", "time", "timestamp", "time_s", "ts", "stamp"})
+            if (::strcasecmp(c.c_str(), clock) == 0)
+              std::fprintf(stderr,
+                           "plies import: note: column '%s' is imported as a channel; if it is the time, "
+                           "--time-column %s stores it as the timestamps instead\n",
+                           c.c_str(), c.c_str());
     });
   }
 }

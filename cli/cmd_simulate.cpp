@@ -112,9 +112,9 @@ void add_simulate(CLI::App& app) {
           lost |= planned[e] != held[e] && ds.classes[k].rfind(std::to_string(int(planned[e])) + " layer", 0) == 0;
         if (lost && counts.episodes[k] < 2)
           std::fprintf(stderr,
-                       "plies simulate: note: class '%s' has %zu episode%s after relabelling (cv's paper split needs "
+                       "plies simulate: note: class '%s' has %s after relabelling (cv's paper split needs "
                        "at least 2 per class; simulate more episodes)\n",
-                       ds.classes[k].c_str(), counts.episodes[k], counts.episodes[k] == 1 ? "" : "s");
+                       ds.classes[k].c_str(), count_of((long long)counts.episodes[k], "episode").c_str());
       }
     }
     if (!ds.frames.empty()) {

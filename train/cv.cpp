@@ -286,7 +286,7 @@ nlohmann::json cv_json(const CvResult& r) {
   j["folds"] = r.folds.size();
   j["train_frac"] = r.options.split.train_frac;
   j["seed"] = r.options.split.seed;
-  j["group_column"] = r.options.group_column.empty() ? "episode" : r.options.group_column;
+  j["group_column"] = r.options.group_column;  // run_cv resolved it (grouping_name)
   j["classes"] = r.classes;
   j["sample"] = r.options.sample;  // what "reading" (the first level) and train/test_readings count
   j["threads"] = r.threads;
@@ -393,7 +393,7 @@ std::string cv_markdown(const CvResult& r) {
                 r.options.split.scheme == SplitScheme::Paper
                     ? (", train fraction " + std::to_string(r.options.split.train_frac).substr(0, 4) + " per class").c_str()
                     : "",
-                r.options.group_column.empty() ? "episode" : r.options.group_column.c_str(),
+                r.options.group_column.c_str(),
                 static_cast<unsigned long long>(r.options.split.seed), r.threads, r.elapsed_seconds);
   s += buf;
   if (!r.unscored.empty()) {

@@ -81,7 +81,7 @@ void check_model_matches(const ClassicalModel& m, const Dataset& ds, const std::
 struct CvOptions {
   std::string spec = "knn:k=10,weights=distance";
   SplitOptions split;
-  std::string group_column;  // "" = episodes
+  std::string group_column;  // "" = the stored groups, else episodes (episode_groups); CvResult::options: the grouping used
   EpisodeRule rule = kDefaultEpisodeRule;  // the episode decision reported first (all are scored)
   int threads = 0;           // 0 = all cores
   bool progress = true;      // plies::Progress on a terminal
