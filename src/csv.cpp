@@ -15,32 +15,68 @@ CsvFile::CsvFile(std::string path, char delim) : path_(std::move(path)) {
   std::ostringstream ss;
   ss << in.rdbuf();
   text_ = ss.str();
-  std::string_view all(text_);
   // A UTF-8 byte-order mark (spreadsheets write one) is not part of the first cell.
-  if (all.substr(0, 3) == "\xEF\xBB\xBF") all.remove_prefix(3);
-  std::size_t line_no = 0, pos = 0;
-  while (pos < all.size()) {
-    std::size_t end = all.find('\n', pos);
-    if (end == std::string_view::npos) end = all.size();
-    std::string_view ln = all.substr(pos, end - pos);
-    pos = end + 1;
-    ++line_no;
-    if (!ln.empty() && ln.back() == '\r') ln.remove_suffix(1);
-    if (ln.find_first_not_of(" \t") == std::string_view::npos) continue;
+  std::size_t pos = text_.compare(0, 3, "\xEF\xBB\xBF") == 0 ? 3 : 0;
+  const std::size_t n = text_.size();
+  char* const buf = text_.data();
+  std::size_t line_no = 1;
+  const auto blank = [](char c) { return c == ' ' || c == '\t'; };
+  while (pos < n) {
+    // A line of nothing but blanks is no row.
+    std::size_t p = pos;
+    while (p < n && (blank(buf[p]) || buf[p] == '\r')) ++p;
+    if (p == n || buf[p] == '\n') {
+      pos = p + 1;
+      ++line_no;
+      continue;
+    }
+    const std::size_t row_line = line_no;
     std::vector<std::string_view> cells;
-    std::size_t p = 0;
-    while (true) {
-      std::size_t q = ln.find(delim, p);
-      std::string_view cell = ln.substr(p, q == std::string_view::npos ? std::string_view::npos : q - p);
-      while (!cell.empty() && (cell.front() == ' ' || cell.front() == '\t')) cell.remove_prefix(1);
-      while (!cell.empty() && (cell.back() == ' ' || cell.back() == '\t')) cell.remove_suffix(1);
-      if (cell.size() >= 2 && cell.front() == '"' && cell.back() == '"') cell = cell.substr(1, cell.size() - 2);
+    while (true) {  // one cell per pass; `pos` is at its first character
+      while (pos < n && blank(buf[pos])) ++pos;
+      std::string_view cell;
+      if (pos < n && buf[pos] == '"') {
+        // RFC 4180: delimiters and line breaks inside quotes are text, "" is
+        // one quote. Unescaped in place: the cell never grows.
+        const std::size_t open_line = line_no;
+        std::size_t out = pos, in = pos + 1;
+        while (true) {
+          if (in == n)
+            throw Error(path_ + ":" + std::to_string(open_line) + ": a quoted cell is not closed (a '\"' without its pair)");
+          if (buf[in] == '"') {
+            if (in + 1 < n && buf[in + 1] == '"') {
+              buf[out++] = '"';
+              in += 2;
+              continue;
+            }
+            ++in;
+            break;
+          }
+          if (buf[in] == '\n') ++line_no;
+          buf[out++] = buf[in++];
+        }
+        cell = std::string_view(buf + pos, out - pos);
+        pos = in;
+        while (pos < n && (blank(buf[pos]) || buf[pos] == '\r')) ++pos;
+        if (pos < n && buf[pos] != delim && buf[pos] != '\n')
+          throw Error(path_ + ":" + std::to_string(line_no) + ": text after a quoted cell's closing quote (a '\"' inside a " +
+                      "quoted cell is written '\"\"')");
+      } else {
+        const std::size_t b = pos;
+        while (pos < n && buf[pos] != delim && buf[pos] != '\n') ++pos;
+        cell = std::string_view(buf + b, pos - b);
+        while (!cell.empty() && (blank(cell.back()) || cell.back() == '\r')) cell.remove_suffix(1);
+      }
       cells.push_back(cell);
-      if (q == std::string_view::npos) break;
-      p = q + 1;
+      if (pos < n && buf[pos] == delim) {
+        ++pos;
+        continue;
+      }
+      if (pos < n) ++pos, ++line_no;  // the row's '\n'
+      break;
     }
     rows_.push_back(std::move(cells));
-    lines_.push_back(line_no);
+    lines_.push_back(row_line);
   }
 }
 

@@ -11,10 +11,12 @@ namespace plies {
 
 class CsvFile {
  public:
-  // Reads `path`; throws plies::Error if it cannot be read. Blank lines are
-  // skipped; CR LF and LF line ends are accepted; `delim` separates cells.
-  // Cells are not quoted in the recordings plies reads; a quoted cell is
-  // taken literally between its quotes (no embedded delimiters).
+  // Reads `path`; throws plies::Error if it cannot be read or a quoted cell
+  // is malformed. Blank lines are skipped; CR LF and LF line ends are
+  // accepted; `delim` separates cells; blanks around a cell are not part of
+  // it. A cell in double quotes is RFC 4180's (what csv_cell, Python's csv
+  // and pandas write): delimiters and line breaks inside are text, "" is one
+  // quote. A quote inside an unquoted cell is taken literally.
   explicit CsvFile(std::string path, char delim = ',');
 
   const std::string& path() const { return path_; }

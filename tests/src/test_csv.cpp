@@ -4,6 +4,8 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <string>
+#include <vector>
 
 #include "src/csv.hpp"
 #include "src/error.hpp"
@@ -57,6 +59,33 @@ TEST(Csv, CellsThatNeedQuotesAreQuoted) {
   EXPECT_EQ(csv_cell("5\" cloth"), "\"5\"\" cloth\"");
   EXPECT_EQ(csv_cell("two\nlines"), "\"two\nlines\"");
   EXPECT_EQ(csv_cell(""), "");
+}
+
+// What csv_cell, Python's csv and pandas write for a name holding a comma, a
+// quote or a line break reads back as that name; later rows keep their line
+// numbers. A quoted cell left open or followed by text is named by its line.
+TEST(Csv, QuotedCellsReadAsRfc4180) {
+  const std::vector<std::string> names = {"trial,1.csv", "5\" cloth", "two\nlines", "plain", ""};
+  std::string text = "file,label\n";
+  for (const auto& name : names) text += csv_cell(name) + ", 1\r\n";
+  text += " \"padded\" ,\"\"\n";
+  CsvFile f(write_tmp("plies_csv_quoted.csv", text));
+  ASSERT_EQ(f.rows(), names.size() + 2);
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    ASSERT_EQ(f.row(i + 1).size(), 2u) << i;
+    EXPECT_EQ(f.row(i + 1)[0], names[i]);
+    EXPECT_EQ(f.integer(i + 1, 1), 1);
+  }
+  EXPECT_EQ(f.line(3), 4u);  // "two\nlines" starts on line 4 and ends on 5
+  EXPECT_EQ(f.line(4), 6u);
+  EXPECT_EQ(f.row(6)[0], "padded");
+  EXPECT_EQ(f.row(6)[1], "");
+  EXPECT_EQ(f.line(6), 8u);
+
+  std::string e = test::error_of([] { CsvFile(write_tmp("plies_csv_open.csv", "file,label\na.csv,1\n\"b.csv,2\nc.csv,3\n")); });
+  EXPECT_NE(e.find("plies_csv_open.csv:3: a quoted cell is not closed"), std::string::npos) << e;
+  e = test::error_of([] { CsvFile(write_tmp("plies_csv_after.csv", "file,label\n\"a\"b.csv,1\n")); });
+  EXPECT_NE(e.find("plies_csv_after.csv:2: text after a quoted cell's closing quote"), std::string::npos) << e;
 }
 
 TEST(Csv, IntegersPast64BitsAreNamedNotWrapped) {
