@@ -354,7 +354,17 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
       std::string how = std::to_string(h.size()) + " columns, the first episode's " + std::to_string(header.size());
       if (!lacks.empty()) how += "; lacks " + lacks;
       if (!extra.empty()) how += "; has " + extra + " beside them";
-      if (lacks.empty() && extra.empty()) how = "the same columns in another order";
+      if (lacks.empty() && extra.empty()) {
+        // The same names: some repeated a different number of times, or their order.
+        std::string repeated;
+        for (std::size_t c = 0; c < h.size(); ++c) {
+          const auto here = std::count(h.begin(), h.end(), h[c]), first = std::count(header.begin(), header.end(), h[c]);
+          if (here != first && std::find(h.begin(), h.begin() + c, h[c]) == h.begin() + c)
+            repeated += (repeated.empty() ? "; '" : ", '") + h[c] + "' " + std::to_string(here) + " times against " +
+                        std::to_string(first);
+        }
+        how = repeated.empty() ? "the same columns in another order" : how + repeated;
+      }
       throw Error(csv.where(0) + "header differs from the first episode's (" + (fs::path(dir) / files[0]).string() +
                   "): " + how);
     }

@@ -186,6 +186,9 @@ TEST(ImportCsv, BadInputsNameTheirPlace) {
                  {"c.csv:1", "2 columns, the first episode's 3; lacks 'y'"});
     write(root / "c.csv", "y,x,t\n7,8,0\n");
     expect_error([&] { import_csv_dir(root.string(), csv_opts(root)); }, {"the same columns in another order"});
+    write(root / "c.csv", "x,y,t,x\n7,8,0,9\n");
+    expect_error([&] { import_csv_dir(root.string(), csv_opts(root)); },
+                 {"c.csv:1", "4 columns, the first episode's 3; 'x' 2 times against 1"});
   }
   {
     const auto root = csv_tree("pandas_index");  // to_csv without index=False: an unnamed first column
