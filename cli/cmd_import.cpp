@@ -101,7 +101,7 @@ void add_import(CLI::App& app) {
     auto out = std::make_shared<std::string>();
     auto opt = std::make_shared<ReskinDirOptions>();
     sub->add_option("DIR", *dir, "Folder with one folder per class")->required();
-    sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(non_empty_path())->required();
+    sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(dataset_path())->required();
     sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(finite_number(0, true));
     sub->add_option("--file", opt->file_name, "Episode file name inside each episode folder")->capture_default_str();
     add_frame_options(sub, opt->frames, "FRAMES/<class folder>/<episode folder>/");
@@ -140,7 +140,7 @@ void add_import(CLI::App& app) {
                     "Header column of each reading's time in seconds (e.g. Unix time): stored as the timestamps, "
                     "from each episode's first reading, not as a channel");
     sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(finite_number(0, true));
-    sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(non_empty_path())->required();
+    sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(dataset_path())->required();
     add_frame_options(sub, opt->frames, "FRAMES/<episode file stem>/ (e.g. FRAMES/seq_002/ for seq_002.csv)");
     sub->callback([=] {
       std::vector<std::string> read;  // checked before anything is written

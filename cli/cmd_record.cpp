@@ -155,7 +155,7 @@ void add_record(CLI::App& app) {
       "  plies record --port /dev/ttyACM0 -o towel.h5 --label '1 layer' --auto");
   auto o = std::make_shared<RecordOptions>();
   sub->add_option("--port", o->port, "The board's serial port (e.g. /dev/ttyACM0, or plies emulate's --link)")->required();
-  sub->add_option("-o,--output", o->output, "Dataset file to write or append to (.h5)")->required()->check(non_empty_path());
+  sub->add_option("-o,--output", o->output, "Dataset file to write or append to (.h5)")->required()->check(dataset_path());
   sub->add_option("--label", o->label, "Class of the grasps (a new name becomes a new class)")->required();
   sub->add_option("--variant", o->variant, "Stream variant: binary (82-byte packets) or ascii")->capture_default_str();
   sub->add_option("--chips", o->chips, "Chips on the board")->capture_default_str()->check(whole_number(1, sensor::kMaxChips));

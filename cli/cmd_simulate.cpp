@@ -60,7 +60,7 @@ void add_simulate(CLI::App& app) {
                                       "Nominal camera: no per-episode lighting, white balance, pose, blur, noise or "
                                       "JPEG-quality changes");
   sub->add_flag("-q,--quiet", *quiet, "No progress bar");
-  sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(non_empty_path())->required();
+  sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(dataset_path())->required();
   sub->callback([=, &app] {
     check_outputs_spare_inputs({{"-o", *out}}, {*cloths});
     if (o_epc->count() && *epc <= 0) throw UsageError("--episodes-per-class must be positive, got " + std::to_string(*epc));

@@ -22,6 +22,22 @@ inline CLI::Validator non_empty_path() {
       [](std::string& v) { return v.empty() ? std::string("the path is empty") : std::string(); }, "PATH");
 }
 
+// The -o of a command that writes a dataset: any path but a .csv one. The
+// file is HDF5 whatever its name, and a .csv beside the recordings would be
+// read as an episode (and refused) by the next `import csv` of that folder.
+inline CLI::Validator dataset_path() {
+  return CLI::Validator(
+      [](std::string& v) {
+        if (v.empty()) return std::string("the path is empty");
+        const std::size_t n = v.size();
+        if (n >= 4 && v[n - 4] == '.' && std::tolower((unsigned char)v[n - 3]) == 'c' &&
+            std::tolower((unsigned char)v[n - 2]) == 's' && std::tolower((unsigned char)v[n - 1]) == 'v')
+          return std::string("the dataset is written as HDF5, not CSV: name it .h5");
+        return std::string();
+      },
+      "PATH");
+}
+
 // A --json FILE of a command that prints its table on stdout: '-' would be a
 // file named '-' (where `run --port --json -` means stdout), so it is refused.
 inline CLI::Validator json_file() {

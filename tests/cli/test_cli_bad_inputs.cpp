@@ -116,6 +116,10 @@ const std::vector<Case>& cases() {
       {"CSV import", "labels file names the label column twice",
        "plies import csv duplabel --labels duplabel/labels.csv --label-column slip -o x.h5", 1, "x.h5"},
       {"CSV import", "directory does not exist", "plies import reskin-dir nodir -o x.h5", 1, "x.h5"},
+      {"CSV import", "a quote left open in the labels file",
+       "plies import csv openquote --labels openquote/labels.csv --label-column slip -o x.h5", 1, "x.h5"},
+      {"CSV import", "a dataset named .csv (it is HDF5; the next import of the folder read it as an episode)",
+       "plies import csv csvok --labels csvok/labels.csv --label-column slip -o csvok/data.csv", 2, "csvok/data.csv"},
       {"model file", "missing", "plies evaluate missing.plies good.h5", 1},
       {"model file", "a dataset given as the model", "plies evaluate good.h5 good.h5", 1},
       {"model file", "a zip archive (a TorchScript export) given as the model", "plies evaluate model.pt good.h5", 1},
@@ -223,7 +227,7 @@ void make_fixtures(const fs::path& d) {
   plies::write_dataset(one, (d / "oneclass.h5").string());
   // CSV folders: one CSV per episode plus labels.csv.
   const std::string header = "t,m0_x,m0_y,m0_z\n", rows = "0,1.5,2.5,3.5\n1,1.6,2.4,3.6\n2,1.7,2.3,3.7\n";
-  for (const char* dir : {"csvok", "badcell", "bigcell", "nancell", "nofile", "dupcol", "duplabel"}) {
+  for (const char* dir : {"csvok", "badcell", "bigcell", "nancell", "nofile", "dupcol", "duplabel", "openquote"}) {
     write(d / dir / "labels.csv", "file,slip\na.csv,0\nb.csv,1\n");
     write(d / dir / "a.csv", header + rows);
     write(d / dir / "b.csv", header + rows);
@@ -232,6 +236,7 @@ void make_fixtures(const fs::path& d) {
   write(d / "nancell" / "b.csv", header + "0,1.5,2.5,3.5\n1,1.6,nan,3.6\n");
   write(d / "bigcell" / "b.csv", header + "0,1.5,2.5,3.5\n1,1.6,1e39,3.6\n");
   write(d / "duplabel" / "labels.csv", "file,slip,slip\na.csv,0,1\nb.csv,1,0\n");
+  write(d / "openquote" / "labels.csv", "file,slip\na.csv,0\n\"b.csv,1\n");
   // A zip archive's signature, as plies export --format torchscript writes one.
   write(d / "model.pt", std::string("PK\x03\x04\x14\x00\x00\x00\x08\x00", 10) + std::string(200, 'z'));
   fs::remove(d / "nofile" / "b.csv");
