@@ -239,7 +239,9 @@ void export_torchscript(const DeepModel& m, const std::string& path) {
   mod.register_attribute("channels", c10::ListType::create(c10::StringType::get()), channels);
   mod.register_attribute("arch", c10::StringType::get(), m.arch.name());
   mod.register_attribute("spec", c10::StringType::get(), m.spec);
-  mod.register_attribute("window", c10::IntType::get(), int64_t(m.arch.window));
+  // As Engine::streaming_window(): the trailing readings each step() runs over,
+  // 0 for a causal model (its state carries the past; arch.window is 1 there).
+  mod.register_attribute("window", c10::IntType::get(), m.arch.causal() ? int64_t(0) : int64_t(m.arch.window));
   try {
     mod.define(net_source(m.arch));
     mod.define(kForwardSource);

@@ -6,7 +6,10 @@
 //   state = m.init_state()            # streaming, one reading at a time:
 //   for r in readings:                # r: [C] raw reading
 //       logits_t, state = m.step(r, state)    # [K]
-//   m.classes, m.channels, m.mean, m.scale, m.arch, m.window
+//   m.classes, m.channels, m.mean, m.scale, m.arch, m.spec, m.window
+//
+// m.window is bilstm's trailing window, 0 for the causal models (as
+// Engine::streaming_window and the C API's plies_window).
 //
 // The scaler is inside (raw readings in). step() from init_state() gives
 // exactly forward()'s per-step logits for causal models; for bilstm it runs

@@ -236,6 +236,7 @@ TEST_P(DeepExport, TorchScriptMatchesInCppAndPython) {
     state = out->elements()[1];
   }
   EXPECT_LT(max_abs_diff(stepped.data(), ref.data(), T * K), 1e-5f) << "C++ step vs trained model";
+  EXPECT_EQ(mod.attr("window").toInt(), m.arch.causal() ? 0 : int64_t(m.arch.window));  // as the engine's
   if (m.arch.causal()) {
     EXPECT_LT(max_abs_diff(fwd.data_ptr<float>(), ref.data(), T * K), 1e-5f) << "C++ forward vs trained model";
   } else {
