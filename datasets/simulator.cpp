@@ -17,6 +17,7 @@
 #include <thread>
 
 #include "src/error.hpp"
+#include "src/number_text.hpp"
 #include "src/progress.hpp"
 
 #ifndef PLIES_CLOTHS_JSON
@@ -26,16 +27,6 @@
 namespace plies {
 
 std::string default_cloths_path() { return PLIES_CLOTHS_JSON; }
-
-namespace {
-// A number as a message shows it: %g (std::to_string printed 1e308 as 309
-// digits; JSON's dump printed NaN as null).
-std::string shown(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
-}
-}  // namespace
 
 const Cloth& SimConfig::cloth(const std::string& name) const {
   for (const auto& c : cloths)
@@ -118,8 +109,8 @@ SimConfig load_sim_config(const std::string& path) {
       if (!it->is_number()) throw Error(at + ": \"" + it.key() + "\" must be a number");
       const double v = it->get<double>();
       if (!(v >= fd->lo && v <= fd->hi))
-        throw Error(at + ": \"" + it.key() + "\" = " + shown(v) + " outside [" + shown(fd->lo) + ", " + shown(fd->hi) +
-                    "]");
+        throw Error(at + ": \"" + it.key() + "\" = " + number_text(v) + " outside [" + number_text(fd->lo) + ", " +
+                    number_text(fd->hi) + "]");
       *fd->dst = v;
     }
     for (const auto& fl : fields)
@@ -182,7 +173,7 @@ void check_options(const SimOptions& opt) {
   if (!(opt.rate_hz >= 10 && opt.rate_hz <= 10000)) throw UsageError("--rate must be 10..10000 Hz");
   if (opt.sensor_instances < 1) throw UsageError("--sensor-instances must be at least 1");
   if (!(opt.sweep_tau_s >= 0 && opt.sweep_tau_s <= 10))
-    throw UsageError("--sweep-tau must be in [0, 10] s, got " + shown(opt.sweep_tau_s));
+    throw UsageError("--sweep-tau must be in [0, 10] s, got " + number_text(opt.sweep_tau_s));
   if (opt.threads < 0) throw UsageError("--threads must be >= 0");
   if (opt.camera) check_camera_options(opt.camera_options, opt.rate_hz);
 }

@@ -5,14 +5,13 @@
 #include <cstdio>
 
 #include "src/error.hpp"
+#include "src/number_text.hpp"
 
 namespace plies {
 
 std::string MetaColumn::text(std::size_t e) const {
   if (!is_numeric) return texts.at(e);
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%g", numbers.at(e));
-  return buf;
+  return number_text(numbers.at(e));
 }
 
 const MetaColumn* Dataset::meta(const std::string& name) const {

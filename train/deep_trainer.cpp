@@ -14,19 +14,13 @@
 #include "models/deep_net.hpp"
 #include "src/error.hpp"
 #include "src/metrics.hpp"
+#include "src/number_text.hpp"
 #include "src/progress.hpp"
 #include "src/rng.hpp"
 #include "train/trainer_detail.hpp"
 
 namespace plies {
 namespace {
-
-// 1e-3, 1e+30: a number as a user would type it (%g), for messages.
-std::string as_typed(double v) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%g", v);
-  return b;
-}
 
 using detail::Progressed;
 
@@ -274,11 +268,6 @@ void check_deep_train_options(const DeepTrainOptions& o, bool config_keys) {
   const auto fail = [&](const std::string& key, const std::string& want, const std::string& got) {
     throw UsageError(name(key) + " must be " + want + ", not " + got);
   };
-  const auto num = [](double v) {  // 1e-3, -1, nan, inf: as the user typed them
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%g", v);
-    return std::string(buf);
-  };
   const auto whole = [&](const char* key, int v, int lo) {
     if (v < lo) fail(key, "at least " + std::to_string(lo), std::to_string(v));
   };
@@ -290,14 +279,14 @@ void check_deep_train_options(const DeepTrainOptions& o, bool config_keys) {
   whole("threads", o.threads, 0);
   if (o.burn_in < 0 || (o.window > 0 && o.burn_in >= o.window))
     fail("burn_in", "in [0, " + name("window") + ") readings", std::to_string(o.burn_in));
-  if (!(std::isfinite(o.lr) && o.lr > 0)) fail("lr", "a positive finite number", num(o.lr));
+  if (!(std::isfinite(o.lr) && o.lr > 0)) fail("lr", "a positive finite number", number_text(o.lr));
   if (!(std::isfinite(o.weight_decay) && o.weight_decay >= 0))
-    fail("weight_decay", "a finite number >= 0", num(o.weight_decay));
-  if (!(std::isfinite(o.clip) && o.clip >= 0)) fail("clip", "a finite number >= 0 (0 = off)", num(o.clip));
-  if (!(o.val_frac >= 0 && o.val_frac < 1)) fail("val_frac", "in [0, 1)", num(o.val_frac));
+    fail("weight_decay", "a finite number >= 0", number_text(o.weight_decay));
+  if (!(std::isfinite(o.clip) && o.clip >= 0)) fail("clip", "a finite number >= 0 (0 = off)", number_text(o.clip));
+  if (!(o.val_frac >= 0 && o.val_frac < 1)) fail("val_frac", "in [0, 1)", number_text(o.val_frac));
   for (const auto& [key, v] : {std::pair{"aug_offset", o.aug_offset}, std::pair{"aug_gain", o.aug_gain},
                                std::pair{"aug_noise", o.aug_noise}})
-    if (!(v >= 0 && v <= 10)) fail(key, "in [0, 10] (standardised units)", num(v));
+    if (!(v >= 0 && v <= 10)) fail(key, "in [0, 10] (standardised units)", number_text(v));
 }
 
 DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_episodes, const DeepArch& arch,
@@ -460,7 +449,7 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
     const double train_loss = loss_sum / double(order.size());
     if (!std::isfinite(train_loss))
       throw Error("training diverged in epoch " + std::to_string(prog.epoch + 1) +
-                  ": the loss is not finite; lower --lr (now " + as_typed(opt.lr) + ")" +
+                  ": the loss is not finite; lower --lr (now " + number_text(opt.lr) + ")" +
                   (opt.clip > 0 ? std::string() : " or keep --clip on") + "; no model was written");
     const double train_acc = counted ? double(correct) / double(counted) : 0.0;
     const double val_bacc = val.empty() ? -1.0 : balanced_accuracy_of(net, arch, val);
@@ -493,7 +482,7 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
     torch::NoGradGuard g;
     for (const auto& p : best->parameters())
       if (!torch::isfinite(p).all().item<bool>())
-        throw Error("training diverged: the kept weights hold NaN or inf; lower --lr (now " + as_typed(opt.lr) +
+        throw Error("training diverged: the kept weights hold NaN or inf; lower --lr (now " + number_text(opt.lr) +
                     "); no model was written");
   }
   DeepModel m;

@@ -12,6 +12,7 @@
 #include "models/resnet18.hpp"
 #include "src/error.hpp"
 #include "src/metrics.hpp"
+#include "src/number_text.hpp"
 #include "src/progress.hpp"
 #include "src/rng.hpp"
 #include "train/deep_trainer.hpp"
@@ -190,11 +191,6 @@ double median_of(const std::vector<double>& sorted) {
   return n == 0 ? 0.0 : n % 2 ? sorted[n / 2] : 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]);
 }
 
-std::string num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
-}
 
 }  // namespace
 
@@ -208,10 +204,10 @@ void check_image_train_options(const ImageTrainOptions& o) {
   };
   if (o.epochs < 1) fail("--epochs", "at least 1", std::to_string(o.epochs));
   if (o.batch < 2) fail("--batch", "at least 2 (batch norm needs two images)", std::to_string(o.batch));
-  if (!(std::isfinite(o.lr) && o.lr > 0)) fail("--lr", "a positive finite number", num(o.lr));
+  if (!(std::isfinite(o.lr) && o.lr > 0)) fail("--lr", "a positive finite number", number_text(o.lr));
   if (o.input != 0 && (o.input < 16 || o.input > 2048))
     fail("input", "in [16, 2048] pixels (or 0: from the crop)", std::to_string(o.input));
-  if (!(o.val_frac >= 0 && o.val_frac < 1)) fail("--val-frac", "in [0, 1)", num(o.val_frac));
+  if (!(o.val_frac >= 0 && o.val_frac < 1)) fail("--val-frac", "in [0, 1)", number_text(o.val_frac));
   if (o.patience < 0) fail("--patience", "at least 0 (0 = no early stopping)", std::to_string(o.patience));
   if (o.threads < 0) fail("--threads", "at least 0", std::to_string(o.threads));
   if (o.stop_after < 0) fail("stop_after", "at least 0", std::to_string(o.stop_after));
@@ -232,7 +228,7 @@ ImageTrainOptions image_options_from_spec(const ModelSpec& spec, ImageTrainOptio
   base.epochs = whole("epochs", base.epochs, 1, 1000000, "at least 1");
   base.batch = whole("batch", base.batch, 2, 1000000, "at least 2 (batch norm needs two images)");
   base.lr = spec.get_double("lr", base.lr);
-  if (!(base.lr > 0)) throw UsageError("model 'resnet18': lr=" + num(base.lr) + " must be a positive number");
+  if (!(base.lr > 0)) throw UsageError("model 'resnet18': lr=" + number_text(base.lr) + " must be a positive number");
   base.weights = spec.get_string("weights", base.weights);
   return base;
 }
