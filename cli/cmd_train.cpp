@@ -118,6 +118,7 @@ void add_train(CLI::App& app) {
       o.threads = sub->count("--threads") ? *threads : 0;
       const DeepArch arch = deep_arch_from_spec(ms, int(ds.num_channels()), int(ds.num_classes()));
       DeepModel m = train_deep(ds, split.train, arch, o, ms.str());
+      record_left_out(m, unlabelled_episodes(sizes));
       m.baseline = training_baseline(ds, split.train);  // for the live loop's drift check
       std::printf("trained %s on %s: %s, %s%s\n", m.spec.c_str(),
                   count_of((long long)split.train.size(), "episode").c_str(),

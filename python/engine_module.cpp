@@ -26,6 +26,7 @@
 #include "src/dataset.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
+#include "python/keyword_spelling.hpp"
 
 namespace py = pybind11;
 using namespace pybind11::literals;
@@ -190,6 +191,16 @@ std::vector<T> to_vector(py::handle h, const char* what) {
   if (!ok)
     throw UsageError(std::string(what) + (std::is_integral_v<T> ? ": expected integers" : ": expected numbers") +
                      ", got an array of dtype " + std::string(py::str(src ? py::object(src.dtype()) : py::str("?"))));
+  // ... and a cast would wrap 2**32 + 1 to 1: values past T's range are named, not wrapped.
+  if constexpr (std::is_integral_v<T>)
+    if (src.size() > 0)
+      for (const bool low : {true, false}) {
+        const py::object v = src.attr(low ? "min" : "max")();
+        const py::int_ bound(low ? std::numeric_limits<T>::min() : std::numeric_limits<T>::max());
+        if (PyObject_RichCompareBool(v.ptr(), bound.ptr(), low ? Py_LT : Py_GT) == 1)
+          throw UsageError(std::string(what) + ": " + std::string(py::str(v)) + " does not fit a " +
+                           std::to_string(8 * sizeof(T)) + "-bit integer");
+      }
   auto a = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(src);
   if (!a) throw py::type_error(std::string(what) + ": expected an array of numbers");
   if (a.ndim() != 1) throw UsageError(std::string(what) + ": expected a 1-D array, got " + std::to_string(a.ndim()) + "-D");
@@ -223,11 +234,17 @@ Dataset make_dataset(py::object readings, py::object episode_offsets, py::object
       throw UsageError(what + ": expected a list or array with one entry per episode");
     // Text if any entry is a string, numbers otherwise (the two column kinds of the file).
     bool text = false;
-    if (!py::isinstance<py::array>(value))
-      for (auto v : value) text |= py::isinstance<py::str>(v);
+    py::object entries = py::reinterpret_borrow<py::object>(value);
+    if (py::isinstance<py::array>(value)) {
+      // NumPy text (dtype <U, or objects holding str): its entries as Python strings.
+      const char kind = py::array(entries).dtype().kind();
+      if (kind == 'U' || kind == 'O') entries = entries.attr("tolist")();
+    }
+    if (!py::isinstance<py::array>(entries))
+      for (auto v : entries) text |= py::isinstance<py::str>(v);
     if (text) {
       std::size_t i = 0;
-      for (auto v : value) {
+      for (auto v : entries) {
         if (!py::isinstance<py::str>(v))
           throw UsageError(what + ": entry " + std::to_string(i) + " is " + std::string(py::str(py::repr(v))) +
                            ", but the column holds text: every entry must be a string");
@@ -236,7 +253,7 @@ Dataset make_dataset(py::object readings, py::object episode_offsets, py::object
       }
     } else {
       col.is_numeric = true;
-      col.numbers = to_vector<double>(value, ("episode_meta['" + col.name + "']").c_str());
+      col.numbers = to_vector<double>(entries, what.c_str());
     }
     ds.episode_meta.push_back(std::move(col));
   }
@@ -261,9 +278,9 @@ PYBIND11_MODULE(_engine, m) {
     try {
       if (p) std::rethrow_exception(p);
     } catch (const Error& e) {
-      error(e.what());
+      error(keyword_spelling(e.what()).c_str());
     } catch (const UsageError& e) {
-      usage_error(e.what());
+      usage_error(keyword_spelling(e.what()).c_str());
     }
   });
 
@@ -295,7 +312,10 @@ thread raise plies.UsageError; make one Engine per thread.
                throw UsageError("precision: '" + precision + "' is not one of fp32, bf16, int8");
              o.classical_proba = classical_proba;
              Engine eng = Engine::open(path, o);
-             const char* applied = stream::precision_name(eng.model().precision);  // classical: fp32, always
+             if (!eng.model().deep && o.precision != stream::Precision::F32)  // as `plies run`: never ignored
+               throw UsageError("precision " + precision + ": " + path + " is a " + eng.kind() +
+                                " model, which runs exactly; bf16 and int8 are for deep weights");
+             const char* applied = stream::precision_name(eng.model().precision);
              return std::make_unique<PyEngine>(std::move(eng), path, applied);
            }),
            "path"_a, "precision"_a = "fp32", "classical_proba"_a = true, R"doc(
@@ -303,7 +323,7 @@ Opens a native model file.
 
 path: the model file (plies train -o FILE).
 precision: deep models' weights, "fp32" (exact), "bf16" or "int8" (int8 also quantises each
-    layer's inputs, W8A8: docs/engine.md); classical models are always exact.
+    layer's inputs, W8A8: docs/engine.md); classical models run exactly ("fp32" only).
 classical_proba: classical models also compute predict_proba (for kNN a second search);
     False gives the label alone with one-hot probabilities, at half the kNN latency.
 Raises plies.Error naming the file if it is missing, truncated or not a model.
@@ -528,7 +548,7 @@ episode, episodes concatenated.
 
 Optional arrays (None when absent): timestamps float64 [N], reading_labels
 int32 [N] (-1 = unlabelled: approach, release), groups int64 [E] (CV groups);
-episode_meta: {name: float64 array or list of str} with E entries each.
+episode_meta: {name: numbers (a float64 array) or text (a list or NumPy array of str)} with E entries each.
 The arrays are read-only views owned by this object.
 )doc")
       .def(py::init(&make_dataset), "readings"_a, "episode_offsets"_a, "labels"_a, "classes"_a, "channels"_a,

@@ -17,10 +17,12 @@
 #include "infer/deep_model.hpp"
 #include "models/deep_spec.hpp"
 #include "models/spec.hpp"
+#include "python/keyword_spelling.hpp"
 #include "src/atomic_file.hpp"
 #include "src/dataset.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
+#include "src/number_text.hpp"
 #include "src/splits.hpp"
 #include "train/baseline.hpp"
 #include "train/cv.hpp"
@@ -57,17 +59,43 @@ DataArg data_arg(py::handle data) {
   return a;
 }
 
-using Setters = std::map<std::string, std::function<void(py::handle)>>;
+// A keyword option: what it takes (for the message when a value is not
+// that) and how it is stored.
+struct Setter {
+  const char* takes;
+  std::function<void(py::handle)> set;
+};
+using Setters = std::map<std::string, Setter>;
+
+template <class T>
+Setter option(T& dst) {
+  if constexpr (std::is_same_v<T, bool>) return {"True or False", [&dst](py::handle v) { dst = v.cast<bool>(); }};
+  else if constexpr (std::is_same_v<T, int>) return {"a whole number", [&dst](py::handle v) { dst = v.cast<int>(); }};
+  else if constexpr (std::is_same_v<T, double>) return {"a number", [&dst](py::handle v) { dst = v.cast<double>(); }};
+  else  // a file name: str or os.PathLike
+    return {"a path (str or os.PathLike)",
+            [&dst](py::handle v) { dst = py::module_::import("os").attr("fspath")(v).cast<std::string>(); }};
+}
 
 // Applies each keyword with its setter (from `set`, then `extra`); an
-// unknown one is a UsageError with message(key, the known names).
+// unknown one is a UsageError with message(key, the known names), a value
+// of another type one that names the keyword and what it takes.
 template <class Message>
 void apply_keywords(const py::kwargs& kw, const Setters& set, const Setters& extra, Message message) {
   for (auto [k, v] : kw) {
     const std::string key = py::str(k);
-    if (auto it = set.find(key); it != set.end()) it->second(v);
-    else if (auto jt = extra.find(key); jt != extra.end()) jt->second(v);
-    else {
+    const Setter* s = nullptr;
+    if (auto it = set.find(key); it != set.end()) s = &it->second;
+    else if (auto jt = extra.find(key); jt != extra.end()) s = &jt->second;
+    if (s) {
+      try {
+        s->set(v);
+      } catch (const py::error_already_set&) {  // os.fspath of a non-path
+        throw UsageError(key + " takes " + s->takes + ", not " + std::string(py::repr(v)));
+      } catch (const py::cast_error&) {
+        throw UsageError(key + " takes " + s->takes + ", not " + std::string(py::repr(v)));
+      }
+    } else {
       std::string known;
       for (const auto& [name, f] : set) known += (known.empty() ? "" : ", ") + name;
       for (const auto& [name, f] : extra) known += ", " + name;
@@ -80,26 +108,16 @@ void apply_keywords(const py::kwargs& kw, const Setters& set, const Setters& ext
 // burn_in, aug_noise, ...); an unknown one is a UsageError listing them.
 void set_deep_options(DeepTrainOptions& o, const py::kwargs& kw, bool checkpointing) {
   const Setters set = {
-      {"epochs", [&](py::handle v) { o.epochs = v.cast<int>(); }},
-      {"batch", [&](py::handle v) { o.batch = v.cast<int>(); }},
-      {"lr", [&](py::handle v) { o.lr = v.cast<double>(); }},
-      {"window", [&](py::handle v) { o.window = v.cast<int>(); }},
-      {"stride", [&](py::handle v) { o.stride = v.cast<int>(); }},
-      {"burn_in", [&](py::handle v) { o.burn_in = v.cast<int>(); }},
-      {"patience", [&](py::handle v) { o.patience = v.cast<int>(); }},
-      {"val_frac", [&](py::handle v) { o.val_frac = v.cast<double>(); }},
-      {"clip", [&](py::handle v) { o.clip = v.cast<double>(); }},
-      {"weight_decay", [&](py::handle v) { o.weight_decay = v.cast<double>(); }},
-      {"aug_offset", [&](py::handle v) { o.aug_offset = v.cast<double>(); }},
-      {"aug_gain", [&](py::handle v) { o.aug_gain = v.cast<double>(); }},
-      {"aug_noise", [&](py::handle v) { o.aug_noise = v.cast<double>(); }},
-      {"balanced", [&](py::handle v) { o.balanced = v.cast<bool>(); }},
+      {"epochs", option(o.epochs)},           {"batch", option(o.batch)},
+      {"lr", option(o.lr)},                   {"window", option(o.window)},
+      {"stride", option(o.stride)},           {"burn_in", option(o.burn_in)},
+      {"patience", option(o.patience)},       {"val_frac", option(o.val_frac)},
+      {"clip", option(o.clip)},               {"weight_decay", option(o.weight_decay)},
+      {"aug_offset", option(o.aug_offset)},   {"aug_gain", option(o.aug_gain)},
+      {"aug_noise", option(o.aug_noise)},     {"balanced", option(o.balanced)},
   };
   const Setters ckpt = {
-      {"checkpoint", [&](py::handle v) { o.checkpoint = v.cast<std::string>(); }},
-      {"resume", [&](py::handle v) { o.resume = v.cast<bool>(); }},
-      {"metrics", [&](py::handle v) { o.metrics_log = v.cast<std::string>(); }},
-  };
+      {"checkpoint", option(o.checkpoint)}, {"resume", option(o.resume)}, {"metrics", option(o.metrics_log)}};
   apply_keywords(kw, set, checkpointing ? ckpt : Setters{}, [](const std::string& key, const std::string& known) {
     // The function's own arguments (folds, scheme, group_column, ...) are bound by name before this: say so,
     // as a misspelt one lands here.
@@ -115,18 +133,11 @@ void set_deep_options(DeepTrainOptions& o, const py::kwargs& kw, bool checkpoint
 ImageTrainOptions image_options(const ModelSpec& spec, const py::kwargs& kw, bool checkpointing) {
   ImageTrainOptions o = image_options_from_spec(spec);
   const Setters set = {
-      {"epochs", [&](py::handle v) { o.epochs = v.cast<int>(); }},
-      {"batch", [&](py::handle v) { o.batch = v.cast<int>(); }},
-      {"lr", [&](py::handle v) { o.lr = v.cast<double>(); }},
-      {"patience", [&](py::handle v) { o.patience = v.cast<int>(); }},
-      {"val_frac", [&](py::handle v) { o.val_frac = v.cast<double>(); }},
-      {"weights", [&](py::handle v) { o.weights = py::str(py::module_::import("os").attr("fspath")(v)); }},
+      {"epochs", option(o.epochs)},     {"batch", option(o.batch)},       {"lr", option(o.lr)},
+      {"patience", option(o.patience)}, {"val_frac", option(o.val_frac)}, {"weights", option(o.weights)},
   };
   const Setters ckpt = {
-      {"checkpoint", [&](py::handle v) { o.checkpoint = v.cast<std::string>(); }},
-      {"resume", [&](py::handle v) { o.resume = v.cast<bool>(); }},
-      {"metrics", [&](py::handle v) { o.metrics_log = v.cast<std::string>(); }},
-  };
+      {"checkpoint", option(o.checkpoint)}, {"resume", option(o.resume)}, {"metrics", option(o.metrics_log)}};
   apply_keywords(kw, set, checkpointing ? ckpt : Setters{}, [](const std::string& key, const std::string& known) {
     return "'" + key + "' does not apply to resnet18 (an image model); its options are: " + known;
   });
@@ -141,6 +152,32 @@ const py::kwargs& without_weights(const ModelSpec& spec, const py::kwargs& kw) {
   return kw;
 }
 
+// The options of `spec` by keyword into `deep` / `img`, as `plies train` and
+// `plies cv` take them: a classical model takes none (its SPEC holds its
+// parameters), so a training option given to one is refused, never ignored.
+void model_options(const ModelSpec& spec, const py::kwargs& kw, bool checkpointing, DeepTrainOptions& deep,
+                   ImageTrainOptions& img) {
+  if (is_image_model(spec.name)) {
+    img = image_options(spec, kw, checkpointing);
+    if (img.resume && img.checkpoint.empty()) throw UsageError("resume=True needs checkpoint=FILE to resume from");
+    return;
+  }
+  if (!is_deep_model(spec.name)) {
+    DeepTrainOptions unused;  // names a misspelt keyword as such, a training option as not applying
+    set_deep_options(unused, without_weights(spec, kw), checkpointing);
+    if (!kw.empty())
+      throw UsageError(std::string(py::str(kw.begin()->first)) + " does not apply to " + spec.name +
+                       " (a classical model: its SPEC holds its parameters, e.g. knn:k=10)");
+    return;
+  }
+  set_deep_options(deep, without_weights(spec, kw), checkpointing);
+  if (deep.resume && deep.checkpoint.empty()) throw UsageError("resume=True needs checkpoint=FILE to resume from");
+}
+
+void check_threads(long long threads) {
+  if (threads < 0 || threads > 1024) throw UsageError("threads must be in 0..1024, not " + std::to_string(threads));
+}
+
 py::object to_python(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
 
 nlohmann::json held_out_json(const Evaluation& ev, std::size_t episodes) {
@@ -152,17 +189,20 @@ nlohmann::json held_out_json(const Evaluation& ev, std::size_t episodes) {
 
 // `plies train`: the split, fit, held-out score and model file of
 // cli/cmd_train.cpp, returning what it prints.
-py::object train(const std::string& spec, py::object data, const std::string& output, double train_frac,
+py::object train(const std::string& spec, py::object data, py::object output_path, double train_frac,
                  uint64_t seed, std::optional<int> threads, bool progress, const py::kwargs& kw) {
   const ModelSpec ms = ModelSpec::parse(spec);
   check_model_spec(spec);
   const bool image = is_image_model(ms.name);
   DeepTrainOptions deep;
   ImageTrainOptions img;
-  if (image) img = image_options(ms, kw, true);
-  else set_deep_options(deep, without_weights(ms, kw), true);
+  model_options(ms, kw, true, deep, img);
   deep.progress = img.progress = progress;
-  if (!(train_frac > 0.0 && train_frac <= 1.0)) throw UsageError("train_frac must be in (0, 1]");
+  if (!(train_frac > 0.0 && train_frac <= 1.0)) throw UsageError("train_frac must be in (0, 1], not " + number_text(train_frac));
+  if (threads) check_threads(*threads);
+  if (!py::isinstance<py::str>(output_path) && !py::hasattr(output_path, "__fspath__"))
+    throw UsageError("output takes a path (str or os.PathLike), not " + std::string(py::repr(output_path)));
+  const std::string output = py::module_::import("os").attr("fspath")(output_path).cast<std::string>();
   if (output.empty()) throw UsageError("output: a model file name is required");
   DataArg d = data_arg(data);
   std::vector<std::string> inputs;
@@ -205,6 +245,7 @@ py::object train(const std::string& spec, py::object data, const std::string& ou
       deep.threads = threads ? *threads : 0;
       const DeepArch arch = deep_arch_from_spec(ms, int(ds.num_channels()), int(ds.num_classes()));
       DeepModel m = train_deep(ds, split.train, arch, deep, ms.str());
+      record_left_out(m, unlabelled_episodes(sizes));
       m.baseline = training_baseline(ds, split.train);  // as plies train: for the live loop's drift check
       r["spec"] = m.spec;
       r["deep"] = true;
@@ -235,13 +276,13 @@ py::object cv(const std::string& spec, py::object data, std::optional<std::size_
   opt.split.scheme = parse_split_scheme(scheme);
   opt.split.folds = folds ? *folds : (opt.split.scheme == SplitScheme::Paper ? 100 : 5);
   if (opt.split.folds < 1 || opt.split.folds > kMaxFolds)
-    throw UsageError("folds must be in 1.." + std::to_string(kMaxFolds));
+    throw UsageError("folds must be in [1, " + std::to_string(kMaxFolds) + "], not " + std::to_string(opt.split.folds));
   opt.split.train_frac = train_frac;
   opt.split.seed = seed;
   opt.group_column = group_column;
   if (!parse_episode_rule(rule, opt.rule))
     throw UsageError("rule: '" + rule + "' is not one of " + std::string(kEpisodeRuleNames));
-  if (threads < 0) throw UsageError("threads must be >= 0");
+  check_threads(threads);
   opt.threads = threads;
   opt.progress = progress;
   check_model_spec(spec);
@@ -249,8 +290,7 @@ py::object cv(const std::string& spec, py::object data, std::optional<std::size_
   const bool image = is_image_model(ms.name);
   DeepTrainOptions deep;
   auto img = std::make_shared<ImageTrainOptions>();
-  if (image) *img = image_options(ms, kw, false);
-  else set_deep_options(deep, without_weights(ms, kw), false);
+  model_options(ms, kw, false, deep, *img);
   deep.progress = img->progress = progress;
   DataArg d = data_arg(data);
   nlohmann::json j;
@@ -289,9 +329,9 @@ PYBIND11_MODULE(_train, m) {
     try {
       if (p) std::rethrow_exception(p);
     } catch (const Error& e) {
-      PyErr_SetString(error.ptr(), e.what());
+      PyErr_SetString(error.ptr(), keyword_spelling(e.what()).c_str());
     } catch (const UsageError& e) {
-      PyErr_SetString(usage_error.ptr(), e.what());
+      PyErr_SetString(usage_error.ptr(), keyword_spelling(e.what()).c_str());
     }
   });
 

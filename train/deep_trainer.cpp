@@ -289,6 +289,14 @@ void check_deep_train_options(const DeepTrainOptions& o, bool config_keys) {
     if (!(v >= 0 && v <= 10)) fail(key, "in [0, 10] (standardised units)", number_text(v));
 }
 
+void record_left_out(DeepModel& m, const std::vector<std::size_t>& episodes) {
+  std::vector<std::size_t> all = m.training.value("episodes_left_out", std::vector<std::size_t>{});
+  all.insert(all.end(), episodes.begin(), episodes.end());
+  std::sort(all.begin(), all.end());
+  all.erase(std::unique(all.begin(), all.end()), all.end());
+  m.training["episodes_left_out"] = all;
+}
+
 DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_episodes, const DeepArch& arch,
                      const DeepTrainOptions& opt, const std::string& spec) {
   check_deep_train_options(opt);

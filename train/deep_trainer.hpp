@@ -68,6 +68,12 @@ void check_deep_train_options(const DeepTrainOptions& o, bool config_keys = fals
 DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_episodes, const DeepArch& arch,
                      const DeepTrainOptions& opt, const std::string& spec);
 
+// Adds `episodes` to m's training record (`episodes_left_out`, sorted)
+// beside those train_deep left out itself: train_split drops the episodes
+// with no labelled reading before the trainer sees them, and the file says
+// so all the same (plies train, plies.train).
+void record_left_out(DeepModel& m, const std::vector<std::size_t>& episodes);
+
 // LibTorch inference over whole sequences from grasp onset: for causal
 // models exactly what the streaming engine gives; for bilstm each step sees
 // the trailing arch.window readings (as the engine).

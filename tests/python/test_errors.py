@@ -135,8 +135,11 @@ def test_vote_sizes_and_nan_probabilities():
     assert len(v) == 2
 
 
-def test_classical_models_report_the_precision_they_run_at():
-    assert plies.Engine(fixture_file("knn.plies"), precision="int8").precision == "fp32"
+def test_reduced_precision_is_for_deep_models_only_like_plies_run():
+    # It was accepted and ignored for a classical model; `plies run --precision int8` refuses it.
+    with pytest.raises(plies.UsageError, match=r"^precision int8: .*knn.plies is a knn model, which runs exactly"):
+        plies.Engine(fixture_file("knn.plies"), precision="int8")
+    assert plies.Engine(fixture_file("knn.plies"), precision="fp32").precision == "fp32"
     assert plies.Engine(fixture_file("gru.plies"), precision="int8").precision == "int8"
     with pytest.raises(plies.UsageError, match="precision: 'i8' is not one of fp32, bf16, int8"):
         plies.Engine(fixture_file("gru.plies"), precision="i8")
@@ -157,6 +160,32 @@ def test_dataset_labels_must_be_integers_and_meta_columns_one_kind(tmp_path):
     with pytest.raises(plies.UsageError, match="one entry per episode"):
         plies.Dataset(**a)
     assert not (tmp_path / "x.h5").exists()
+    # Integers past the file's int32 labels wrapped to valid ones (2**32 + 1 read as 1).
+    a = small_arrays()
+    a["labels"] = np.array([0, 2**32 + 1, 2, 1])
+    with pytest.raises(plies.UsageError, match=r"^labels: 4294967297 does not fit a 32-bit integer$"):
+        plies.Dataset(**a)
+    a = small_arrays()
+    a["reading_labels"] = np.full(22, -(2**40))
+    with pytest.raises(plies.UsageError, match=r"^reading_labels: -1099511627776 does not fit a 32-bit integer$"):
+        plies.Dataset(**a)
+    a = small_arrays()
+    a["groups"] = np.array([0, 2**64 - 1, 1, 1], np.uint64)
+    with pytest.raises(plies.UsageError, match=r"^groups: 18446744073709551615 does not fit a 64-bit integer$"):
+        plies.Dataset(**a)
+    # Time runs forward within an episode; a metadata column has a name.
+    a = small_arrays()
+    a["timestamps"][2], a["timestamps"][3] = 0.5, 0.25
+    with pytest.raises(plies.Error, match=r"timestamp 3 \(0.25 s\) is before the one before it \(0.5 s\) in episode 0"):
+        plies.Dataset(**a)
+    a = small_arrays()
+    a["episode_meta"] = {"": [1.0, 2.0, 3.0, 4.0]}
+    with pytest.raises(plies.Error, match=r"metadata column 0 is named '' \(a name must be non-empty and hold no '/'\)"):
+        plies.Dataset(**a)
+    # A NumPy text column is text, as a list of str is.
+    a = small_arrays()
+    a["episode_meta"] = {"cloth": np.array(["gray", "gray", "white", "white"]), "n": np.array([1, 2, 3, 4])}
+    assert plies.Dataset(**a).episode_meta["cloth"] == ["gray", "gray", "white", "white"]
     a = small_arrays()
     plies.write_dataset(tmp_path / "ok.h5", **a)  # os.PathLike
     assert plies.read_dataset(tmp_path / "ok.h5").labels.tolist() == [0, 1, 2, 1]

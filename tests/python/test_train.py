@@ -115,6 +115,60 @@ def test_resnet18_options_are_checked(tmp_path):
     assert not os.path.exists(out)
 
 
+def test_options_are_refused_where_the_cli_refuses_them(tmp_path):
+    slip = fixture_file("slip.h5")
+    out = tmp_path / "x.plies"
+    for call, message in [
+        # A training option given to a classical model was accepted and ignored.
+        (lambda: plies.train("knn", slip, out, epochs=1),
+         "epochs does not apply to knn (a classical model: its SPEC holds its parameters, e.g. knn:k=10)"),
+        (lambda: plies.cv("knn", slip, folds=2, scheme="group-kfold", window=5),
+         "window does not apply to knn (a classical model: its SPEC holds its parameters, e.g. knn:k=10)"),
+        (lambda: plies.train("gru:hidden=4", slip, out, epochs=1, resume=True),
+         "resume=True needs checkpoint=FILE to resume from"),
+        (lambda: plies.train("knn", slip, out, threads=-1), "threads must be in 0..1024, not -1"),
+        # A value of another type: the keyword and what it takes (it was pybind11's "Unable to cast").
+        (lambda: plies.train("gru:hidden=4", slip, out, epochs=1.5), "epochs takes a whole number, not 1.5"),
+        (lambda: plies.train("gru:hidden=4", slip, out, checkpoint=3), "checkpoint takes a path (str or os.PathLike), not 3"),
+        (lambda: plies.train("knn", slip, 7), "output takes a path (str or os.PathLike), not 7"),
+        # Messages name the keyword as Python spells it, not the CLI's flag.
+        (lambda: plies.train("gru:hidden=4", slip, out, val_frac=1.5), "val_frac must be in [0, 1), not 1.5"),
+        (lambda: plies.cv("knn", slip, folds=1, scheme="group-kfold"), "folds must be at least 2 for group-kfold"),
+        (lambda: plies.cv("knn", slip, train_frac=2.0), "train_frac must be in (0, 1), got 2"),
+    ]:
+        try:
+            call()
+        except plies.UsageError as e:
+            assert str(e) == message, str(e)
+        else:
+            raise AssertionError("no UsageError: " + message)
+    assert not out.exists()
+    # os.PathLike for the output, as for the data (it was a TypeError).
+    r = plies.train("knn", slip, out)
+    assert r["output"] == str(out) and out.exists()
+
+
+def test_the_model_file_records_episodes_left_out(tmp_path):
+    # train_split drops an episode with no labelled reading before the trainer: the file says so too.
+    ds = plies.read_dataset(fixture_file("slip.h5"))
+    rl = np.asarray(ds.reading_labels) if ds.reading_labels is not None else np.repeat(
+        np.asarray(ds.labels), np.diff(np.asarray(ds.episode_offsets)))
+    rl = rl.astype(np.int32).copy()
+    off = np.asarray(ds.episode_offsets)
+    rl[off[3]:off[4]] = -1
+    d = plies.Dataset(np.asarray(ds.readings), off, np.asarray(ds.labels), ds.classes, ds.channels, ds.rate_hz,
+                      reading_labels=rl, source=ds.source)
+    r = plies.train("gru:hidden=4,rnn=1", d, tmp_path / "g.plies", train_frac=1.0, epochs=1, threads=1)
+    assert r["unlabelled_episodes"] == [3] and r["training"]["episodes_left_out"] == [3]
+    plies.write_dataset(tmp_path / "u.h5", d)
+    code, _, err = plies_cli("train", "--model", "gru:hidden=4,rnn=1", tmp_path / "u.h5", "--train-frac", "1",
+                             "--epochs", "1", "--threads", "1", "-o", tmp_path / "c.plies")
+    assert code == 0 and "left out 1 of 137 episodes (no labelled reading): 3" in err, err
+    raw = (tmp_path / "c.plies").read_bytes()
+    header = json.loads(raw[8:8 + int.from_bytes(raw[:8], "little")])
+    assert json.loads(header["__metadata__"]["config"])["training"]["episodes_left_out"] == [3]
+
+
 def test_cv_knn_equals_plies_cv_json(tmp_path):
     data = fixture_file("slip.h5")
     j = tmp_path / "cv.json"
