@@ -9,6 +9,7 @@
 
 #include "src/error.hpp"
 #include "src/metrics.hpp"
+#include "src/number_text.hpp"
 #include "src/rng.hpp"
 
 namespace plies {
@@ -53,7 +54,11 @@ Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, doub
   so.folds = 1;
   so.train_frac = train_frac;
   so.seed = seed;
-  return dataset_splits(ds, episode_groups(ds, ""), sizes, so)[0];
+  try {
+    return dataset_splits(ds, episode_groups(ds, ""), sizes, so)[0];
+  } catch (const Error& e) {  // what to do instead: train without a held-out share
+    throw Error(std::string(e.what()) + "; --train-frac 1 trains on every episode, with no held-out score");
+  }
 }
 
 std::vector<Split> dataset_splits(const Dataset& ds, const std::vector<int64_t>& groups,
@@ -181,7 +186,7 @@ std::vector<Split> make_splits(const std::vector<int32_t>& labels, const std::ve
 
   if (opt.scheme == SplitScheme::Paper) {
     if (!(opt.train_frac > 0.0 && opt.train_frac < 1.0))
-      throw UsageError("--train-frac must be in (0, 1), got " + std::to_string(opt.train_frac));
+      throw UsageError("--train-frac must be in (0, 1), got " + number_text(opt.train_frac));
     bool pure = true;
     for (const auto& c : t.classes) pure &= c.size() == 1;
     // Per class: its groups (pure groups) or, when groups mix classes, one pool.

@@ -24,6 +24,7 @@
 #include "src/atomic_file.hpp"
 #include "src/error.hpp"
 #include "src/metrics.hpp"
+#include "src/number_text.hpp"
 #include "src/plot.hpp"
 #include "src/progress.hpp"
 #include "src/rng.hpp"
@@ -201,7 +202,7 @@ SweepConfig SweepConfig::from_json(const nlohmann::json& j, const std::string& w
     at = "cv.train_frac";
     c.split.train_frac = cv.value("train_frac", 0.8);
     if (!(c.split.train_frac > 0 && c.split.train_frac < 1))
-      throw UsageError(where + ": cv.train_frac must be in (0, 1), not " + std::to_string(c.split.train_frac));
+      throw UsageError(where + ": cv.train_frac must be in (0, 1), not " + number_text(c.split.train_frac));
     at = "cv.group_column";
     c.group_column = cv.value("group_column", "");
     at = "seeds";

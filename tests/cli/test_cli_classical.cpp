@@ -340,4 +340,12 @@ TEST(CliClassical, OneClassIsRefused) {
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_EQ(r.output, "plies: error: " + few + ": class '1' has 1 episode group; the paper split needs at least 2 "
                       "per class (one to train, one to test) (grouped by episode)\n");
+  // train's held-out share is that split: it says how to train without one.
+  const auto t = run(plies_bin() + " train --model knn " + few + " -o " + (few_dir / "k.plies").string());
+  EXPECT_EQ(t.exit_code, 1) << t.output;
+  EXPECT_NE(t.output.find("the paper split needs at least 2 per class (one to train, one to test); --train-frac 1 "
+                          "trains on every episode, with no held-out score\n"),
+            std::string::npos)
+      << t.output;
+  EXPECT_FALSE(fs::exists(few_dir / "k.plies"));
 }
