@@ -101,6 +101,14 @@ void Dataset::validate(const std::string& where) const {
   for (std::size_t i = 0; i < timestamps.size(); ++i)
     if (!std::isfinite(timestamps[i]))
       throw Error(where + ": timestamp " + std::to_string(i) + " is not finite (expected seconds since the episode's start)");
+  // Within an episode time runs forward: frames are aligned and rates measured by it.
+  if (!timestamps.empty())
+    for (std::size_t e = 0; e < E; ++e)
+      for (auto i = std::size_t(episode_offsets[e]) + 1; i < std::size_t(episode_offsets[e + 1]); ++i)
+        if (timestamps[i] < timestamps[i - 1])
+          throw Error(where + ": timestamp " + std::to_string(i) + " (" + number_text(timestamps[i]) +
+                      " s) is before the one before it (" + number_text(timestamps[i - 1]) + " s) in episode " +
+                      std::to_string(e) + "; time must not run backwards within an episode");
   if (!reading_labels.empty()) {
     if (reading_labels.size() != N)
       throw Error(where + ": reading_labels have " + std::to_string(reading_labels.size()) +
@@ -111,7 +119,14 @@ void Dataset::validate(const std::string& where) const {
   }
   if (!groups.empty() && groups.size() != E)
     throw Error(where + ": groups have " + std::to_string(groups.size()) + " entries, expected " + std::to_string(E));
-  for (const auto& m : episode_meta) {
+  for (std::size_t c = 0; c < episode_meta.size(); ++c) {
+    const auto& m = episode_meta[c];
+    // Each column is stored as /episodes/<name> and found by name.
+    if (m.name.empty() || m.name.find('/') != std::string::npos)
+      throw Error(where + ": metadata column " + std::to_string(c) + " is named '" + m.name +
+                  "' (a name must be non-empty and hold no '/')");
+    for (std::size_t d = 0; d < c; ++d)
+      if (episode_meta[d].name == m.name) throw Error(where + ": two metadata columns are named '" + m.name + "'");
     const std::size_t n = m.is_numeric ? m.numbers.size() : m.texts.size();
     if (n != E)
       throw Error(where + ": metadata column '" + m.name + "' has " + std::to_string(n) + " entries, expected " +
