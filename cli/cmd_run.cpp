@@ -135,6 +135,9 @@ void run_replay(const RunOptions& given, Engine& eng) {
   // Refused as evaluate and predict refuse it (it was a warning here): the
   // model reads channels by position, and other names mean other sensors.
   check_channel_names(eng.model().channels, ds, o.model, o.replay);
+  // The vote is the model's class, the label the data's: they must be one list
+  // (other classes indexed the data's confusion matrix past its end).
+  check_class_names(eng.class_names(), ds, o.model, o.replay);
   const std::size_t N = ds.num_readings(), E = ds.num_episodes(), C = ds.num_channels();
   if (N == 0) throw Error(o.replay + ": no readings to replay");
   // Episode of each reading's start and grasp onset (first labelled reading; start if none).
@@ -148,9 +151,11 @@ void run_replay(const RunOptions& given, Engine& eng) {
               eng.streaming_window() ? (", trailing window " + std::to_string(eng.streaming_window())).c_str() : "",
               o.replay.c_str(), E, N, o.rate,
               o.duration > 0 ? (", " + CLI::detail::to_string(o.duration) + " s").c_str() : (o.loop ? ", looping" : ""));
+  std::fflush(stdout);  // the header now, not at exit: a supervisor or pipe sees the replay has begun
   const std::string rt = realtime_setup(o.realtime, 80, o.cpu);
   if (!rt.empty()) std::fprintf(stderr, "plies run: could not set up: %s(running without)\n", rt.c_str());
   std::signal(SIGINT, on_sigint);
+  std::signal(SIGTERM, on_sigint);  // a supervisor's stop (systemd) ends a replay with its summary, as Ctrl-C does
 
   // Per-episode results of the first pass (sized now: the loop does not allocate).
   std::vector<EpisodeResult> first_pass(E);

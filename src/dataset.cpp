@@ -264,9 +264,12 @@ void check_class_names(const std::vector<std::string>& model_classes, const Data
     for (const auto& c : v) s += (s.empty() ? "" : ", ") + c;
     return s;
   };
+  // Imported data can be put in the model's order; a recording numbers its
+  // classes in the order they were first recorded, and a simulation by layers.
+  const bool imported = ds.source.rfind("imported", 0) == 0;
   throw Error(model_path + ": trained on " + std::to_string(model_classes.size()) + " classes (" + list(model_classes) +
-              "), " + data_path + " has " + std::to_string(ds.classes.size()) + " (" + list(ds.classes) +
-              "); import the data with --classes in the model's order");
+              "), " + data_path + " has " + std::to_string(ds.classes.size()) + " (" + list(ds.classes) + ")" +
+              (imported ? "; import the data with --classes in the model's order" : ""));
 }
 
 }  // namespace plies

@@ -129,6 +129,8 @@ const std::vector<Case>& cases() {
       {"model file", "a newer format version", "plies evaluate newer.plies good.h5", 1},
       {"model file", "damaged, opened by the engine", "plies run --model flipped.plies --replay good.h5", 1},
       {"model file", "its class names are not the data's", "plies evaluate knn.plies renamed.h5", 1},
+      {"model file", "a replay of other classes than the model's (it crashed, or printed garbage)",
+       "plies run --model knn.plies --replay renamed.h5", 1},
   };
   return c;
 }

@@ -117,6 +117,32 @@ TEST(Store, NamesMustBeUniqueAndTimestampsFinite) {
   ds.timestamps.assign(ds.num_readings(), 0.0);
   ds.timestamps[4] = std::nan("");
   expect_refused(ds, "d.h5: timestamp 4 is not finite (expected seconds since the episode's start)");
+  ds.timestamps.assign(ds.num_readings(), 0.0);
+  ds.timestamps[1] = 0.5;  // episode 0 holds readings 0..2
+  expect_refused(ds, "d.h5: timestamp 2 (0 s) is before the one before it (0.5 s) in episode 0; time must not run "
+                     "backwards within an episode");
+  ds.timestamps[1] = 0.0;
+  ds.timestamps[2] = 7.0;  // the last of episode 0; episode 1 starts its own clock at 0
+  EXPECT_NO_THROW(ds.validate("d.h5"));
+  ds = small_dataset(3, 2);
+  ds.episode_meta[1].name = "cloth";
+  expect_refused(ds, "d.h5: two metadata columns are named 'cloth'");
+  ds.episode_meta[1].name = "a/b";
+  expect_refused(ds, "d.h5: metadata column 1 is named 'a/b' (a name must be non-empty and hold no '/')");
+}
+
+// The class check of evaluate, predict and run: the hint to reorder is for
+// imported data, the only kind whose classes an option can order.
+TEST(Store, ClassNamesOfModelAndDataMustAgree) {
+  Dataset ds = small_dataset(3, 2);
+  EXPECT_NO_THROW(check_class_names(ds.classes, ds, "m.plies", "d.h5"));
+  const std::vector<std::string> other = {"class 1", "class 0"};
+  std::string e = test::error_of([&] { check_class_names(other, ds, "m.plies", "d.h5"); });
+  EXPECT_EQ(e, "m.plies: trained on 2 classes (class 1, class 0), d.h5 has 2 (class 0, class 1)");
+  ds.source = "imported: csv recordings";
+  e = test::error_of([&] { check_class_names(other, ds, "m.plies", "d.h5"); });
+  EXPECT_EQ(e, "m.plies: trained on 2 classes (class 1, class 0), d.h5 has 2 (class 0, class 1); import the data "
+               "with --classes in the model's order");
 }
 
 // Outputs are renamed into place: a symlink is written through (the link
