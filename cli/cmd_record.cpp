@@ -94,9 +94,16 @@ void record(const RecordOptions& o) {
         end();
       } else if (line == "discard") {
         if (rec.recording()) std::printf("discarded the open episode (%zu readings)\n", rec.open_readings());
+        std::fflush(stdout);  // a controller reading stdout sees it now, as it sees "saved"
         rec.discard();
-      } else if (line.rfind("label ", 0) == 0) {
+      } else if (line.rfind("label ", 0) == 0 && line.size() > 6) {  // the open grasp and the next ones
         label = line.substr(6);
+        if (rec.recording() && label != rec.label()) {
+          std::printf("%sthe open episode is '%s' now (was '%s')\n", view ? "\r\033[K" : "", label.c_str(),
+                      rec.label().c_str());
+          std::fflush(stdout);
+        }
+        rec.relabel(label);
       } else if (line == "quit") {
         g_stop = true;
       } else {
@@ -149,7 +156,7 @@ void add_record(CLI::App& app) {
       "dataset at every instant: a crash or kill -9 loses at most the last --flush seconds. An existing recording "
       "is appended to.\n"
       "Grasps: 'start [LABEL]' (or Enter) and 'end' (or Enter) on stdin, typed or from a controller; 'discard' drops "
-      "the open one; 'label NAME' changes the class; 'quit'. With --auto, contact starts a grasp and release ends it.\n"
+      "the open one; 'label NAME' changes the class of the open grasp and the next ones; 'quit'. With --auto, contact starts a grasp and release ends it.\n"
       "Examples:\n"
       "  plies record --port /dev/ttyACM0 -o towel.h5 --label '2 layers'\n"
       "  plies record --port /dev/ttyACM0 -o towel.h5 --label '1 layer' --auto");

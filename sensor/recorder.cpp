@@ -80,16 +80,21 @@ Recorder::~Recorder() {
 void Recorder::begin(const std::string& label) {
   if (label.empty()) throw UsageError("--label: an episode needs a class name");
   if (open_) end();
-  const auto it = std::find(ds_.classes.begin(), ds_.classes.end(), label);
-  label_id_ = int32_t(it - ds_.classes.begin());
-  if (it == ds_.classes.end()) ds_.classes.push_back(label);
-  label_ = label;
   open_ = true;
+  relabel(label);
   rows_.clear();
   times_.clear();
   temp_sum_.assign(std::size_t(options_.format.chips), 0.0);
   started_unix_ = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
   last_write_ = monotonic_s();
+}
+
+void Recorder::relabel(const std::string& label) {
+  if (label.empty()) throw UsageError("label: an episode needs a class name");
+  if (!open_) return;
+  // Its id: the class's, or the next one (added with the episode, in append).
+  label_id_ = int32_t(std::find(ds_.classes.begin(), ds_.classes.end(), label) - ds_.classes.begin());
+  label_ = label;
 }
 
 void Recorder::add(const Sample& s) {
@@ -104,8 +109,9 @@ void Recorder::add(const Sample& s) {
 
 namespace {
 void append(Dataset& ds, const std::vector<float>& rows, const std::vector<double>& times, int32_t label,
-            const std::vector<double>& temp_sum, bool complete, double started) {
+            const std::string& name, const std::vector<double>& temp_sum, bool complete, double started) {
   const std::size_t n = times.size();
+  if (std::size_t(label) == ds.classes.size()) ds.classes.push_back(name);  // the first episode of a new class
   ds.add_episode(rows.data(), n, label, times.data());
   std::size_t m = 0;
   for (double t : temp_sum) ds.episode_meta[m++].numbers.push_back(t / double(n));
@@ -118,7 +124,7 @@ void Recorder::end() {
   if (!open_) return;
   open_ = false;
   if (times_.empty()) return;  // a grasp without one reading leaves nothing
-  append(ds_, rows_, times_, label_id_, temp_sum_, true, started_unix_);
+  append(ds_, rows_, times_, label_id_, label_, temp_sum_, true, started_unix_);
   request_write();
 }
 
@@ -139,7 +145,7 @@ void Recorder::tick() {
 
 std::shared_ptr<const Dataset> Recorder::snapshot() const {
   auto s = std::make_shared<Dataset>(ds_);
-  if (open_ && !times_.empty()) append(*s, rows_, times_, label_id_, temp_sum_, false, started_unix_);
+  if (open_ && !times_.empty()) append(*s, rows_, times_, label_id_, label_, temp_sum_, false, started_unix_);
   return s;
 }
 

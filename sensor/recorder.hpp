@@ -48,8 +48,11 @@ class Recorder {
   Recorder(const Recorder&) = delete;
   Recorder& operator=(const Recorder&) = delete;
 
-  // Starts an episode of class `label` (a new class name is added).
+  // Starts an episode of class `label`. A new class name becomes a class
+  // when an episode of it is kept (a discarded grasp leaves no empty class).
   void begin(const std::string& label);
+  // The open episode is of class `label` after all (nothing open: nothing to do).
+  void relabel(const std::string& label);
   void add(const Sample& s);  // a reading of the open episode
   void end();                 // closes the open episode and writes the file
   void discard();             // drops the open episode (a grasp gone wrong)

@@ -90,6 +90,7 @@ class Child {
       if (j.is_object() && j.value("event", "") == kind) return j;
     }
   }
+  void signal(int sig) { ::kill(pid_, sig); }
   int wait_exit() {
     int status = 0;
     ::waitpid(pid_, &status, 0);
@@ -343,4 +344,73 @@ TEST(CliSensor, RecordKilledMidEpisodeKeepsEverySavedEpisode) {
   }
   for (const auto& entry : fs::directory_iterator(d))
     EXPECT_EQ(entry.path().filename().string().find(".rec.h5.tmp"), std::string::npos) << entry.path();
+}
+
+// A discarded grasp of a new class left that class in the file with no
+// episode (a model trained on it had a class it never saw); 'label NAME'
+// during a grasp left the grasp under the old name.
+TEST(CliSensor, RecordKeepsNoEmptyClassAndRelabelsTheOpenGrasp) {
+  const fs::path d = fresh_dir("sensor_record_labels");
+  const std::string data = (d / "sim.h5").string(), file = (d / "rec.h5").string();
+  ASSERT_EQ(run(plies_bin() + " simulate -q --episodes-per-class 2 --seed 3 -o " + data).exit_code, 0);
+  const Dataset src = read_dataset(data);
+  sensor::EmulatorOptions eo;
+  eo.link = (d / "board").string();
+  eo.loop = true;
+  sensor::BoardEmulator board(src.readings.data(), src.num_readings(), eo);
+  std::atomic<bool> stop{false};
+  std::thread streaming([&] { board.run(&stop); });
+  struct Join {
+    std::atomic<bool>& stop;
+    std::thread& t;
+    ~Join() {
+      stop = true;
+      if (t.joinable()) t.join();
+    }
+  } join{stop, streaming};
+  {
+    Child rec({plies_bin(), "record", "--port", eo.link, "-o", file, "--label", "a", "-q"});
+    ASSERT_NE(rec.line().find("plies record:"), std::string::npos);
+    rec.say("start a");
+    ::usleep(200000);
+    rec.say("end");
+    ASSERT_NE(rec.line().find("episode 0: 'a'"), std::string::npos);
+    rec.say("start other");
+    ::usleep(200000);
+    rec.say("discard");
+    ASSERT_NE(rec.line().find("discarded the open episode"), std::string::npos);
+    rec.say("start b");
+    ::usleep(200000);
+    rec.say("label c");
+    EXPECT_NE(rec.line().find("the open episode is 'c' now (was 'b')"), std::string::npos);
+    ::usleep(100000);
+    rec.say("end");
+    EXPECT_NE(rec.line().find("episode 1: 'c'"), std::string::npos);
+    rec.say("quit");
+    rec.wait_exit();
+  }
+  const Dataset rec = read_dataset(file);
+  EXPECT_EQ(rec.classes, (std::vector<std::string>{"a", "c"}));
+  ASSERT_EQ(rec.num_episodes(), 2u);
+  EXPECT_EQ(rec.labels, (std::vector<int32_t>{0, 1}));
+}
+
+// A supervisor stops with SIGTERM (systemd, docker stop): a replay ended
+// with no summary and no --json file (rc 143) where Ctrl-C gave both.
+TEST(CliSensor, ReplayStoppedBySigtermWritesItsSummary) {
+  const fs::path d = fresh_dir("sensor_replay_term");
+  const std::string data = (d / "sim.h5").string(), model = (d / "knn.plies").string(),
+                    json = (d / "run.json").string();
+  ASSERT_EQ(run(plies_bin() + " simulate -q --episodes-per-class 2 --seed 3 -o " + data).exit_code, 0);
+  ASSERT_EQ(run(plies_bin() + " train --model knn " + data + " --train-frac 1 -o " + model).exit_code, 0);
+  Child r({plies_bin(), "run", "--model", model, "--replay", data, "--loop", "--json", json});
+  ASSERT_NE(r.line().find("plies run:"), std::string::npos);
+  ::usleep(300000);
+  r.signal(SIGTERM);
+  EXPECT_EQ(r.wait_exit(), 0);
+  ASSERT_TRUE(fs::exists(json));
+  std::ifstream f(json);
+  const auto j = nlohmann::json::parse(f, nullptr, false);
+  ASSERT_TRUE(j.is_object());
+  EXPECT_GT(j.value("readings", 0), 0) << j.dump();
 }
