@@ -84,11 +84,13 @@ void add_emulate(CLI::App& app) {
       "A ReSkin board on a pseudo-terminal: sends a dataset's readings (3 fluxes per chip) as the firmware's byte "
       "stream at the board's rate, behind a symlink that stays put when the board is \"replugged\". Temperatures, "
       "which datasets do not keep, are made up (a slow course around --temperature). Streaming starts when a reader "
-      "opens the link.\n"
+      "opens the link and pauses while none has it open; --duration counts the seconds streamed, not the pauses, "
+      "so a board left with no reader waits for the next one (Ctrl-C or SIGTERM stops it).\n"
       "Faults (--faults, rates per second): garbage (random bytes between packets), split (one packet in several "
       "writes), merge (several packets in one write), crlf (CR LF bytes inside a float), stall (the board stops for "
-      "stall-s seconds, then sends the backlog), disconnect=T1;T2 (unplugged at those seconds for disconnect-s), or "
-      "'all'.\n"
+      "stall-s seconds, then sends the backlog), disconnect=T1;T2 (unplugged at those seconds for disconnect-s; "
+      "quote it in a shell, ';' ends a command), or 'all' (garbage, split, merge, crlf at 0.5/s and stall at 0.1/s; "
+      "no disconnect, whose times are yours to give).\n"
       "Examples:\n"
       "  plies emulate --replay gray.h5 --link /tmp/reskin --loop &\n"
       "  plies run --model cnn_lstm.plies --port /tmp/reskin\n"
@@ -101,7 +103,7 @@ void add_emulate(CLI::App& app) {
   sub->add_option("--duration", o->duration, "Seconds to stream (0 = one pass over the readings)")
       ->capture_default_str()->check(finite_number(0));
   sub->add_flag("--loop", o->loop, "Wrap around the readings until --duration or Ctrl-C");
-  sub->add_option("--faults", o->faults, "Faults to inject, e.g. garbage=2,split=5,merge=5,crlf=5,stall=0.5,disconnect=20;40")
+  sub->add_option("--faults", o->faults, "Faults to inject, e.g. 'garbage=2,split=5,merge=5,crlf=5,stall=0.5,disconnect=20;40' (quoted: ';'), or all")
       ->capture_default_str();
   sub->add_option("--variant", o->variant, "Stream variant: binary (82-byte packets) or ascii (text lines)")
       ->capture_default_str();

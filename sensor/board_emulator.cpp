@@ -160,7 +160,11 @@ bool BoardEmulator::wait_reader(const std::atomic<bool>* stop) {
   while (!(stop && *stop)) {
     pollfd p{master_, POLLOUT, 0};
     ::poll(&p, 1, 20);
-    if (!(p.revents & POLLHUP)) {
+    if (p.revents & POLLHUP) {
+      // No reader: poll returns at once with POLLHUP (its timeout never
+      // waits), so sleep here, or an idle board would spin a core.
+      sleep_until(monotonic_s() + 0.02);
+    } else {
       // Opened: give the reader time to set raw mode and flush before the first byte.
       sleep_until(monotonic_s() + 0.02);
       on_status_("a reader opened " + device_ + ": streaming");

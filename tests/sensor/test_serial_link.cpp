@@ -9,6 +9,7 @@
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <filesystem>
 #include <thread>
 #include <vector>
@@ -320,4 +321,26 @@ TEST(SerialLink, TheAsciiVariantReadsWhatWasSent) {
     ASSERT_LT(j, em.sent().size()) << "a packet that was never sent";
     ++j;
   }
+}
+
+// A board with no reader waits for one. poll() on a pty master with no slave
+// open returns POLLHUP at once, its timeout unused: the wait spun a core
+// (90 % of one, 135,000 polls in 2 s). Waiting a second must cost a small
+// share of it; the bound is loose (sanitizers, a loaded machine), the spin
+// was ten times over it.
+TEST(SerialLink, ABoardWithNoReaderWaitsWithoutSpinning) {
+  const std::vector<float> readings = walk(100, 5, 5);
+  EmulatorOptions eo;
+  eo.link = temp_link("board-idle");
+  eo.wait_reader_s = 1.0;
+  BoardEmulator em(readings.data(), 100, eo);
+  timespec a{}, b{};
+  ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &a);
+  const double t0 = monotonic_s();
+  EXPECT_FALSE(em.run(nullptr));  // no reader within wait_reader_s
+  const double wall = monotonic_s() - t0;
+  ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &b);
+  const double cpu = double(b.tv_sec - a.tv_sec) + 1e-9 * double(b.tv_nsec - a.tv_nsec);
+  EXPECT_GE(wall, 0.9);
+  EXPECT_LT(cpu, 0.25 * wall) << cpu << " s of CPU in " << wall << " s waiting";
 }
