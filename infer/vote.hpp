@@ -16,7 +16,10 @@
 //
 // Every method but the constructor is noexcept and allocation-free. The
 // evaluation (train/cv.cpp, train/deep_eval.cpp) decides episodes with this
-// same class, so what cross-validation measures is what the engine deploys.
+// same class and rule, over M = the whole labelled episode; `plies run` and
+// the grasp policy vote over the last M = 160 predictions (the reference
+// work's). The two decide alike when an episode's labelled span is at most
+// M readings; over longer ones the deployed vote sees only the end.
 // Letters: M window, K classes.
 #pragma once
 
