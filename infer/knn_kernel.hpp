@@ -42,8 +42,11 @@ std::size_t select_le(const float* acc, const float* g, std::size_t m, float bas
 // max(gap (1 - 2^-20) - dq, 0). dq >= |q - q_exact| covers the query's
 // rounding to float; lo and hi are rounded outward by the caller. The sum's
 // own rounding is the caller's (scale by 1 - 2^-16).
-// Inline: the tree calls it once per node it reaches.
+// Inline: the tree calls it once per node it reaches. Each body sits in its
+// own inline namespace, so a file built for another CPU that includes this
+// header names another function (no second definition of one inline name).
 #if defined(__AVX512F__)
+inline namespace avx512 {
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic push  // GCC 12's intrinsics: see knn_kernel.cpp
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
@@ -65,7 +68,9 @@ inline float box_gap2(const float* lo, const float* hi, const float* q, std::siz
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
 #endif
+}  // namespace avx512
 #else
+inline namespace portable {
 inline float box_gap2(const float* lo, const float* hi, const float* q, std::size_t P, float dq) noexcept {
   float acc = 0.0f;
   for (std::size_t c = 0; c < P; ++c) {
@@ -75,6 +80,7 @@ inline float box_gap2(const float* lo, const float* hi, const float* q, std::siz
   }
   return acc;
 }
+}  // namespace portable
 #endif
 
 // KD-tree leaves are stored as 8-bit codes u in [0, 255] per channel in the
