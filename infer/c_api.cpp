@@ -39,16 +39,26 @@ auto guarded(F f) -> decltype(f()) {
 
 extern "C" {
 
-plies_engine* plies_open(const char* path) { return plies_open_precision(path, nullptr); }
+plies_engine* plies_open(const char* path) { return plies_open_options(path, nullptr, 1); }
 
 plies_engine* plies_open_precision(const char* path, const char* precision) {
+  return plies_open_options(path, precision, 1);
+}
+
+plies_engine* plies_open_options(const char* path, const char* precision, int classical_proba) {
   return guarded([&]() -> plies_engine* {
     if (!path) throw std::invalid_argument("plies_open: path is NULL");
     plies::EngineOptions opt;
+    opt.classical_proba = classical_proba != 0;
     if (precision && !plies::stream::parse_precision(precision, opt.precision))
       throw std::invalid_argument(std::string("plies_open: unknown precision '") + precision +
                                   "' (known: fp32, bf16, int8)");
-    return new plies_engine{plies::Engine::open(path, opt), {}};
+    plies::Engine eng = plies::Engine::open(path, opt);
+    // As `plies run --precision` and plies.Engine: refused, not ignored.
+    if (!eng.model().deep && opt.precision != plies::stream::Precision::F32)
+      throw std::invalid_argument(std::string("plies_open_precision: ") + path + " is a " + eng.kind() +
+                                  " model, which runs exactly; bf16 and int8 are for deep weights");
+    return new plies_engine{std::move(eng), {}};
   });
 }
 

@@ -72,9 +72,14 @@ typedef struct plies_vote plies_vote;
 /* Loads a native model file (deep or classical). NULL on failure: see
  * plies_last_error(). precision: "fp32" (NULL means fp32), "bf16" or "int8"
  * weights for deep models (int8 also quantises each layer's inputs, W8A8:
- * docs/engine.md). */
+ * docs/engine.md); a classical model takes "fp32" or NULL only. */
 plies_engine* plies_open(const char* path);
 plies_engine* plies_open_precision(const char* path, const char* precision);
+/* plies_open_precision with EngineOptions::classical_proba: 0 makes a
+ * classical model give the label alone, with one-hot probabilities (a kNN
+ * then runs one search a reading, not two: about half the latency). Deep
+ * models ignore it. */
+plies_engine* plies_open_options(const char* path, const char* precision, int classical_proba);
 /* A new engine over the same loaded weights, with its own (reset) state. */
 plies_engine* plies_open_shared(const plies_engine* e);
 void plies_close(plies_engine* e); /* NULL is fine */

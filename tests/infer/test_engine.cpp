@@ -594,16 +594,30 @@ TEST_P(EngineClassical, PredictsExactlyWhatTheModelPredicts) {
       back.predictor->predict_proba(z.data(), proba.data());
       for (std::size_t k = 0; k < K; ++k) ASSERT_EQ(p.proba[k], proba[k]);
     }
-  // Label only: the same labels.
+  // Label only: the same labels, in C++ and through the C API.
   EngineOptions lo;
   lo.classical_proba = false;
   Engine fast = Engine::open(path, lo);
+  plies_engine* cfast = plies_open_options(path.c_str(), "fp32", 0);
+  ASSERT_NE(cfast, nullptr) << plies_last_error();
+  std::vector<float> cproba(K);
   for (std::size_t i = 0; i < ds.num_readings(); i += 7) {
     ASSERT_TRUE(fast.push(ds.reading(i), C, p));
     back.scaler.apply(ds.reading(i), z.data());
     ASSERT_EQ(p.label, back.predictor->predict(z.data()));
     ASSERT_EQ(p.proba[std::size_t(p.label)], 1.0f);
+    ASSERT_EQ(plies_push(cfast, ds.reading(i), int(C), cproba.data(), int(K)), p.label);
+    ASSERT_EQ(cproba[std::size_t(p.label)], 1.0f);
   }
+  plies_close(cfast);
+  // Reduced precision is for deep weights: refused for a classical model, not ignored.
+  EXPECT_EQ(plies_open_precision(path.c_str(), "int8"), nullptr);
+  EXPECT_NE(std::string(plies_last_error()).find("model, which runs exactly; bf16 and int8 are for deep weights"),
+            std::string::npos)
+      << plies_last_error();
+  plies_engine* exact = plies_open_precision(path.c_str(), "fp32");
+  EXPECT_NE(exact, nullptr) << plies_last_error();
+  plies_close(exact);
 }
 
 INSTANTIATE_TEST_SUITE_P(Models, EngineClassical,
