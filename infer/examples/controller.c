@@ -36,7 +36,12 @@ int main(int argc, char** argv) {
     fprintf(stderr, "usage: controller MODEL [SECONDS]\n");
     return 2;
   }
-  const double seconds = argc > 2 ? atof(argv[2]) : 2.0;
+  char* end = NULL;
+  const double seconds = argc > 2 ? strtod(argv[2], &end) : 2.0;
+  if (argc > 2 && (end == argv[2] || *end != '\0' || !(seconds > 0 && seconds <= 86400))) {
+    fprintf(stderr, "controller: SECONDS: '%s' is not a number of seconds in (0, 86400]\n", argv[2]);
+    return 2;
+  }
   plies_engine* e = plies_open(argv[1]);
   if (!e) {
     fprintf(stderr, "controller: %s\n", plies_last_error());
@@ -60,8 +65,10 @@ int main(int argc, char** argv) {
   struct sched_param sp;
   memset(&sp, 0, sizeof sp);
   sp.sched_priority = 80;
-  if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0 || mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
-    fprintf(stderr, "controller: no SCHED_FIFO / mlockall (not privileged?): running without\n");
+  if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0)
+    fprintf(stderr, "controller: no SCHED_FIFO (not privileged?): running without\n");
+  if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
+    fprintf(stderr, "controller: no mlockall (not privileged, or RLIMIT_MEMLOCK?): running without\n");
   printf("model %s: %d channels, %d classes, window %d\n", plies_kind(e), C, K, plies_window(e));
 
   const long period_ns = 1000000000L / RATE_HZ, ticks = (long)(seconds * RATE_HZ);
@@ -89,8 +96,10 @@ int main(int argc, char** argv) {
     clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, NULL);
   }
   const int mode = plies_vote_decide(vote, PLIES_RULE_MODE), lp = plies_vote_decide(vote, PLIES_RULE_LOG_PROBA);
-  printf("%ld readings, %d deadline misses; over the last %d predictions: mode %s, log-proba %s\n", ticks, misses,
-         VOTE_M, mode >= 0 ? plies_class_name(e, mode) : "(none)", lp >= 0 ? plies_class_name(e, lp) : "(none)");
+  printf("%ld readings, %d deadline misses, worst response %.1f us of the %ld us period; over the last %d "
+         "predictions: mode %s, log-proba %s\n",
+         ticks, misses, (double)worst_ns / 1e3, period_ns / 1000, VOTE_M, mode >= 0 ? plies_class_name(e, mode) : "(none)",
+         lp >= 0 ? plies_class_name(e, lp) : "(none)");
   plies_vote_free(vote);
   plies_close(e);
   return 0;
