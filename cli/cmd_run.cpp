@@ -11,6 +11,7 @@
 // decision.
 #include <atomic>
 #include <poll.h>
+#include <sched.h>
 #include <unistd.h>
 
 #include <csignal>
@@ -409,6 +410,16 @@ void run(const RunOptions& o) {
     throw UsageError("--vote: must be 1.." + std::to_string(kMaxVoteWindow) + " predictions, not " +
                      std::to_string(o.vote));
   if (o.replay.empty() == o.port.empty()) throw UsageError("give one of --replay FILE and --port DEV");
+  if (o.cpu >= 0) {  // a CPU this process may not run on was a note ("could not set up"), then an unpinned run
+    cpu_set_t may;
+    CPU_ZERO(&may);
+    if (::sched_getaffinity(0, sizeof may, &may) == 0 && (o.cpu >= CPU_SETSIZE || !CPU_ISSET(o.cpu, &may))) {
+      std::string list;
+      for (int c = 0; c < CPU_SETSIZE; ++c)
+        if (CPU_ISSET(c, &may)) list += (list.empty() ? "" : ",") + std::to_string(c);
+      throw UsageError("--cpu " + std::to_string(o.cpu) + ": not a CPU this process may run on (" + list + ")");
+    }
+  }
   if (o.json == "-" && !o.replay.empty()) throw UsageError("--json -: JSON lines are for --port; give a file with --replay");
   check_outputs_spare_inputs({{"--json", o.json == "-" ? "" : o.json}}, {o.model, o.replay});
   Engine eng = Engine::open(o.model, eo);

@@ -165,10 +165,12 @@ std::string SerialReader::diagnosis() const {
   if (f.variant == Variant::Binary && d.binary_chips > 0 && d.binary_chips != f.chips)
     return "packets are " + std::to_string(16 * d.binary_chips + 2) + " bytes, a board of " +
            std::to_string(d.binary_chips) + " chips, " + expected + " (" + std::to_string(f.packet_bytes()) +
-           "-byte packets); pass --chips " + std::to_string(d.binary_chips);
+           "-byte packets); pass --chips " + std::to_string(d.binary_chips) +
+           " (plies run also needs a model of " + std::to_string(3 * d.binary_chips) + " channels)";
   if (f.variant == Variant::Ascii && d.ascii_fields > 0 && d.ascii_fields % 4 == 0 && d.ascii_fields / 4 != f.chips)
     return "lines carry " + std::to_string(d.ascii_fields) + " numbers, a board of " + std::to_string(d.ascii_fields / 4) +
-           " chips, " + expected + "; pass --chips " + std::to_string(d.ascii_fields / 4);
+           " chips, " + expected + "; pass --chips " + std::to_string(d.ascii_fields / 4) +
+           " (plies run also needs a model of " + std::to_string(3 * (d.ascii_fields / 4)) + " channels)";
   if (parser_.dropped_since_packet() > 0 && parser_.counters().implausible > 0)
     return "packets are framed but implausible (temperatures outside -40..125 C or fluxes out of range), " + expected;
   return "";

@@ -670,6 +670,10 @@ TEST(PliesRun, ReplaysAndReportsLatencyAndEpisodes) {
   // Usage errors exit 2, a model that does not fit the data exits 1 naming the file.
   EXPECT_EQ(test::run(plies + " run --model " + model + " --replay " + h5 + " --precision fp8").exit_code, 2);
   EXPECT_EQ(test::run(plies + " run --model " + model + " --replay " + h5 + " --rate 400 --spin-us 3000").exit_code, 2);
+  // A CPU it may not run on was a note and an unpinned run (exit 0).
+  r = test::run(plies + " run --model " + model + " --replay " + h5 + " --cpu 1023");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--cpu 1023: not a CPU this process may run on ("), std::string::npos) << r.output;
   const auto arch7 = test::make_arch(DeepKind::Gru, 7, 3, 8, 1);
   const auto model7 = tmp("run_model7.plies").string();
   save_deep_model(test::random_deep_model(arch7, 1), model7);
