@@ -260,6 +260,7 @@ void run_port(const RunOptions& o, Engine& eng) {
   sensor::StreamFormat fmt;
   if (!sensor::parse_variant(o.variant, fmt.variant))
     throw UsageError("--variant: '" + o.variant + "' is not one of binary, ascii");
+  if (o.rate != 0 && !(o.rate >= 1 && o.rate <= 100000)) throw UsageError("--rate: must be in [1, 100000] Hz");
   fmt.chips = o.chips ? o.chips : int(eng.channels() / 3);
   if (fmt.channels() != eng.channels())
     throw Error(o.model + ": the model expects " + std::to_string(eng.channels()) + " channels per reading; a board of " +
@@ -286,7 +287,9 @@ void run_port(const RunOptions& o, Engine& eng) {
   std::fflush(stdout);
 
   Grasp grasp(eng, std::size_t(o.vote), o.rule);
-  const auto rb = make_rebaseliner(o, eng, 400.0);
+  // The baseline's time constants are in readings: a 100 Hz board at 400's
+  // would follow drift 4 times slower than it says.
+  const auto rb = make_rebaseliner(o, eng, o.rate > 0 ? o.rate : 400.0);
   bool was_drifted = false;
   double last_drift_note = -1e300;
   uint64_t drifted = 0;
@@ -460,8 +463,9 @@ void add_run(CLI::App& app) {
   sub->add_option("--contact-threshold", o->contact_threshold, "Field change of a chip that means contact, uT (baseline tracking)")
       ->capture_default_str()->check(finite_number(0, true));
   auto* rate = sub->add_option("--rate", o->rate,
-                               "--replay: readings per second (default: the dataset's rate, 400 if it stores none; "
-                               "the board sets its own)")
+                               "--replay: readings per second (default: the dataset's rate, 400 if it stores none); "
+                               "--port: the board's nominal rate, for the drift check's time constants (default 400, "
+                               "the ReSkin firmware's; the board sets its own pace)")
                    ->check(finite_number(0, true));
   sub->add_option("--duration", o->duration,
                   "Seconds to run: --replay wraps around the dataset (0 = one pass); --port stops (0 = until 'quit')")
@@ -489,7 +493,7 @@ void add_run(CLI::App& app) {
       ->check(non_empty_path());
   // An option of the other mode did nothing, without a word (--replay took
   // --chips and ignored it); with neither mode given, run() says to give one.
-  const std::vector<CLI::Option*> port_only = {variant, chips, each}, replay_only = {rate, loop, cpu, realtime, spin, shown};
+  const std::vector<CLI::Option*> port_only = {variant, chips, each}, replay_only = {loop, cpu, realtime, spin, shown};
   sub->callback([=] {
     if (replay->count() != port->count())
       for (CLI::Option* x : replay->count() ? port_only : replay_only)
