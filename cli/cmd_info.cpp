@@ -1,9 +1,11 @@
-// plies info data.h5 [--json]: what a dataset holds.
+// plies info data.h5 | model.plies [--json]: what a dataset or a model holds.
 #include <cstdio>
+#include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.hpp"
+#include "infer/model_file.hpp"
 #include "src/hdf5_store.hpp"
 
 namespace plies::cli {
@@ -78,17 +80,94 @@ static void print_text(const Dataset& ds, const std::string& path) {
               double(f.encoded.size()) / 1e6);
 }
 
+// A model file is safetensors: an 8-byte header length, then its JSON. Only
+// such a file is read as a model; anything else goes to the dataset reader
+// and its messages (not HDF5, truncated, ...).
+static bool looks_like_model_file(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  char head[9] = {};
+  return f.read(head, 9) && head[8] == '{';
+}
+
+static std::string joined(const nlohmann::json& names) {
+  std::string s;
+  for (const auto& n : names) s += (s.empty() ? "" : ", ") + n.get<std::string>();
+  return s;
+}
+
+// What a robot engineer checks before deploying: the class order (the
+// engine's labels are indices into it), the channels in the order the engine
+// reads them, how it was trained, whether it has the drift check's baseline.
+static nlohmann::json model_info_json(const ModelFile& m, const std::string& path) {
+  const nlohmann::json& c = m.config;
+  nlohmann::json j;
+  j["file"] = path;
+  j["kind"] = m.kind == "deep" ? c.value("arch", nlohmann::json::object()).value("arch", "deep") : m.kind;
+  j["family"] = m.kind == "deep" ? "deep" : m.kind == "resnet18" ? "image" : "classical";
+  j["spec"] = c.value("spec", "");
+  j["classes"] = c.value("classes", nlohmann::json::array());
+  j["channels"] = c.value("channels", nlohmann::json::array());
+  std::size_t values = 0, tensors = 0;
+  for (const auto& [name, t] : m.tensors)
+    if (name != kModelChecksumTensor) values += t.numel(), ++tensors;
+  j["tensors"] = tensors;
+  j["values"] = values;
+  j["drift_baseline"] = c.contains("baseline") && !c["baseline"].is_null();
+  if (c.contains("arch")) j["arch"] = c["arch"];
+  if (c.contains("training")) {
+    nlohmann::json t = c["training"];
+    t.erase("history");  // per-epoch curves: in the file, too long for a summary
+    j["training"] = t;
+  }
+  return j;
+}
+
+static void print_model_text(const nlohmann::json& j) {
+  std::printf("%s\n", j["file"].get<std::string>().c_str());
+  std::printf("  model      %s (%s), spec %s\n", j["kind"].get<std::string>().c_str(),
+              j["family"].get<std::string>().c_str(), j["spec"].get<std::string>().c_str());
+  std::printf("  classes    %zu, in the engine's label order:\n", j["classes"].size());
+  for (std::size_t k = 0; k < j["classes"].size(); ++k)
+    std::printf("    %-4zu %s\n", k, j["classes"][k].get<std::string>().c_str());
+  std::printf("  channels   %zu, in the order it reads them: %s\n", j["channels"].size(), joined(j["channels"]).c_str());
+  std::printf("  weights    %zu tensors, %zu values\n", j["tensors"].get<std::size_t>(), j["values"].get<std::size_t>());
+  std::printf("  drift      %s\n", j["drift_baseline"].get<bool>() ? "training baseline stored (plies run's drift check)"
+                                                                   : "no training baseline (no drift check)");
+  if (!j.contains("training")) return;
+  const nlohmann::json& t = j["training"];
+  const std::string source = t.value("source", "");
+  const bool simulated = source.rfind("simulated", 0) == 0;
+  char bacc[32] = "-";
+  if (t.contains("best_val_bacc") && t["best_val_bacc"].is_number())
+    std::snprintf(bacc, sizeof bacc, "%.3f", t["best_val_bacc"].get<double>());
+  std::printf("  trained    %s, best epoch %s (validation balanced accuracy %s%s), seed %s\n",
+              count_of(t.value("epochs_run", 0), "epoch").c_str(), t.value("best_epoch", nlohmann::json()).dump().c_str(),
+              bacc, simulated ? ", simulated data" : "", t.value("seed", nlohmann::json()).dump().c_str());
+  if (t.contains("window"))
+    std::printf("  windows    %s readings, stride %s\n", t["window"].dump().c_str(), t.value("stride", nlohmann::json()).dump().c_str());
+  if (!source.empty()) std::printf("  data       %s%s\n", source.c_str(), simulated ? "  [SIMULATED DATA]" : "");
+}
+
 void add_info(CLI::App& app) {
   auto* sub = app.add_subcommand("info", "Print what a dataset holds: episodes and labelled readings per class, all "
-                                         "readings, channels, rate, per-channel mean and std, metadata columns, camera frames.\n"
+                                         "readings, channels, rate, per-channel mean and std, metadata columns, camera frames. "
+                                         "Given a model file: its kind and SPEC, classes in the engine's label order, "
+                                         "channels, weights, training record, drift baseline.\n"
                                          "Examples:\n"
                                          "  plies info gray.h5\n"
-                                         "  plies info gray.h5 --json > gray.json");
+                                         "  plies info gray.h5 --json > gray.json\n"
+                                         "  plies info knn.plies");
   auto path = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
-  sub->add_option("DATA", *path, "Dataset file (.h5)")->required();
+  sub->add_option("FILE", *path, "Dataset file (.h5) or model file (.plies)")->required();
   sub->add_flag("--json", *json, "Print JSON instead of text");
   sub->callback([=] {
+    if (looks_like_model_file(*path)) {
+      const nlohmann::json j = model_info_json(read_model_file(*path), *path);
+      if (*json) std::cout << j.dump(2) << "\n";
+      else print_model_text(j);
+      return;
+    }
     const Dataset ds = read_dataset(*path);
     if (*json) std::cout << info_json(ds, *path).dump(2) << "\n";
     else print_text(ds, *path);

@@ -49,6 +49,34 @@ TEST(Cli, ImportSlipThenInfoReportsTheRecordings) {
   EXPECT_TRUE(j["frames"].is_null());
 }
 
+// A model file: the class order its labels index, its channels, its weights
+// (it was "not an HDF5 file"; nothing in the CLI showed a model's classes).
+TEST(Cli, InfoOnAModelFileShowsItsClassesAndChannels) {
+  const auto d = fresh_dir("model_info");
+  auto r = run(import_slip(d / "slip.h5"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string model = (d / "knn.plies").string();
+  r = run(plies_bin() + " train --model knn:k=3 " + (d / "slip.h5").string() + " --train-frac 1 -o " + model);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run(plies_bin() + " info " + model);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("model      knn (classical), spec knn:k=3"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("classes    2, in the engine's label order:\n    0    0\n    1    1\n"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("channels   30, in the order it reads them: "), std::string::npos) << r.output;
+  r = run(plies_bin() + " info --json " + model);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto j = nlohmann::json::parse(r.output);
+  const auto ds = nlohmann::json::parse(run(plies_bin() + " info --json " + (d / "slip.h5").string()).output);
+  EXPECT_EQ(j["family"], "classical");
+  EXPECT_EQ(j["kind"], "knn");
+  EXPECT_EQ(j["classes"], nlohmann::json::array({"0", "1"}));
+  ASSERT_EQ(j["channels"].size(), 30u);
+  for (std::size_t c = 0; c < 30; ++c) EXPECT_EQ(j["channels"][c], ds["channel_stats"][c]["name"]);
+  EXPECT_GE(j["tensors"].get<int>(), 3);
+  EXPECT_GT(j["values"].get<long long>(), 41100LL * 30);  // the training readings are the weights
+}
+
 // A comma list takes one argument: before, `--channels 'b1_*' DIR` took DIR
 // as a second pattern, `--classes , --rate 100` took `--rate` as a class, and
 // `--classes 0,` dropped the empty name.
