@@ -117,6 +117,10 @@ struct EpisodeResult {
 };
 
 void print_histogram(const char* name, const LatencyHistogram& h) {
+  if (h.count() == 0) {  // nothing classified (a port with no grasp): not a latency of 0 us
+    std::printf("  %-9s none (no reading classified)\n", name);
+    return;
+  }
   std::printf("  %-9s p50 %8.1f us  p99 %8.1f us  p99.9 %8.1f us  max %8.1f us  mean %8.1f us\n", name,
               double(h.percentile(0.5)) / 1e3, double(h.percentile(0.99)) / 1e3, double(h.percentile(0.999)) / 1e3,
               double(h.max()) / 1e3, h.mean() / 1e3);

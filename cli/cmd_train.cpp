@@ -35,7 +35,7 @@ std::string validation_summary(const nlohmann::json& training) {
     // The episodes of "trained on N" include these (--val-frac): say so, as the window line counted the fitted ones.
     const long long val = training.value("val_episodes", 0LL);
     char held[64] = "";
-    if (val > 0) std::snprintf(held, sizeof held, "; %lld of them validated, not fitted", val);
+    if (val > 0) std::snprintf(held, sizeof held, "; %s of those validated, not fitted", count_of(val, "episode").c_str());
     std::snprintf(line, sizeof line, "best validation balanced accuracy %.3f (epoch %d%s)", best, epoch, held);
   }
   return line;
