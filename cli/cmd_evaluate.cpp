@@ -33,12 +33,18 @@ void add_evaluate(CLI::App& app) {
   sub->add_option("--json", *json, "Write the result as JSON to FILE")->check(json_file());
   auto rule = std::make_shared<EpisodeRule>(kDefaultEpisodeRule);
   add_rule_option(sub, *rule);
+  auto vote = std::make_shared<std::size_t>(0);
+  sub->add_option("--vote", *vote,
+                  "Decide each episode over its last M labelled predictions, as plies run --vote M and the grasp "
+                  "policy (M = 160) decide on the robot (default: over the whole episode)")
+      ->check(whole_number(1, (long long)kMaxVoteWindow));
   sub->callback([=] {
     check_outputs_spare_inputs({{"--json", *json}}, {*model, *data});
     const ModelFile mf = read_model_file(*model);
     const Dataset ds = read_dataset(*data);
     const bool image = mf.kind == kImageModelKind;
     if (image) require_frames(ds, *data);
+    if (image && *vote) throw UsageError("--vote is for tactile models: a resnet18 decides over an episode's frames");
     // The samples scored: labelled readings, or labelled frames for an image model.
     const auto sizes = image ? labelled_frame_counts(ds) : labelled_sizes(ds);
     const std::string unit = image ? "frame" : "reading";
@@ -57,21 +63,22 @@ void add_evaluate(CLI::App& app) {
     } else if (mf.kind == "deep") {  // streamed from each grasp's onset, as the engine does
       const DeepModel m = deep_model_from_file(mf);
       check_deep_model_matches(m, ds, *model, *data);
-      ev = evaluate_deep(m, ds, all, *rule);
+      ev = evaluate_deep(m, ds, all, *rule, *vote);
       spec = m.spec;
     } else {
       const ClassicalModel m = classical_model_from_file(mf);
       check_model_matches(m, ds, *model, *data);
-      ev = evaluate_classical(m, ds, all, *rule);
+      ev = evaluate_classical(m, ds, all, *rule, *vote);
       spec = m.spec;
     }
     const std::size_t K = ds.num_classes();
     const std::vector<std::size_t> unscored = unlabelled_episodes(sizes);
     std::printf("# %s on %s%s\n\n", spec.c_str(), data->c_str(), ds.is_simulated() ? "  [SIMULATED DATA]" : "");
     if (image) std::printf("weights: %s\n", weights_source.c_str());
-    std::printf("balanced accuracy %.3f (%ss, %lld), %.3f (episodes, %s, %lld)\n", ev.reading.balanced_accuracy(),
-                unit.c_str(), static_cast<long long>(ev.reading.total()),
-                ev.episode.balanced_accuracy(), episode_rule_name(ev.rule), static_cast<long long>(ev.episode.total()));
+    const std::string over = *vote ? ", last " + std::to_string(*vote) : "";
+    std::printf("balanced accuracy %.3f (%ss, %lld), %.3f (episodes, %s%s, %lld)\n", ev.reading.balanced_accuracy(),
+                unit.c_str(), static_cast<long long>(ev.reading.total()), ev.episode.balanced_accuracy(),
+                episode_rule_name(ev.rule), over.c_str(), static_cast<long long>(ev.episode.total()));
     std::printf("accuracy %.3f (%ss), %.3f (episodes, %s)\n", ev.reading.accuracy(), unit.c_str(), ev.episode.accuracy(),
                 episode_rule_name(ev.rule));
     std::printf("episodes by rule (balanced accuracy / accuracy):");
@@ -120,6 +127,7 @@ void add_evaluate(CLI::App& app) {
       j["reading"] = level(ev.reading);
       j["episode"] = level(ev.episode);
       j["episode"]["rule"] = episode_rule_name(ev.rule);
+      j["episode"]["vote"] = *vote ? nlohmann::json(*vote) : nlohmann::json("episode");  // the span voted over
       for (EpisodeRule r : kAllEpisodeRules) {
         const auto& c = ev.episode_by_rule[std::size_t(r)];
         j["episode"]["by_rule"][episode_rule_name(r)] = {{"balanced_accuracy", c.balanced_accuracy()},

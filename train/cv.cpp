@@ -100,7 +100,7 @@ void close_episode(Evaluation& ev, std::size_t episode, int label, const Vote& v
 }
 
 Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes,
-                              EpisodeRule rule) {
+                              EpisodeRule rule, std::size_t vote_window) {
   const std::size_t C = ds.num_channels(), K = ds.num_classes();
   if (m.scaler.mean.size() != C || m.predictor->num_features() != C)
     throw Error("model has " + std::to_string(m.predictor->num_features()) + " channels, the data " +
@@ -120,7 +120,7 @@ Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const 
     run = i > 0 && te.episode[i] == te.episode[i - 1] ? run + 1 : 1;
     longest = std::max(longest, run);
   }
-  Vote vote(longest, K);
+  Vote vote(vote_window ? std::min(vote_window, longest) : longest, K);
   for (std::size_t i = 0; i < te.size(); ++i) {
     ev.reading.add(te.y[i], pred[i]);
     vote.add(pred[i], proba.data() + i * K);

@@ -70,9 +70,11 @@ void close_episode(Evaluation& ev, std::size_t episode, int label, const Vote& v
 // [{"episode", "label", "vote", "reading_accuracy"}] for reports and sweeps.
 nlohmann::json episode_outcomes_json(const std::vector<EpisodeOutcome>& outcomes);
 // Predicts every labelled reading of `episodes`; the model's channels must
-// match the dataset's (Error naming both otherwise).
+// match the dataset's (Error naming both otherwise). Each episode is decided
+// over its last `vote_window` labelled predictions (0: all of them), as
+// `plies run --vote` and the grasp policy decide over the last 160.
 Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes,
-                              EpisodeRule rule = kDefaultEpisodeRule);
+                              EpisodeRule rule = kDefaultEpisodeRule, std::size_t vote_window = 0);
 
 // Throws Error if the model was trained on other channels or classes.
 void check_model_matches(const ClassicalModel& m, const Dataset& ds, const std::string& model_path,

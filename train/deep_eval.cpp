@@ -14,7 +14,7 @@ void check_deep_model_matches(const DeepModel& m, const Dataset& ds, const std::
 }
 
 Evaluation evaluate_deep(const DeepModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes,
-                         EpisodeRule rule) {
+                         EpisodeRule rule, std::size_t vote_window) {
   check_deep_model_matches(m, ds, "model", "data");
   const std::size_t K = ds.num_classes();
   DeepSequencePredictor pred(m);
@@ -22,7 +22,7 @@ Evaluation evaluate_deep(const DeepModel& m, const Dataset& ds, const std::vecto
   const auto segments = labelled_segments(ds, episodes);
   std::size_t longest = 1;
   for (const Segment& s : segments) longest = std::max(longest, s.length());
-  Vote vote(longest, K);
+  Vote vote(vote_window ? std::min(vote_window, longest) : longest, K);
   std::vector<float> proba;
   for (const Segment& s : segments) {
     proba.resize(s.length() * K);

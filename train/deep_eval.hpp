@@ -15,10 +15,11 @@ namespace plies {
 
 // Streams each episode's labelled segment from grasp onset (state reset
 // there, as the engine does) and scores every labelled reading, then the
-// episode's decision under every rule (`rule` reported first). Throws Error
-// if channels or classes differ.
+// episode's decision under every rule (`rule` reported first), over its last
+// `vote_window` labelled predictions (0: all). Throws Error if channels or
+// classes differ.
 Evaluation evaluate_deep(const DeepModel& m, const Dataset& ds, const std::vector<std::size_t>& episodes,
-                         EpisodeRule rule = kDefaultEpisodeRule);
+                         EpisodeRule rule = kDefaultEpisodeRule, std::size_t vote_window = 0);
 
 // Throws Error naming both files if the model was trained on other channels or classes.
 void check_deep_model_matches(const DeepModel& m, const Dataset& ds, const std::string& model_path,

@@ -166,6 +166,36 @@ TEST(CliClassical, PredictEpisodesDecideAsEvaluateDoes) {
   EXPECT_EQ(count_lines(r.output), 1) << r.output;
 }
 
+// What the robot deploys: `plies run` votes over the last --vote 160
+// predictions, evaluate over the whole episode. `evaluate --vote 160` gives
+// run's episode decisions (simulated grasps: 340-360 labelled readings,
+// longer than the vote).
+TEST(CliClassical, EvaluateVoteDecidesAsPliesRunDoes) {
+  const auto dir = fresh_dir("eval_vote");
+  const auto data = (dir / "sim.h5").string(), model = (dir / "knn.plies").string();
+  ASSERT_EQ(run(plies_bin() + " simulate -q --episodes-per-class 3 --seed 5 -o " + data).exit_code, 0);
+  ASSERT_EQ(run(plies_bin() + " train --model knn:k=10 " + data + " --train-frac 1 -o " + model).exit_code, 0);
+  const auto sim = (dir / "other.h5").string();
+  ASSERT_EQ(run(plies_bin() + " simulate -q --episodes-per-class 3 --seed 6 -o " + sim).exit_code, 0);
+  for (const int m : {160, 40}) {
+    const auto ej = (dir / ("eval" + std::to_string(m) + ".json")).string();
+    const auto rj = (dir / ("run" + std::to_string(m) + ".json")).string();
+    auto r = run(plies_bin() + " evaluate " + model + " " + sim + " --rule mode --vote " + std::to_string(m) +
+                 " --json " + ej);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_NE(r.output.find("(episodes, mode, last " + std::to_string(m) + ", "), std::string::npos) << r.output;
+    r = run(plies_bin() + " run --model " + model + " --replay " + sim + " --rate 50000 --vote " + std::to_string(m) +
+            " --json " + rj);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    const auto e = nlohmann::json::parse(std::ifstream(ej)), j = nlohmann::json::parse(std::ifstream(rj));
+    EXPECT_EQ(e["episode"]["vote"], m);
+    EXPECT_EQ(j["episodes"], e["episodes"].size());
+    EXPECT_DOUBLE_EQ(j["episode_vote_accuracy"].get<double>(), e["episode"]["accuracy"].get<double>()) << m;
+  }
+  const auto r = run(plies_bin() + " evaluate " + model + " " + sim + " --vote 0");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+}
+
 TEST(CliClassical, BadInputIsOneLineError) {
   const auto dir = fresh_dir("bad");
   struct Case {
