@@ -104,6 +104,21 @@ class Child {
   std::string buf_;
 };
 
+// A board streaming a dataset's readings on its own thread, stopped and
+// joined when the test ends (a failed ASSERT returns early).
+struct StreamingBoard {
+  sensor::BoardEmulator board;
+  std::atomic<bool> stop{false};
+  std::thread thread;
+  StreamingBoard(const Dataset& src, const sensor::EmulatorOptions& eo)
+      : board(src.readings.data(), src.num_readings(), eo), thread([this] { board.run(&stop); }) {}
+  void stop_and_join() {
+    stop = true;
+    if (thread.joinable()) thread.join();
+  }
+  ~StreamingBoard() { stop_and_join(); }
+};
+
 std::vector<std::vector<std::string>> read_csv(const fs::path& p) {
   std::vector<std::vector<std::string>> rows;
   std::ifstream f(p);
@@ -280,17 +295,8 @@ TEST(CliSensor, RecordKilledMidEpisodeKeepsEverySavedEpisode) {
   eo.link = (d / "board").string();
   eo.log_sent = true;
   eo.loop = true;
-  sensor::BoardEmulator board(src.readings.data(), src.num_readings(), eo);
-  std::atomic<bool> stop{false};
-  std::thread streaming([&] { board.run(&stop); });
-  struct Join {  // a failed ASSERT returns early: stop the board first
-    std::atomic<bool>& stop;
-    std::thread& t;
-    ~Join() {
-      stop = true;
-      if (t.joinable()) t.join();
-    }
-  } join{stop, streaming};
+  StreamingBoard streaming(src, eo);
+  const sensor::BoardEmulator& board = streaming.board;
 
   Rng rng(9);
   std::size_t in_file = 0;  // episodes in the file, the killed ones included
@@ -314,8 +320,7 @@ TEST(CliSensor, RecordKilledMidEpisodeKeepsEverySavedEpisode) {
     open_s.push_back(sensor::monotonic_s() - t0);
     // ~Child: SIGKILL, mid-episode.
   }
-  stop = true;
-  streaming.join();
+  streaming.stop_and_join();
 
   const Dataset rec = read_dataset(file);  // throws if the file is not whole
   ASSERT_EQ(rec.num_episodes(), 9u);  // per round: 2 saved, 1 killed
@@ -357,17 +362,7 @@ TEST(CliSensor, RecordKeepsNoEmptyClassAndRelabelsTheOpenGrasp) {
   sensor::EmulatorOptions eo;
   eo.link = (d / "board").string();
   eo.loop = true;
-  sensor::BoardEmulator board(src.readings.data(), src.num_readings(), eo);
-  std::atomic<bool> stop{false};
-  std::thread streaming([&] { board.run(&stop); });
-  struct Join {
-    std::atomic<bool>& stop;
-    std::thread& t;
-    ~Join() {
-      stop = true;
-      if (t.joinable()) t.join();
-    }
-  } join{stop, streaming};
+  StreamingBoard streaming(src, eo);
   {
     Child rec({plies_bin(), "record", "--port", eo.link, "-o", file, "--label", "a", "-q"});
     ASSERT_NE(rec.line().find("plies record:"), std::string::npos);
