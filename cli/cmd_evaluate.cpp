@@ -36,7 +36,7 @@ void add_evaluate(CLI::App& app) {
   auto vote = std::make_shared<std::size_t>(0);
   sub->add_option("--vote", *vote,
                   "Decide each episode over its last M labelled predictions, as plies run --vote M and the grasp "
-                  "policy (M = 160) decide on the robot (default: over the whole episode)")
+                  "policy (M = 160, with --rule mode) decide on the robot (default: over the whole episode)")
       ->check(whole_number(1, (long long)kMaxVoteWindow));
   sub->callback([=] {
     check_outputs_spare_inputs({{"--json", *json}}, {*model, *data});

@@ -129,20 +129,27 @@ static void print_model_text(const nlohmann::json& j) {
   std::printf("  classes    %zu, in the engine's label order:\n", j["classes"].size());
   for (std::size_t k = 0; k < j["classes"].size(); ++k)
     std::printf("    %-4zu %s\n", k, j["classes"][k].get<std::string>().c_str());
-  std::printf("  channels   %zu, in the order it reads them: %s\n", j["channels"].size(), joined(j["channels"]).c_str());
+  const bool image = j["family"] == "image";
+  if (image)
+    std::printf("  input      camera frames (the image baseline: plies evaluate, predict and the image policies)\n");
+  else
+    std::printf("  channels   %zu, in the order it reads them: %s\n", j["channels"].size(), joined(j["channels"]).c_str());
   std::printf("  weights    %zu tensors, %zu values\n", j["tensors"].get<std::size_t>(), j["values"].get<std::size_t>());
-  std::printf("  drift      %s\n", j["drift_baseline"].get<bool>() ? "training baseline stored (plies run's drift check)"
-                                                                   : "no training baseline (no drift check)");
+  if (!image)
+    std::printf("  drift      %s\n", j["drift_baseline"].get<bool>() ? "training baseline stored (plies run's drift check)"
+                                                                     : "no training baseline (no drift check)");
   if (!j.contains("training")) return;
   const nlohmann::json& t = j["training"];
   const std::string source = t.value("source", "");
   const bool simulated = source.rfind("simulated", 0) == 0;
-  char bacc[32] = "-";
-  if (t.contains("best_val_bacc") && t["best_val_bacc"].is_number())
-    std::snprintf(bacc, sizeof bacc, "%.3f", t["best_val_bacc"].get<double>());
-  std::printf("  trained    %s, best epoch %s (validation balanced accuracy %s%s), seed %s\n",
-              count_of(t.value("epochs_run", 0), "epoch").c_str(), t.value("best_epoch", nlohmann::json()).dump().c_str(),
-              bacc, simulated ? ", simulated data" : "", t.value("seed", nlohmann::json()).dump().c_str());
+  // -1: no validation episodes (--val-frac 0, or too few), the last epoch kept (as train says).
+  const double best = t.contains("best_val_bacc") && t["best_val_bacc"].is_number() ? t["best_val_bacc"].get<double>() : -1;
+  char val[96] = "no validation: the last epoch kept";
+  if (best >= 0)
+    std::snprintf(val, sizeof val, "best epoch %s, validation balanced accuracy %.3f%s",
+                  t.value("best_epoch", nlohmann::json()).dump().c_str(), best, simulated ? " (simulated data)" : "");
+  std::printf("  trained    %s; %s; seed %s\n", count_of(t.value("epochs_run", 0), "epoch").c_str(), val,
+              t.value("seed", nlohmann::json()).dump().c_str());
   if (t.contains("window"))
     std::printf("  windows    %s readings, stride %s\n", t["window"].dump().c_str(), t.value("stride", nlohmann::json()).dump().c_str());
   if (!source.empty()) std::printf("  data       %s%s\n", source.c_str(), simulated ? "  [SIMULATED DATA]" : "");

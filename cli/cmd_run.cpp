@@ -421,9 +421,14 @@ void run(const RunOptions& o) {
     cpu_set_t may;
     CPU_ZERO(&may);
     if (::sched_getaffinity(0, sizeof may, &may) == 0 && (o.cpu >= CPU_SETSIZE || !CPU_ISSET(o.cpu, &may))) {
-      std::string list;
-      for (int c = 0; c < CPU_SETSIZE; ++c)
-        if (CPU_ISSET(c, &may)) list += (list.empty() ? "" : ",") + std::to_string(c);
+      std::string list;  // as ranges: 0-63,128-191
+      for (int c = 0; c < CPU_SETSIZE; ++c) {
+        if (!CPU_ISSET(c, &may)) continue;
+        int last = c;
+        while (last + 1 < CPU_SETSIZE && CPU_ISSET(last + 1, &may)) ++last;
+        list += (list.empty() ? "" : ",") + std::to_string(c) + (last > c ? "-" + std::to_string(last) : "");
+        c = last;
+      }
       throw UsageError("--cpu " + std::to_string(o.cpu) + ": not a CPU this process may run on (" + list + ")");
     }
   }

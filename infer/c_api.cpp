@@ -56,7 +56,7 @@ plies_engine* plies_open_options(const char* path, const char* precision, int cl
     plies::Engine eng = plies::Engine::open(path, opt);
     // As `plies run --precision` and plies.Engine: refused, not ignored.
     if (!eng.model().deep && opt.precision != plies::stream::Precision::F32)
-      throw std::invalid_argument(std::string("plies_open_precision: ") + path + " is a " + eng.kind() +
+      throw std::invalid_argument(std::string("plies_open: ") + path + " is a " + eng.kind() +
                                   " model, which runs exactly; bf16 and int8 are for deep weights");
     return new plies_engine{std::move(eng), {}};
   });

@@ -20,7 +20,7 @@
 // the grasp policy vote over the last M = 160 predictions (the reference
 // work's). The two decide alike when an episode's labelled span is at most
 // M readings; over longer ones the deployed vote sees only the end
-// (`plies evaluate --vote 160` decides as the robot does).
+// (`plies evaluate --rule mode --vote 160` decides as the robot does).
 // Letters: M window, K classes.
 #pragma once
 

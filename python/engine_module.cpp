@@ -195,9 +195,12 @@ std::vector<T> to_vector(py::handle h, const char* what) {
   if constexpr (std::is_integral_v<T>)
     if (src.size() > 0)
       for (const bool low : {true, false}) {
-        const py::object v = src.attr(low ? "min" : "max")();
+        // .item(): a Python int, compared exactly (NumPy 1.x compares uint64 with an int in float64).
+        const py::object v = src.attr(low ? "min" : "max")().attr("item")();
         const py::int_ bound(low ? std::numeric_limits<T>::min() : std::numeric_limits<T>::max());
-        if (PyObject_RichCompareBool(v.ptr(), bound.ptr(), low ? Py_LT : Py_GT) == 1)
+        const int past = PyObject_RichCompareBool(v.ptr(), bound.ptr(), low ? Py_LT : Py_GT);
+        if (past < 0) throw py::error_already_set();
+        if (past == 1)
           throw UsageError(std::string(what) + ": " + std::string(py::str(v)) + " does not fit a " +
                            std::to_string(8 * sizeof(T)) + "-bit integer");
       }

@@ -43,6 +43,13 @@ inline std::string keyword_spelling(const std::string& message) {
         if (c == '-') c = '_';
     out += name;
     i = j;
+    // "--train-frac 1" is train_frac=1 in a call.
+    if (i + 1 < message.size() && message[i] == ' ' &&
+        (std::isdigit((unsigned char)message[i + 1]) ||
+         (message[i + 1] == '-' && i + 2 < message.size() && std::isdigit((unsigned char)message[i + 2])))) {
+      out += '=';
+      ++i;
+    }
   }
   return out;
 }

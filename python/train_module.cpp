@@ -69,7 +69,12 @@ using Setters = std::map<std::string, Setter>;
 
 template <class T>
 Setter option(T& dst) {
-  if constexpr (std::is_same_v<T, bool>) return {"True or False", [&dst](py::handle v) { dst = v.cast<bool>(); }};
+  if constexpr (std::is_same_v<T, bool>)  // strictly: pybind11's converting cast took None, 2 and 0.5
+    return {"True or False", [&dst](py::handle v) {
+              if (!py::isinstance<py::bool_>(v) && std::string(py::str(py::type::of(v).attr("__name__"))) != "bool_")
+                throw py::cast_error();
+              dst = v.cast<bool>();
+            }};
   else if constexpr (std::is_same_v<T, int>) return {"a whole number", [&dst](py::handle v) { dst = v.cast<int>(); }};
   else if constexpr (std::is_same_v<T, double>) return {"a number", [&dst](py::handle v) { dst = v.cast<double>(); }};
   else  // a file name: str or os.PathLike
@@ -163,8 +168,13 @@ void model_options(const ModelSpec& spec, const py::kwargs& kw, bool checkpointi
     return;
   }
   if (!is_deep_model(spec.name)) {
-    DeepTrainOptions unused;  // names a misspelt keyword as such, a training option as not applying
-    set_deep_options(unused, without_weights(spec, kw), checkpointing);
+    // A misspelt keyword is named as such; a training option, of any value, as not applying.
+    DeepTrainOptions unused;
+    try {
+      set_deep_options(unused, without_weights(spec, kw), checkpointing);
+    } catch (const UsageError& e) {
+      if (std::string(e.what()).rfind("unknown option", 0) == 0) throw;
+    }
     if (!kw.empty())
       throw UsageError(std::string(py::str(kw.begin()->first)) + " does not apply to " + spec.name +
                        " (a classical model: its SPEC holds its parameters, e.g. knn:k=10)");

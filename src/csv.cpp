@@ -20,7 +20,8 @@ CsvFile::CsvFile(std::string path, char delim) : path_(std::move(path)) {
   const std::size_t n = text_.size();
   char* const buf = text_.data();
   std::size_t line_no = 1;
-  const auto blank = [](char c) { return c == ' ' || c == '\t'; };
+  // Blanks around a cell are not part of it, unless the blank is the delimiter.
+  const auto blank = [delim](char c) { return (c == ' ' || c == '\t') && c != delim; };
   while (pos < n) {
     // A line of nothing but blanks is no row.
     std::size_t p = pos;

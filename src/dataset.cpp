@@ -122,9 +122,9 @@ void Dataset::validate(const std::string& where) const {
   for (std::size_t c = 0; c < episode_meta.size(); ++c) {
     const auto& m = episode_meta[c];
     // Each column is stored as /episodes/<name> and found by name.
-    if (m.name.empty() || m.name.find('/') != std::string::npos)
+    if (m.name.empty() || m.name == "." || m.name.find('/') != std::string::npos)
       throw Error(where + ": metadata column " + std::to_string(c) + " is named '" + m.name +
-                  "' (a name must be non-empty and hold no '/')");
+                  "' (a name must be non-empty, not '.', and hold no '/')");
     for (std::size_t d = 0; d < c; ++d)
       if (episode_meta[d].name == m.name) throw Error(where + ": two metadata columns are named '" + m.name + "'");
     const std::size_t n = m.is_numeric ? m.numbers.size() : m.texts.size();

@@ -177,6 +177,10 @@ TEST(CliClassical, EvaluateVoteDecidesAsPliesRunDoes) {
   ASSERT_EQ(run(plies_bin() + " train --model knn:k=10 " + data + " --train-frac 1 -o " + model).exit_code, 0);
   const auto sim = (dir / "other.h5").string();
   ASSERT_EQ(run(plies_bin() + " simulate -q --episodes-per-class 3 --seed 6 -o " + sim).exit_code, 0);
+  const auto whole = (dir / "eval_whole.json").string();
+  ASSERT_EQ(run(plies_bin() + " evaluate " + model + " " + sim + " --rule mode --json " + whole).exit_code, 0);
+  const auto w = nlohmann::json::parse(std::ifstream(whole));
+  EXPECT_EQ(w["episode"]["vote"], "episode");
   for (const int m : {160, 40}) {
     const auto ej = (dir / ("eval" + std::to_string(m) + ".json")).string();
     const auto rj = (dir / ("run" + std::to_string(m) + ".json")).string();
@@ -190,7 +194,17 @@ TEST(CliClassical, EvaluateVoteDecidesAsPliesRunDoes) {
     const auto e = nlohmann::json::parse(std::ifstream(ej)), j = nlohmann::json::parse(std::ifstream(rj));
     EXPECT_EQ(e["episode"]["vote"], m);
     EXPECT_EQ(j["episodes"], e["episodes"].size());
-    EXPECT_DOUBLE_EQ(j["episode_vote_accuracy"].get<double>(), e["episode"]["accuracy"].get<double>()) << m;
+    // The same decisions, class by class: run's [true, vote] counts are evaluate's episode confusion.
+    std::vector<int64_t> counts;
+    for (const auto& row : e["episode"]["confusion_counts"])
+      for (const auto& c : row) counts.push_back(c.get<int64_t>());
+    EXPECT_EQ(j["confusion_true_by_vote"].get<std::vector<int64_t>>(), counts) << m;
+    // ... and over the last 40 they are not the whole episode's (so --vote is what is compared).
+    if (m == 40) {
+      std::size_t differ = 0;
+      for (std::size_t i = 0; i < e["episodes"].size(); ++i) differ += e["episodes"][i]["vote"] != w["episodes"][i]["vote"];
+      EXPECT_GT(differ, 0u);
+    }
   }
   const auto r = run(plies_bin() + " evaluate " + model + " " + sim + " --vote 0");
   EXPECT_EQ(r.exit_code, 2) << r.output;

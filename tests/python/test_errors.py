@@ -170,9 +170,10 @@ def test_dataset_labels_must_be_integers_and_meta_columns_one_kind(tmp_path):
     with pytest.raises(plies.UsageError, match=r"^reading_labels: -1099511627776 does not fit a 32-bit integer$"):
         plies.Dataset(**a)
     a = small_arrays()
-    a["groups"] = np.array([0, 2**64 - 1, 1, 1], np.uint64)
-    with pytest.raises(plies.UsageError, match=r"^groups: 18446744073709551615 does not fit a 64-bit integer$"):
-        plies.Dataset(**a)
+    for big in (2**64 - 1, 2**63):  # 2**63 passed a float comparison and wrapped to -2**63
+        a["groups"] = np.array([0, big, 1, 1], np.uint64)
+        with pytest.raises(plies.UsageError, match=rf"^groups: {big} does not fit a 64-bit integer$"):
+            plies.Dataset(**a)
     # Time runs forward within an episode; a metadata column has a name.
     a = small_arrays()
     a["timestamps"][2], a["timestamps"][3] = 0.5, 0.25
@@ -180,7 +181,8 @@ def test_dataset_labels_must_be_integers_and_meta_columns_one_kind(tmp_path):
         plies.Dataset(**a)
     a = small_arrays()
     a["episode_meta"] = {"": [1.0, 2.0, 3.0, 4.0]}
-    with pytest.raises(plies.Error, match=r"metadata column 0 is named '' \(a name must be non-empty and hold no '/'\)"):
+    with pytest.raises(plies.Error, match=r"metadata column 0 is named '' \(a name must be non-empty, not '\.', "
+                                          r"and hold no '/'\)"):
         plies.Dataset(**a)
     # A NumPy text column is text, as a list of str is.
     a = small_arrays()

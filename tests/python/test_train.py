@@ -131,10 +131,14 @@ def test_options_are_refused_where_the_cli_refuses_them(tmp_path):
         (lambda: plies.train("gru:hidden=4", slip, out, epochs=1.5), "epochs takes a whole number, not 1.5"),
         (lambda: plies.train("gru:hidden=4", slip, out, checkpoint=3), "checkpoint takes a path (str or os.PathLike), not 3"),
         (lambda: plies.train("knn", slip, 7), "output takes a path (str or os.PathLike), not 7"),
+        (lambda: plies.train("knn", slip, out, epochs=1.5),
+         "epochs does not apply to knn (a classical model: its SPEC holds its parameters, e.g. knn:k=10)"),
+        (lambda: plies.train("gru:hidden=4", slip, out, balanced=None), "balanced takes True or False, not None"),
         # Messages name the keyword as Python spells it, not the CLI's flag.
         (lambda: plies.train("gru:hidden=4", slip, out, val_frac=1.5), "val_frac must be in [0, 1), not 1.5"),
         (lambda: plies.cv("knn", slip, folds=1, scheme="group-kfold"), "folds must be at least 2 for group-kfold"),
         (lambda: plies.cv("knn", slip, train_frac=2.0), "train_frac must be in (0, 1), got 2"),
+        (lambda: plies.train("gru:hidden=4", slip, out, epochs=0), "epochs must be at least 1, not 0"),
     ]:
         try:
             call()

@@ -88,6 +88,17 @@ TEST(Csv, QuotedCellsReadAsRfc4180) {
   EXPECT_NE(e.find("plies_csv_after.csv:2: text after a quoted cell's closing quote"), std::string::npos) << e;
 }
 
+// A blank that is the delimiter separates cells; it is not trimmed away.
+TEST(Csv, ATabDelimiterIsNotABlank) {
+  CsvFile f(write_tmp("plies_csv_tabs.csv", "a\t\tb\n\"q\"\tr\n\t\n"), '\t');
+  ASSERT_EQ(f.rows(), 3u);
+  EXPECT_EQ(f.row(0).size(), 3u);
+  EXPECT_EQ(f.row(0)[1], "");
+  EXPECT_EQ(f.row(1)[0], "q");
+  EXPECT_EQ(f.row(1)[1], "r");
+  EXPECT_EQ(f.row(2).size(), 2u);  // a line of one tab is two empty cells, not a blank line
+}
+
 TEST(Csv, IntegersPast64BitsAreNamedNotWrapped) {
   CsvFile f(write_tmp("plies_csv_huge.csv", "label\n1e30\n99999999999999999999\n-9223372036854775808\n2.0\n"));
   for (std::size_t r : {1u, 2u}) {

@@ -128,7 +128,7 @@ TEST(Store, NamesMustBeUniqueAndTimestampsFinite) {
   ds.episode_meta[1].name = "cloth";
   expect_refused(ds, "d.h5: two metadata columns are named 'cloth'");
   ds.episode_meta[1].name = "a/b";
-  expect_refused(ds, "d.h5: metadata column 1 is named 'a/b' (a name must be non-empty and hold no '/')");
+  expect_refused(ds, "d.h5: metadata column 1 is named 'a/b' (a name must be non-empty, not '.', and hold no '/')");
 }
 
 // The class check of evaluate, predict and run: the hint to reorder is for
