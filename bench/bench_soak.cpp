@@ -202,16 +202,6 @@ bool pin_this_thread(int cpu) {
   return sched_setaffinity(0, sizeof set, &set) == 0;  // 0: the calling thread
 }
 
-std::vector<int> allowed_cpus() {
-  cpu_set_t set;
-  CPU_ZERO(&set);
-  std::vector<int> v;
-  if (sched_getaffinity(0, sizeof set, &set) == 0)
-    for (int c = 0; c < CPU_SETSIZE; ++c)
-      if (CPU_ISSET(c, &set)) v.push_back(c);
-  return v;
-}
-
 std::string cpu_model() {
   std::ifstream in("/proc/cpuinfo");
   std::string line;
@@ -746,7 +736,9 @@ int main(int argc, char** argv) {
         save_classical_model(cm, k.path);
       }
       k.file_bytes = std::size_t(fs::file_size(k.path));
-      k.eng = std::make_unique<Engine>(Engine::open(k.path, eo));  // the controller's path: the file
+      EngineOptions keo = eo;  // --precision is for the deep kinds; a classical one runs exactly
+      if (!k.deep) keo.precision = stream::Precision::F32;
+      k.eng = std::make_unique<Engine>(Engine::open(k.path, keo));  // the controller's path: the file
       if (k.eng->channels() != r.C) throw Error(k.path + ": channel count differs from the replay's");
       k.weight_bytes = k.deep ? k.eng->model().weight_bytes() : 0;
       k.streaming_window = k.eng->streaming_window();

@@ -9,11 +9,11 @@
 // Both call the same Grasp (engine push + vote over the last --vote
 // predictions, as the grasp policy decides): one code path from reading to
 // decision.
-#include <atomic>
 #include <poll.h>
-#include <sched.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <csignal>
 #include <cstdio>
 #include <fstream>
@@ -126,13 +126,18 @@ void print_histogram(const char* name, const LatencyHistogram& h) {
               double(h.max()) / 1e3, h.mean() / 1e3);
 }
 
+// --rate: the replay's pace, or the board's nominal rate with --port.
+void check_rate(double hz) {
+  if (!(hz >= 1 && hz <= 100000)) throw UsageError("--rate: must be in [1, 100000] Hz");
+}
+
 void run_replay(const RunOptions& given, Engine& eng) {
   const Dataset ds = read_dataset(given.replay);
   // The recording's own rate unless told otherwise (a 100 Hz recording was
   // replayed at 400 Hz, where "the real rate" was promised).
   RunOptions o = given;
   if (o.rate == 0) o.rate = ds.rate_hz > 0 ? ds.rate_hz : 400.0;
-  if (!(o.rate >= 1 && o.rate <= 100000)) throw UsageError("--rate: must be in [1, 100000] Hz");
+  check_rate(o.rate);
   if (o.spin_us < 0 || o.spin_us * 1e-6 * o.rate >= 1) throw UsageError("--spin-us: must be >= 0 and below the period");
   if (ds.num_channels() != eng.channels())
     throw Error(o.replay + ": " + std::to_string(ds.num_channels()) + " channels per reading, the model " + o.model +
@@ -264,7 +269,7 @@ void run_port(const RunOptions& o, Engine& eng) {
   sensor::StreamFormat fmt;
   if (!sensor::parse_variant(o.variant, fmt.variant))
     throw UsageError("--variant: '" + o.variant + "' is not one of binary, ascii");
-  if (o.rate != 0 && !(o.rate >= 1 && o.rate <= 100000)) throw UsageError("--rate: must be in [1, 100000] Hz");
+  if (o.rate != 0) check_rate(o.rate);
   fmt.chips = o.chips ? o.chips : int(eng.channels() / 3);
   if (fmt.channels() != eng.channels())
     throw Error(o.model + ": the model expects " + std::to_string(eng.channels()) + " channels per reading; a board of " +
@@ -418,26 +423,21 @@ void run(const RunOptions& o) {
                      std::to_string(o.vote));
   if (o.replay.empty() == o.port.empty()) throw UsageError("give one of --replay FILE and --port DEV");
   if (o.cpu >= 0) {  // a CPU this process may not run on was a note ("could not set up"), then an unpinned run
-    cpu_set_t may;
-    CPU_ZERO(&may);
-    if (::sched_getaffinity(0, sizeof may, &may) == 0 && (o.cpu >= CPU_SETSIZE || !CPU_ISSET(o.cpu, &may))) {
+    const std::vector<int> may = allowed_cpus();
+    if (!may.empty() && std::find(may.begin(), may.end(), o.cpu) == may.end()) {
       std::string list;  // as ranges: 0-63,128-191
-      for (int c = 0; c < CPU_SETSIZE; ++c) {
-        if (!CPU_ISSET(c, &may)) continue;
-        int last = c;
-        while (last + 1 < CPU_SETSIZE && CPU_ISSET(last + 1, &may)) ++last;
-        list += (list.empty() ? "" : ",") + std::to_string(c) + (last > c ? "-" + std::to_string(last) : "");
-        c = last;
+      for (std::size_t i = 0; i < may.size(); ++i) {
+        std::size_t j = i;
+        while (j + 1 < may.size() && may[j + 1] == may[j] + 1) ++j;
+        list += (list.empty() ? "" : ",") + std::to_string(may[i]) + (j > i ? "-" + std::to_string(may[j]) : "");
+        i = j;
       }
       throw UsageError("--cpu " + std::to_string(o.cpu) + ": not a CPU this process may run on (" + list + ")");
     }
   }
   if (o.json == "-" && !o.replay.empty()) throw UsageError("--json -: JSON lines are for --port; give a file with --replay");
   check_outputs_spare_inputs({{"--json", o.json == "-" ? "" : o.json}}, {o.model, o.replay});
-  Engine eng = Engine::open(o.model, eo);
-  if (!eng.model().deep && eo.precision != stream::Precision::F32)
-    throw UsageError("--precision " + o.precision + ": " + o.model + " is a " + eng.kind() +
-                     " model, which runs exactly; bf16 and int8 are for deep weights");
+  Engine eng = Engine::open(o.model, eo);  // refuses bf16 and int8 for a classical model
   if (!o.port.empty()) return run_port(o, eng);
   run_replay(o, eng);
 }

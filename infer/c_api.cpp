@@ -53,12 +53,7 @@ plies_engine* plies_open_options(const char* path, const char* precision, int cl
     if (precision && !plies::stream::parse_precision(precision, opt.precision))
       throw std::invalid_argument(std::string("plies_open: unknown precision '") + precision +
                                   "' (known: fp32, bf16, int8)");
-    plies::Engine eng = plies::Engine::open(path, opt);
-    // As `plies run --precision` and plies.Engine: refused, not ignored.
-    if (!eng.model().deep && opt.precision != plies::stream::Precision::F32)
-      throw std::invalid_argument(std::string("plies_open: ") + path + " is a " + eng.kind() +
-                                  " model, which runs exactly; bf16 and int8 are for deep weights");
-    return new plies_engine{std::move(eng), {}};
+    return new plies_engine{plies::Engine::open(path, opt), {}};  // refuses bf16 and int8 for a classical model
   });
 }
 

@@ -134,6 +134,10 @@ std::shared_ptr<const EngineModel> EngineModel::from_file(const ModelFile& f, En
                         "feedback-image --image-model FILE), which run it on frames");
   if (!is_classical_kind(f.kind))
     throw Error(where + ": a " + f.kind + " model, expected a deep or classical (knn, svm, logreg, forest) model");
+  // Refused, not ignored, for every caller (plies run, plies.Engine, the C API).
+  if (opt.precision != stream::Precision::F32)
+    throw UsageError(std::string("precision ") + stream::precision_name(opt.precision) + ": " + where + " is a " +
+                     f.kind + " model, which runs exactly; bf16 and int8 are for deep weights");
   require_classical_file(f);
   auto m = std::make_shared<EngineModel>();
   m->path = f.path;

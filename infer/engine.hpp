@@ -92,7 +92,8 @@ struct EngineModel {
 
   ModelFile classical_file;  // classical only: each engine builds its own predictor from it
 
-  // Loads and packs; throws plies::Error naming the file.
+  // Loads and packs; throws plies::Error naming the file, UsageError for
+  // bf16 or int8 precision with a classical model (it runs exactly).
   static std::shared_ptr<const EngineModel> load(const std::string& path, EngineOptions opt = {});
   static std::shared_ptr<const EngineModel> from_deep(const DeepModel& m, EngineOptions opt = {});
   static std::shared_ptr<const EngineModel> from_file(const ModelFile& f, EngineOptions opt = {});
@@ -102,7 +103,7 @@ struct EngineModel {
 
 class Engine {
  public:
-  // Loads `path` and allocates every buffer. Throws plies::Error.
+  // Loads `path` and allocates every buffer. Throws as EngineModel::load.
   static Engine open(const std::string& path, EngineOptions opt = {});
   // An engine over a shared model (own state, shared weights).
   explicit Engine(std::shared_ptr<const EngineModel> model);

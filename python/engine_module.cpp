@@ -314,10 +314,7 @@ thread raise plies.UsageError; make one Engine per thread.
              if (!stream::parse_precision(precision.c_str(), o.precision))
                throw UsageError("precision: '" + precision + "' is not one of fp32, bf16, int8");
              o.classical_proba = classical_proba;
-             Engine eng = Engine::open(path, o);
-             if (!eng.model().deep && o.precision != stream::Precision::F32)  // as `plies run`: never ignored
-               throw UsageError("precision " + precision + ": " + path + " is a " + eng.kind() +
-                                " model, which runs exactly; bf16 and int8 are for deep weights");
+             Engine eng = Engine::open(path, o);  // refuses bf16 and int8 for a classical model
              const char* applied = stream::precision_name(eng.model().precision);
              return std::make_unique<PyEngine>(std::move(eng), path, applied);
            }),
