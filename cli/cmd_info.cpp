@@ -141,7 +141,7 @@ static void print_model_text(const nlohmann::json& j) {
   if (!j.contains("training")) return;
   const nlohmann::json& t = j["training"];
   const std::string source = t.value("source", "");
-  const bool simulated = source.rfind("simulated", 0) == 0;
+  const bool simulated = is_simulated_source(source);
   // -1: no validation episodes (--val-frac 0, or too few), the last epoch kept (as train says).
   const double best = t.contains("best_val_bacc") && t["best_val_bacc"].is_number() ? t["best_val_bacc"].get<double>() : -1;
   char val[96] = "no validation: the last epoch kept";

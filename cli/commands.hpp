@@ -4,6 +4,8 @@
 // plies::UsageError) and turned into exit codes by main.
 #pragma once
 
+#include <strings.h>
+
 #include <CLI/CLI.hpp>
 #include <climits>
 #include <cctype>
@@ -29,9 +31,7 @@ inline CLI::Validator dataset_path() {
   return CLI::Validator(
       [](std::string& v) {
         if (v.empty()) return std::string("the path is empty");
-        const std::size_t n = v.size();
-        if (n >= 4 && v[n - 4] == '.' && std::tolower((unsigned char)v[n - 3]) == 'c' &&
-            std::tolower((unsigned char)v[n - 2]) == 's' && std::tolower((unsigned char)v[n - 1]) == 'v')
+        if (v.size() >= 4 && ::strcasecmp(v.c_str() + v.size() - 4, ".csv") == 0)
           return std::string("the dataset is written as HDF5, not CSV: name it .h5");
         return std::string();
       },

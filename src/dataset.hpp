@@ -58,6 +58,10 @@ struct Frames {
   }
 };
 
+// A provenance string (a dataset's `source`, a model's training record)
+// that says the data was simulated: every report made from it says so.
+inline bool is_simulated_source(const std::string& source) { return source.rfind("simulated", 0) == 0; }
+
 struct Dataset;
 // MESSAGE, prefixed with the file DS was read from (if any): an error about
 // the data's contents (one class, too few episodes for the folds) names the
@@ -103,7 +107,7 @@ struct Dataset {
   int64_t group(std::size_t e) const { return groups.empty() ? int64_t(e) : groups[e]; }
   // The metadata column of that name, or nullptr.
   const MetaColumn* meta(const std::string& name) const;
-  bool is_simulated() const { return source.rfind("simulated", 0) == 0; }
+  bool is_simulated() const { return is_simulated_source(source); }
 
   // Appends one episode; `rows` is [n, C] row-major. Optional per-reading
   // arrays, when given, must have n entries (and be given for every episode).
