@@ -47,10 +47,16 @@ struct DataArg {
   const Dataset& get() const { return owned ? *owned : *given; }
   std::string where() const { return path.empty() ? "data" : path; }  // for messages
 };
+// A file name given as str or os.PathLike; nullopt for anything else.
+std::optional<std::string> path_of(py::handle v) {
+  if (!py::isinstance<py::str>(v) && !py::hasattr(v, "__fspath__")) return std::nullopt;
+  return py::module_::import("os").attr("fspath")(v).cast<std::string>();
+}
+
 DataArg data_arg(py::handle data) {
   DataArg a;
-  if (py::isinstance<py::str>(data) || py::hasattr(data, "__fspath__")) {
-    a.path = py::str(py::module_::import("os").attr("fspath")(data));
+  if (const auto path = path_of(data)) {
+    a.path = *path;
     py::gil_scoped_release nogil;
     a.owned = read_dataset(a.path);
   } else {
@@ -111,8 +117,9 @@ void apply_keywords(const py::kwargs& kw, const Setters& set, const Setters& ext
 
 // Deep training options by their CLI names with '_' for '-' (epochs,
 // burn_in, aug_noise, ...); an unknown one is a UsageError listing them.
-void set_deep_options(DeepTrainOptions& o, const py::kwargs& kw, bool checkpointing) {
-  const Setters set = {
+// names_only: the names are checked, no value is read or set.
+void set_deep_options(DeepTrainOptions& o, const py::kwargs& kw, bool checkpointing, bool names_only = false) {
+  Setters set = {
       {"epochs", option(o.epochs)},           {"batch", option(o.batch)},
       {"lr", option(o.lr)},                   {"window", option(o.window)},
       {"stride", option(o.stride)},           {"burn_in", option(o.burn_in)},
@@ -121,8 +128,11 @@ void set_deep_options(DeepTrainOptions& o, const py::kwargs& kw, bool checkpoint
       {"aug_offset", option(o.aug_offset)},   {"aug_gain", option(o.aug_gain)},
       {"aug_noise", option(o.aug_noise)},     {"balanced", option(o.balanced)},
   };
-  const Setters ckpt = {
+  Setters ckpt = {
       {"checkpoint", option(o.checkpoint)}, {"resume", option(o.resume)}, {"metrics", option(o.metrics_log)}};
+  if (names_only)
+    for (Setters* s : {&set, &ckpt})
+      for (auto& entry : *s) entry.second.set = [](py::handle) {};
   apply_keywords(kw, set, checkpointing ? ckpt : Setters{}, [](const std::string& key, const std::string& known) {
     // The function's own arguments (folds, scheme, group_column, ...) are bound by name before this: say so,
     // as a misspelt one lands here.
@@ -170,11 +180,7 @@ void model_options(const ModelSpec& spec, const py::kwargs& kw, bool checkpointi
   if (!is_deep_model(spec.name)) {
     // A misspelt keyword is named as such; a training option, of any value, as not applying.
     DeepTrainOptions unused;
-    try {
-      set_deep_options(unused, without_weights(spec, kw), checkpointing);
-    } catch (const UsageError& e) {
-      if (std::string(e.what()).rfind("unknown option", 0) == 0) throw;
-    }
+    set_deep_options(unused, without_weights(spec, kw), checkpointing, /*names_only=*/true);
     if (!kw.empty())
       throw UsageError(std::string(py::str(kw.begin()->first)) + " does not apply to " + spec.name +
                        " (a classical model: its SPEC holds its parameters, e.g. knn:k=10)");
@@ -210,9 +216,9 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
   deep.progress = img.progress = progress;
   if (!(train_frac > 0.0 && train_frac <= 1.0)) throw UsageError("train_frac must be in (0, 1], not " + number_text(train_frac));
   if (threads) check_threads(*threads);
-  if (!py::isinstance<py::str>(output_path) && !py::hasattr(output_path, "__fspath__"))
-    throw UsageError("output takes a path (str or os.PathLike), not " + std::string(py::repr(output_path)));
-  const std::string output = py::module_::import("os").attr("fspath")(output_path).cast<std::string>();
+  const std::optional<std::string> given = path_of(output_path);
+  if (!given) throw UsageError("output takes a path (str or os.PathLike), not " + std::string(py::repr(output_path)));
+  const std::string output = *given;
   if (output.empty()) throw UsageError("output: a model file name is required");
   DataArg d = data_arg(data);
   std::vector<std::string> inputs;
