@@ -40,7 +40,7 @@ std::vector<float> walk(std::size_t n, int chips, uint64_t seed) {
 }
 
 std::string temp_link(const char* name) {
-  const fs::path d = fs::temp_directory_path() / ("plies-sensor-" + std::to_string(::getpid()));
+  const fs::path d = fs::temp_directory_path() / ("plies_sensor_" + std::to_string(::getpid()));
   fs::create_directories(d);
   return (d / name).string();
 }

@@ -13,8 +13,12 @@
 
 using namespace plies;
 
+// In this process's plies_csv_<pid> folder, which tests/temp_cleanup.cpp
+// removes at exit; the file keeps its name, which the messages quote.
 static std::string write_tmp(const std::string& name, const std::string& text) {
-  const auto p = std::filesystem::temp_directory_path() / name;
+  const auto d = std::filesystem::temp_directory_path() / ("plies_csv_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(d);
+  const auto p = d / name;
   std::ofstream(p, std::ios::binary) << text;
   return p.string();
 }
