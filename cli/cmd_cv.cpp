@@ -29,6 +29,7 @@ void add_cv(CLI::App& app) {
       "  plies cv --model knn:k=10,weights=distance data.h5 --folds 100 --scheme paper\n"
       "  plies cv --model knn data.h5 --scheme group-kfold --folds 5 --group-column cloth --json cv.json\n"
       "  plies cv --model knn:k=10,weights=distance data.h5 --report reports/knn\n"
+      "  plies cv --model knn data.h5 --rule mode --vote 160   (episodes decided as plies run and the policy do)\n"
       "  plies cv --model cnn-lstm:conv=4,hidden=256,rnn=2 data.h5 --scheme stratified-group-kfold --folds 5\n"
       "  plies cv --model resnet18:input=56 camera.h5 --folds 3 --epochs 6\n"
       "resnet18 (the image baseline) scores camera frames (the first level) and episodes on the same episode-grouped\n"
@@ -60,6 +61,7 @@ void add_cv(CLI::App& app) {
   sub->add_option("--json", *json, "Write the full result as JSON to FILE")->check(json_file());
   sub->add_option("--report", *report, "Write report.md, cv.json and confusion heatmaps (PNG) into DIR")->check(non_empty_path());
   add_rule_option(sub, opt->rule);
+  add_vote_option(sub, opt->vote_window);
   add_deep_train_options(sub, *deep, false);
   auto weights = std::make_shared<std::string>();
   add_image_train_options(sub, *weights);
@@ -80,6 +82,8 @@ void add_cv(CLI::App& app) {
     if (!weights->empty() && !is_image_model(ms.name))
       throw UsageError("--weights is for resnet18 (torchvision weights); " + ms.name + " has none to load");
     const bool image = is_image_model(ms.name);
+    if (image && opt->vote_window)
+      throw UsageError("--vote is for tactile models: a resnet18 decides over an episode's frames");
     const auto io = std::make_shared<ImageTrainOptions>(image ? image_train_options(sub, ms, *deep, *weights)
                                                               : ImageTrainOptions{});
     if (!image && !is_deep_model(ms.name)) refuse_deep_options(sub, ms.name);
@@ -99,8 +103,9 @@ void add_cv(CLI::App& app) {
       const int threads = opt->threads;
       const std::string spec = opt->spec;
       const EpisodeRule rule = opt->rule;
-      opt->fold_fn = [&ds, spec, threads, deep, rule](const Split& s, uint64_t seed) {
-        return run_fold(ds, spec, s, seed, threads, *deep, rule).eval;
+      const std::size_t vote = opt->vote_window;
+      opt->fold_fn = [&ds, spec, threads, deep, rule, vote](const Split& s, uint64_t seed) {
+        return run_fold(ds, spec, s, seed, threads, *deep, rule, nullptr, vote).eval;
       };
     }
     CvResult r = run_cv(ds, *opt);

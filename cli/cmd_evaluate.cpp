@@ -34,10 +34,7 @@ void add_evaluate(CLI::App& app) {
   auto rule = std::make_shared<EpisodeRule>(kDefaultEpisodeRule);
   add_rule_option(sub, *rule);
   auto vote = std::make_shared<std::size_t>(0);
-  sub->add_option("--vote", *vote,
-                  "Decide each episode over its last M labelled predictions, as plies run --vote M and the grasp "
-                  "policy (M = 160, with --rule mode) decide on the robot (default: over the whole episode)")
-      ->check(whole_number(1, (long long)kMaxVoteWindow));
+  add_vote_option(sub, *vote);
   sub->callback([=] {
     check_outputs_spare_inputs({{"--json", *json}}, {*model, *data});
     const ModelFile mf = read_model_file(*model);

@@ -131,6 +131,15 @@ inline CLI::Option* add_rule_option(CLI::App* sub, EpisodeRule& rule) {
           "RULE"));
 }
 
+// --vote M of evaluate and cv: the span an episode is decided over.
+inline CLI::Option* add_vote_option(CLI::App* sub, std::size_t& vote_window) {
+  return sub
+      ->add_option("--vote", vote_window,
+                   "Decide each episode over its last M labelled predictions, as plies run --vote M and the grasp "
+                   "policy (M = 160, with --rule mode) decide on the robot (default: over the whole episode)")
+      ->check(whole_number(1, (long long)kMaxVoteWindow));
+}
+
 void add_import(CLI::App& app);
 void add_info(CLI::App& app);
 void add_simulate(CLI::App& app);  // cmd_simulate.cpp

@@ -286,7 +286,7 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
 // `plies cv`: run_cv with the deep fold function cli/cmd_cv.cpp installs.
 py::object cv(const std::string& spec, py::object data, std::optional<std::size_t> folds, const std::string& scheme,
               double train_frac, uint64_t seed, const std::string& group_column, const std::string& rule,
-              int threads, bool progress, const py::kwargs& kw) {
+              std::optional<long long> vote, int threads, bool progress, const py::kwargs& kw) {
   CvOptions opt;
   opt.spec = spec;
   opt.split.scheme = parse_split_scheme(scheme);
@@ -298,6 +298,9 @@ py::object cv(const std::string& spec, py::object data, std::optional<std::size_
   opt.group_column = group_column;
   if (!parse_episode_rule(rule, opt.rule))
     throw UsageError("rule: '" + rule + "' is not one of " + std::string(kEpisodeRuleNames));
+  if (vote && (*vote < 1 || std::size_t(*vote) > kMaxVoteWindow))
+    throw UsageError("vote must be 1.." + std::to_string(kMaxVoteWindow) + " predictions, not " + std::to_string(*vote));
+  opt.vote_window = vote ? std::size_t(*vote) : 0;
   check_threads(threads);
   opt.threads = threads;
   opt.progress = progress;
@@ -308,6 +311,8 @@ py::object cv(const std::string& spec, py::object data, std::optional<std::size_
   auto img = std::make_shared<ImageTrainOptions>();
   model_options(ms, kw, false, deep, *img);
   deep.progress = img->progress = progress;
+  if (image && opt.vote_window)
+    throw UsageError("vote is for tactile models: a resnet18 decides over an episode's frames");
   DataArg d = data_arg(data);
   nlohmann::json j;
   {
@@ -320,8 +325,8 @@ py::object cv(const std::string& spec, py::object data, std::optional<std::size_
         return run_fold(ds, spec, s, fold_seed, threads, DeepTrainOptions{}, r, img.get()).eval;
       };
     } else if (is_deep_spec(spec))
-      opt.fold_fn = [&ds, spec, threads, deep, r = opt.rule](const Split& s, uint64_t fold_seed) {
-        return run_fold(ds, spec, s, fold_seed, threads, deep, r).eval;
+      opt.fold_fn = [&ds, spec, threads, deep, r = opt.rule, v = opt.vote_window](const Split& s, uint64_t fold_seed) {
+        return run_fold(ds, spec, s, fold_seed, threads, deep, r, nullptr, v).eval;
       };
     CvResult res = run_cv(ds, opt);
     res.data = d.path;
@@ -379,7 +384,7 @@ Releases the GIL while it runs. Raises plies.UsageError for a bad SPEC or option
 )doc");
   m.def("cv", &cv, "spec"_a, "data"_a, py::kw_only(), "folds"_a = py::none(), "scheme"_a = "paper",
         "train_frac"_a = 0.8, "seed"_a = 0, "group_column"_a = "", "rule"_a = episode_rule_name(kDefaultEpisodeRule),
-        "threads"_a = 0, "progress"_a = false, R"doc(
+        "vote"_a = py::none(), "threads"_a = 0, "progress"_a = false, R"doc(
 Cross-validates a model with episode-grouped splits, as `plies cv --model SPEC DATA --json FILE`.
 
 spec: a model SPEC (see plies.train). data: a dataset file name or a plies.Dataset.
@@ -388,6 +393,8 @@ folds: default 100 for scheme "paper", 5 otherwise. scheme: "paper", "group-kfol
     groups if the data has them, else episodes), "episode", "groups" or a per-episode
     metadata column. rule: the episode decision reported first
     ("log-proba", "mode", "mean-proba", "last"; every rule is scored).
+vote: decide each episode over its last M labelled predictions, as `plies run --vote M`
+    and the grasp policy (M = 160, rule="mode") do; default None: over the whole episode.
 threads: worker threads (0 = all cores). Deep models take the training options of plies.train
     by keyword (epochs=..., window=..., ...), resnet18 its options (epochs, batch, lr, patience,
     val_frac, weights); resnet18 scores camera frames as the first level (sample="frame").

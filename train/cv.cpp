@@ -87,6 +87,10 @@ Evaluation start_evaluation(std::size_t K, EpisodeRule rule) {
   return ev;
 }
 
+Vote episode_vote(std::size_t vote_window, std::size_t longest, std::size_t K) {
+  return Vote(vote_window ? std::min(vote_window, longest) : longest, K);
+}
+
 void close_episode(Evaluation& ev, std::size_t episode, int label, const Vote& vote) {
   if (vote.size() == 0) return;
   EpisodeOutcome o{episode, label, 0, {}, vote.count(label), vote.size()};
@@ -120,7 +124,7 @@ Evaluation evaluate_classical(const ClassicalModel& m, const Dataset& ds, const 
     run = i > 0 && te.episode[i] == te.episode[i - 1] ? run + 1 : 1;
     longest = std::max(longest, run);
   }
-  Vote vote(vote_window ? std::min(vote_window, longest) : longest, K);
+  Vote vote = episode_vote(vote_window, longest, K);
   for (std::size_t i = 0; i < te.size(); ++i) {
     ev.reading.add(te.y[i], pred[i]);
     vote.add(pred[i], proba.data() + i * K);
@@ -200,7 +204,7 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
           const ClassicalModel m = fit_classical_model(ds, s.train, fold_spec_text, derive_seed(opt.split.seed, f), 1);
           fold.fit_seconds = seconds_since(tf);
           const auto tp = std::chrono::steady_clock::now();
-          ev = evaluate_classical(m, ds, s.test, opt.rule);
+          ev = evaluate_classical(m, ds, s.test, opt.rule, opt.vote_window);
           fold.predict_seconds = seconds_since(tp);
         }
         fold.train_episodes = s.train.size();
@@ -303,6 +307,7 @@ nlohmann::json cv_json(const CvResult& r) {
     by_rule[episode_rule_name(rule)] = {{"mean", m.mean}, {"std", m.std}};
   }
   j["episode"] = {{"rule", episode_rule_name(r.options.rule)},
+                  {"vote", r.options.vote_window ? nlohmann::json(r.options.vote_window) : nlohmann::json("episode")},
                   {"balanced_accuracy",
                    {{"mean", r.episode_balanced_accuracy.mean}, {"std", r.episode_balanced_accuracy.std}}},
                   {"balanced_accuracy_by_rule", by_rule},
@@ -396,6 +401,9 @@ std::string cv_markdown(const CvResult& r) {
                 r.options.group_column.c_str(),
                 static_cast<unsigned long long>(r.options.split.seed), r.threads, r.elapsed_seconds);
   s += buf;
+  if (r.options.vote_window)
+    s += "Episodes are decided over their last " + std::to_string(r.options.vote_window) +
+         " labelled predictions, as `plies run --vote " + std::to_string(r.options.vote_window) + "` decides.\n\n";
   if (!r.unscored.empty()) {
     s += "Not scored: " + std::to_string(r.unscored.size()) + " episodes have no labelled reading (" +
          episode_list(r.unscored) + ").\n\n";

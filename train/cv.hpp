@@ -60,6 +60,10 @@ struct Evaluation {
   std::vector<EpisodeOutcome> episodes;  // in evaluation order
 };
 
+// The vote that decides episodes of at most `longest` labelled predictions
+// over their last `vote_window` of them (0: all), for K classes.
+Vote episode_vote(std::size_t vote_window, std::size_t longest, std::size_t K);
+
 // An empty evaluation of K classes deciding episodes by `rule`.
 Evaluation start_evaluation(std::size_t K, EpisodeRule rule);
 // Closes one episode: `vote` holds its reading predictions (every labelled
@@ -85,6 +89,7 @@ struct CvOptions {
   SplitOptions split;
   std::string group_column;  // "" = the stored groups, else episodes (episode_groups); CvResult::options: the grouping used
   EpisodeRule rule = kDefaultEpisodeRule;  // the episode decision reported first (all are scored)
+  std::size_t vote_window = 0;  // decide episodes over their last M labelled predictions (0: all), as plies run --vote M
   int threads = 0;           // 0 = all cores
   bool progress = true;      // plies::Progress on a terminal
   // Fits and scores one fold of a model this runner does not fit itself (the

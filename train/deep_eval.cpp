@@ -22,7 +22,7 @@ Evaluation evaluate_deep(const DeepModel& m, const Dataset& ds, const std::vecto
   const auto segments = labelled_segments(ds, episodes);
   std::size_t longest = 1;
   for (const Segment& s : segments) longest = std::max(longest, s.length());
-  Vote vote(vote_window ? std::min(vote_window, longest) : longest, K);
+  Vote vote = episode_vote(vote_window, longest, K);
   std::vector<float> proba;
   for (const Segment& s : segments) {
     proba.resize(s.length() * K);

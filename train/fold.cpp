@@ -29,7 +29,8 @@ void check_model_spec(const std::string& spec, int channels, int classes) {
 }
 
 FoldResult run_fold(const Dataset& ds, const std::string& spec_text, const Split& split, uint64_t seed, int threads,
-                    DeepTrainOptions deep, EpisodeRule rule, const ImageTrainOptions* image) {
+                    DeepTrainOptions deep, EpisodeRule rule, const ImageTrainOptions* image,
+                    std::size_t vote_window) {
   const ModelSpec spec = ModelSpec::parse(spec_text);
   FoldResult r;
   const auto t0 = std::chrono::steady_clock::now();
@@ -55,13 +56,13 @@ FoldResult run_fold(const Dataset& ds, const std::string& spec_text, const Split
     r.fit_seconds = since(t0);
     r.epochs_run = m.training.value("epochs_run", 0);
     const auto t1 = std::chrono::steady_clock::now();
-    r.eval = evaluate_deep(m, ds, split.test, rule);
+    r.eval = evaluate_deep(m, ds, split.test, rule, vote_window);
     r.predict_seconds = since(t1);
   } else {
     const ClassicalModel m = fit_classical_model(ds, split.train, spec_text, seed, threads);
     r.fit_seconds = since(t0);
     const auto t1 = std::chrono::steady_clock::now();
-    r.eval = evaluate_classical(m, ds, split.test, rule);
+    r.eval = evaluate_classical(m, ds, split.test, rule, vote_window);
     r.predict_seconds = since(t1);
   }
   return r;

@@ -32,9 +32,11 @@ struct FoldResult {
 // configures deep training (its seed is replaced by `seed`). resnet18 folds
 // train with `image` if given, else with the recipe and the SPEC's
 // parameters (seed, threads, progress and label as for deep folds), and
-// score frames (Evaluation::reading) and episodes.
+// score frames (Evaluation::reading) and episodes. Tactile models decide
+// each episode over its last `vote_window` labelled predictions (0: all);
+// resnet18 decides over an episode's frames.
 FoldResult run_fold(const Dataset& ds, const std::string& spec, const Split& split, uint64_t seed, int threads,
                     DeepTrainOptions deep, EpisodeRule rule = kDefaultEpisodeRule,
-                    const ImageTrainOptions* image = nullptr);
+                    const ImageTrainOptions* image = nullptr, std::size_t vote_window = 0);
 
 }  // namespace plies

@@ -2,7 +2,7 @@
 plies_add_test(test_cli_import_info SOURCES test_cli_import_info.cpp DEPS nlohmann_json::nlohmann_json)
 add_dependencies(test_cli_import_info plies)
 plies_add_test(test_cli_classical SOURCES test_cli_classical.cpp DEPS plies::core nlohmann_json::nlohmann_json)
-add_dependencies(test_cli_classical plies)
+add_dependencies(test_cli_classical plies plies_torch)
 plies_add_test(test_cli_sweep SOURCES test_cli_sweep.cpp DEPS nlohmann_json::nlohmann_json)
 add_dependencies(test_cli_sweep plies)
 # The simulated webcam and camera frames (issue 17): simulate --camera, h5py, plot frames, import --frames.

@@ -210,6 +210,33 @@ TEST(CliClassical, EvaluateVoteDecidesAsPliesRunDoes) {
   EXPECT_EQ(r.exit_code, 2) << r.output;
 }
 
+// cv --vote M reaches the deep folds as it reaches evaluate: the same seed
+// trains the same models, so what differs between the two runs is the span voted over.
+TEST(CliClassical, CvVoteReachesDeepFolds) {
+  const auto dir = fresh_dir("cv_vote");
+  const auto data = (dir / "sim.h5").string();
+  ASSERT_EQ(run(plies_bin() + " simulate -q --episodes-per-class 3 --seed 5 -o " + data).exit_code, 0);
+  const std::string cv = plies_bin() + " cv --model mlp " + data + " --scheme group-kfold --folds 2 --epochs 1 --rule mode";
+  auto r = run(cv + " --vote 40 --json " + (dir / "last40.json").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("Episodes are decided over their last 40 labelled predictions"), std::string::npos) << r.output;
+  r = run(cv + " --json " + (dir / "whole.json").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto a = nlohmann::json::parse(std::ifstream(dir / "last40.json"));
+  const auto b = nlohmann::json::parse(std::ifstream(dir / "whole.json"));
+  EXPECT_EQ(a["episode"]["vote"], 40);
+  EXPECT_EQ(b["episode"]["vote"], "episode");
+  EXPECT_EQ(a["reading"]["confusion_counts"], b["reading"]["confusion_counts"]);  // the same models
+  std::size_t differ = 0;
+  for (std::size_t f = 0; f < 2; ++f)
+    for (std::size_t i = 0; i < a["per_fold"][f]["episodes"].size(); ++i)
+      differ += a["per_fold"][f]["episodes"][i]["vote"] != b["per_fold"][f]["episodes"][i]["vote"];
+  EXPECT_GT(differ, 0u);
+  r = run(plies_bin() + " cv --model resnet18 " + data + " --vote 40");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--vote is for tactile models"), std::string::npos) << r.output;
+}
+
 TEST(CliClassical, BadInputIsOneLineError) {
   const auto dir = fresh_dir("bad");
   struct Case {

@@ -138,6 +138,7 @@ def test_options_are_refused_where_the_cli_refuses_them(tmp_path):
         (lambda: plies.train("gru:hidden=4", slip, out, val_frac=1.5), "val_frac must be in [0, 1), not 1.5"),
         (lambda: plies.cv("knn", slip, folds=1, scheme="group-kfold"), "folds must be at least 2 for group-kfold"),
         (lambda: plies.cv("knn", slip, train_frac=2.0), "train_frac must be in (0, 1), got 2"),
+        (lambda: plies.cv("knn", slip, vote=0), "vote must be 1..16777216 predictions, not 0"),
         (lambda: plies.train("gru:hidden=4", slip, out, epochs=0), "epochs must be at least 1, not 0"),
     ]:
         try:
@@ -187,11 +188,20 @@ def test_cv_knn_equals_plies_cv_json(tmp_path):
     assert strip(py["per_fold"]) == strip(cli["per_fold"])
     mem = plies.cv("knn:k=5", plies.read_dataset(data), folds=3, scheme="group-kfold")
     assert mem["reading"] == cli["reading"] and mem["data"] == ""
+    # vote=M is --vote M: episodes decided over their last M labelled predictions.
+    code, _, err = plies_cli("cv", "--model", "knn:k=5", data, "--folds", "3", "--scheme", "group-kfold",
+                             "--rule", "mode", "--vote", "20", "--json", j)
+    assert code == 0, err
+    cli = json.loads(j.read_text())
+    py = plies.cv("knn:k=5", data, folds=3, scheme="group-kfold", rule="mode", vote=20)
+    assert py["episode"] == cli["episode"] and py["episode"]["vote"] == 20
+    assert strip(py["per_fold"]) == strip(cli["per_fold"])
 
 
 def test_cv_deep_runs():
-    r = plies.cv("gru:hidden=16,rnn=1", fixture_file("slip.h5"), folds=2, scheme="group-kfold", epochs=1, threads=1)
-    assert r["folds"] == 2 and 0.0 <= r["reading"]["balanced_accuracy"]["mean"] <= 1.0
+    r = plies.cv("gru:hidden=16,rnn=1", fixture_file("slip.h5"), folds=2, scheme="group-kfold", epochs=1, threads=1,
+                 vote=40)
+    assert r["folds"] == 2 and r["episode"]["vote"] == 40 and 0.0 <= r["reading"]["balanced_accuracy"]["mean"] <= 1.0
     assert len(r["per_fold"]) == 2 and all(f["test_episodes"] > 0 for f in r["per_fold"])
 
 

@@ -37,6 +37,29 @@ Dataset leaky_if_wrong(std::size_t episodes, uint64_t seed) {
   return ds;
 }
 
+// Each reading sits near one of three class centres: its episode's with
+// probability 0.6, another's otherwise. A reading's prediction is the centre
+// it is near, so a whole episode's vote is mostly right and a vote over its
+// last few readings often is not.
+Dataset mixed_readings(std::size_t episodes, uint64_t seed) {
+  Dataset ds;
+  ds.classes = {"a", "b", "c"};
+  ds.channels = {"x", "y"};
+  ds.rate_hz = 100;
+  Rng rng(seed);
+  for (std::size_t e = 0; e < episodes; ++e) {
+    const int32_t label = int32_t(e % 3);
+    std::vector<float> rows;
+    for (int i = 0; i < 30; ++i) {
+      const int centre = rng.uniform() < 0.6 ? label : int(label + 1 + (rng.uniform() < 0.5)) % 3;
+      rows.push_back(float(10 * centre + 0.1 * rng.normal()));
+      rows.push_back(float(0.1 * rng.normal()));
+    }
+    ds.add_episode(rows.data(), 30, label);
+  }
+  return ds;
+}
+
 }  // namespace
 
 TEST(Cv, NoTestReadingReachesTraining) {
@@ -123,4 +146,40 @@ TEST(Cv, ModelChannelsMustMatchTheData) {
   other.channels = {"x", "y", "w"};
   EXPECT_THROW(check_model_matches(m, other, "m.plies", "other.h5"), Error);
   EXPECT_NO_THROW(check_model_matches(m, ds, "m.plies", "ds.h5"));
+}
+
+// CvOptions::vote_window (plies cv --vote M): each fold decides its test
+// episodes over their last M labelled predictions, exactly as
+// evaluate_classical with that window decides on the fold's own split.
+TEST(Cv, VoteWindowDecidesEachFoldAsEvaluateDoes) {
+  const Dataset ds = mixed_readings(30, 5);
+  CvOptions o;
+  o.spec = "knn:k=3";
+  o.split.scheme = SplitScheme::GroupKFold;
+  o.split.folds = 3;
+  o.rule = EpisodeRule::Mode;
+  o.progress = false;
+  o.vote_window = 3;
+  const CvResult last3 = run_cv(ds, o);
+  o.vote_window = 0;
+  const CvResult whole = run_cv(ds, o);
+  std::size_t differ = 0;
+  for (std::size_t f = 0; f < last3.folds.size(); ++f) {
+    const auto& test = last3.folds[f].test_episode_ids;
+    std::vector<std::size_t> train;
+    for (std::size_t e = 0; e < ds.num_episodes(); ++e)
+      if (std::find(test.begin(), test.end(), e) == test.end()) train.push_back(e);
+    const ClassicalModel m = fit_classical_model(ds, train, o.spec, derive_seed(o.split.seed, f));
+    const Evaluation ev = evaluate_classical(m, ds, test, EpisodeRule::Mode, 3);
+    ASSERT_EQ(ev.episodes.size(), last3.folds[f].episodes.size());
+    for (std::size_t i = 0; i < ev.episodes.size(); ++i) {
+      EXPECT_EQ(ev.episodes[i].episode, last3.folds[f].episodes[i].episode);
+      EXPECT_EQ(ev.episodes[i].vote, last3.folds[f].episodes[i].vote) << "fold " << f << ", episode " << i;
+      differ += last3.folds[f].episodes[i].vote != whole.folds[f].episodes[i].vote;
+    }
+  }
+  EXPECT_GT(differ, 0u);  // the window reached the folds
+  EXPECT_EQ(cv_json(last3)["episode"]["vote"], 3);
+  EXPECT_EQ(cv_json(whole)["episode"]["vote"], "episode");
+  EXPECT_NE(cv_markdown(last3).find("over their last 3 labelled predictions"), std::string::npos);
 }
