@@ -259,7 +259,11 @@ void run_replay(const RunOptions& given, Engine& eng) {
     j["episodes"] = episodes_done;
     j["episode_vote_accuracy"] = episodes_done ? double(episodes_right) / double(episodes_done) : 0.0;
     j["reading_accuracy"] = labelled ? double(correct) / double(labelled) : 0.0;
-    j["confusion_true_by_vote"] = confusion;
+    // [true][vote] rows of episode counts, as evaluate's and cv's confusion_counts.
+    nlohmann::json rows = nlohmann::json::array();
+    for (std::size_t t = 0, K = ds.num_classes(); t < K; ++t)
+      rows.push_back(std::vector<uint64_t>(confusion.begin() + long(t * K), confusion.begin() + long((t + 1) * K)));
+    j["confusion_true_by_vote"] = rows;
     j["realtime_setup_failed"] = rt;
     write_text_atomic(o.json, j.dump(2) + "\n");
   }
@@ -316,10 +320,18 @@ void run_port(const RunOptions& o, Engine& eng) {
   while (!g_stop && sensor::monotonic_s() < t_end) {
     while (commands.next(line)) {
       if (line == "start") {
+        // A second 'start' (a controller that retried, a person who typed it
+        // twice) restarts the open grasp; said, so its readings are not lost unseen.
+        const std::size_t discarded = collecting ? grasp.readings() : 0;
+        if (collecting)
+          std::fprintf(stderr, "plies run: 'start' during grasp %zu: restarted it, %zu readings discarded\n", grasps,
+                       discarded);
+        if (jsonl)
+          std::printf("{\"event\":\"start\",\"grasp\":%zu,\"restarted\":%s,\"discarded\":%zu}\n", grasps,
+                      collecting ? "true" : "false", discarded);
         grasp.start();
         collecting = true;
         grasp_t0 = sensor::monotonic_s();
-        if (jsonl) std::printf("{\"event\":\"start\",\"grasp\":%zu}\n", grasps);
       } else if (line == "end") {
         if (!collecting) {
           std::fprintf(stderr, "plies run: 'end' without 'start': ignored\n");
@@ -471,11 +483,11 @@ void add_run(CLI::App& app) {
                 "reach it (docs/sensor.md); without it the drift is only reported");
   sub->add_option("--contact-threshold", o->contact_threshold, "Field change of a chip that means contact, uT (baseline tracking)")
       ->capture_default_str()->check(finite_number(0, true));
-  auto* rate = sub->add_option("--rate", o->rate,
-                               "--replay: readings per second (default: the dataset's rate, 400 if it stores none); "
-                               "--port: the board's nominal rate, for the drift check's time constants (default 400, "
-                               "the ReSkin firmware's; the board sets its own pace)")
-                   ->check(finite_number(0, true));
+  sub->add_option("--rate", o->rate,
+                  "--replay: readings per second (default: the dataset's rate, 400 if it stores none); "
+                  "--port: the board's nominal rate, for the drift check's time constants (default 400, "
+                  "the ReSkin firmware's; the board sets its own pace)")
+      ->check(finite_number(0, true));
   sub->add_option("--duration", o->duration,
                   "Seconds to run: --replay wraps around the dataset (0 = one pass); --port stops (0 = until 'quit')")
       ->capture_default_str()->check(finite_number(0));

@@ -194,11 +194,8 @@ TEST(CliClassical, EvaluateVoteDecidesAsPliesRunDoes) {
     const auto e = nlohmann::json::parse(std::ifstream(ej)), j = nlohmann::json::parse(std::ifstream(rj));
     EXPECT_EQ(e["episode"]["vote"], m);
     EXPECT_EQ(j["episodes"], e["episodes"].size());
-    // The same decisions, class by class: run's [true, vote] counts are evaluate's episode confusion.
-    std::vector<int64_t> counts;
-    for (const auto& row : e["episode"]["confusion_counts"])
-      for (const auto& c : row) counts.push_back(c.get<int64_t>());
-    EXPECT_EQ(j["confusion_true_by_vote"].get<std::vector<int64_t>>(), counts) << m;
+    // The same decisions, class by class: run's [true][vote] counts are evaluate's episode confusion.
+    EXPECT_EQ(j["confusion_true_by_vote"], e["episode"]["confusion_counts"]) << m;
     // ... and over the last 40 they are not the whole episode's (so --vote is what is compared).
     if (m == 40) {
       std::size_t differ = 0;

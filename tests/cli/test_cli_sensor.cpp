@@ -164,6 +164,23 @@ TEST(CliSensor, LiveRunGivesPredictsLabelsReadingForReading) {
   Child live({plies_bin(), "run", "--model", model, "--port", eo.link, "--json", "-", "--each-reading", "--rule",
               "log-proba", "--vote", "100000"});
   ASSERT_FALSE(live.event("ready").is_null());
+  // A second 'start' restarts the open grasp, and says so; an empty grasp
+  // decides nothing. The episodes below are grasps 1...
+  live.say("start");
+  nlohmann::json st = live.event("start");
+  ASSERT_FALSE(st.is_null());
+  EXPECT_EQ(st["restarted"], false);
+  live.say("start");
+  st = live.event("start");
+  ASSERT_FALSE(st.is_null());
+  EXPECT_EQ(st["restarted"], true);
+  EXPECT_EQ(st["discarded"], 0);  // no board reading yet
+  EXPECT_EQ(st["grasp"], 0);
+  live.say("end");
+  const nlohmann::json empty = live.event("decision");
+  ASSERT_FALSE(empty.is_null());
+  EXPECT_EQ(empty["label"], -1);
+  EXPECT_EQ(empty["readings"], 0);
 
   std::vector<double> latency, done;
   std::vector<uint64_t> seqs;
