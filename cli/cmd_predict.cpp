@@ -21,7 +21,9 @@ namespace {
 
 // --episodes: one row per episode with its decision under --rule, voted over
 // its labelled readings (as `plies evaluate` decides), or over every
-// predicted reading of an episode without labels.
+// predicted reading of an episode without labels; then the episode's
+// metadata columns (an import's file name, a simulation's cloth ...), so a
+// decision can be traced to its recording.
 class EpisodeDecisions {
  public:
   // `unit`: what the votes are over ("readings", or "frames" for an image model).
@@ -32,7 +34,9 @@ class EpisodeDecisions {
     out_ = std::make_unique<AtomicOutput>(path_);
     f_ = std::fopen(out_->temp_path().c_str(), "w");
     if (!f_) throw Error(path_ + ": cannot write");
-    std::fprintf(f_, "episode,label,decided,decided_name,rule,%s_voted\n", unit);
+    std::fprintf(f_, "episode,label,decided,decided_name,rule,%s_voted", unit);
+    for (const MetaColumn& m : ds_.episode_meta) std::fprintf(f_, ",%s", csv_cell(m.name).c_str());
+    std::fputc('\n', f_);
   }
   ~EpisodeDecisions() {
     if (f_) std::fclose(f_);
@@ -49,8 +53,10 @@ class EpisodeDecisions {
   void end(std::size_t e) {
     if (!f_) return;
     const int d = vote_.decide(rule_);
-    std::fprintf(f_, "%zu,%d,%d,%s,%s,%zu\n", e, ds_.labels.empty() ? -1 : ds_.labels[e], d,
+    std::fprintf(f_, "%zu,%d,%d,%s,%s,%zu", e, ds_.labels.empty() ? -1 : ds_.labels[e], d,
                  d >= 0 ? csv_cell(ds_.classes[std::size_t(d)]).c_str() : "", episode_rule_name(rule_), vote_.size());
+    for (const MetaColumn& m : ds_.episode_meta) std::fprintf(f_, ",%s", csv_cell(m.text(e)).c_str());
+    std::fputc('\n', f_);
   }
   void commit() {
     if (!f_) return;
@@ -193,7 +199,8 @@ void add_predict(CLI::App& app) {
       "Deep models stream each episode from its grasp onset (first labelled reading), as the engine does;\n"
       "readings before the onset get class -1 and empty probabilities. --episodes FILE also writes one row per\n"
       "episode: its decision under --rule over its labelled readings (as 'plies evaluate' decides), or over\n"
-      "every predicted reading of an episode without labels.\n"
+      "every predicted reading of an episode without labels, then the episode's metadata columns (an import's\n"
+      "file name, a simulation's cloth and layers ...).\n"
       "Example:\n"
       "  plies predict knn.plies data.h5 -o predictions.csv\n"
       "  plies predict cnn_lstm.plies data.h5 -o readings.csv --episodes episodes.csv --rule log-proba\n"

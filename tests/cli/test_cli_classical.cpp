@@ -134,6 +134,8 @@ TEST(CliClassical, PredictEpisodesDecideAsEvaluateDoes) {
   auto r = run(plies_bin() + " train --model knn:k=10,weights=distance " + slip_h5().string() + " -o " + model +
                " --train-frac 0.5");
   ASSERT_EQ(r.exit_code, 0) << r.output;
+  const plies::Dataset ds = plies::read_dataset(slip_h5().string());
+  ASSERT_EQ(ds.episode_meta.size(), 1u);  // the labels file's "file" column
   for (const std::string rule : {"mode", "log-proba", "mean-proba", "last"}) {
     const auto ej = (dir / ("eval_" + rule + ".json")).string(), ec = (dir / ("ep_" + rule + ".csv")).string();
     r = run(plies_bin() + " evaluate " + model + " " + slip_h5().string() + " --rule " + rule + " --json " + ej);
@@ -147,7 +149,7 @@ TEST(CliClassical, PredictEpisodesDecideAsEvaluateDoes) {
     std::ifstream f(ec);
     std::string line;
     std::getline(f, line);
-    EXPECT_EQ(line, "episode,label,decided,decided_name,rule,readings_voted");
+    EXPECT_EQ(line, "episode,label,decided,decided_name,rule,readings_voted,file");
     std::size_t i = 0;
     while (std::getline(f, line)) {
       ASSERT_LT(i, j["episodes"].size());
@@ -155,6 +157,8 @@ TEST(CliClassical, PredictEpisodesDecideAsEvaluateDoes) {
       const std::string want = std::to_string(o["episode"].get<int>()) + "," + std::to_string(o["label"].get<int>()) +
                                "," + std::to_string(o["vote"].get<int>()) + ",";
       EXPECT_EQ(line.rfind(want, 0), 0u) << rule << ": " << line << " against " << o.dump();
+      // ... and ends with the recording it came from.
+      EXPECT_EQ(line.substr(line.rfind(',') + 1), ds.episode_meta[0].text(o["episode"].get<std::size_t>())) << line;
       EXPECT_EQ(o["decisions"][rule], o["vote"]);
     }
     EXPECT_EQ(i, 137u) << rule;
