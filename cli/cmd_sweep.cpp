@@ -95,6 +95,8 @@ void add_sweep(CLI::App& app) {
     const Dataset ds = read_dataset(data_path);
     if (o_group->count()) episode_groups(ds, c.group_column);  // an unknown column is named as the option it came from
     check_sweep_against_data(c, ds);
+    for (const std::string& n : classes_in_one_group(ds, episode_groups(ds, c.group_column), labelled_sizes(ds)))
+      std::fprintf(stderr, "plies sweep: note: %s\n", n.c_str());
     check_sweep_resume(c, ds, data_path, opt->out_dir, false);  // refused before anything runs
     opt->data_path = data_path;
     if (*dry) {  // lists the jobs and makes no folder
@@ -119,7 +121,10 @@ void add_sweep(CLI::App& app) {
     std::fputs(sweep_markdown(c, rows, ds.is_simulated()).c_str(), stdout);
     std::printf("\n%zu of %zu jobs have rows (%zu failed); report: %s/report.md\n", rows.size(), total, failed,
                 opt->out_dir.c_str());
-    if (!std::filesystem::exists(in_dir("winner.txt"), ec))
+    if (const std::size_t missing = sweep_jobs_without_rows(c, rows); missing > 0)
+      std::printf("incomplete: %zu of %zu jobs still to run (rerun the same command): no winner.txt until every job "
+                  "has a row\n", missing, total);
+    else if (!std::filesystem::exists(in_dir("winner.txt"), ec))
       std::printf("no cell has a scored job: no ranking and no winner.txt (the report's table names each failure)\n");
   });
 }

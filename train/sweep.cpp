@@ -5,11 +5,13 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <climits>
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -288,7 +290,7 @@ SweepConfig SweepConfig::preset(const std::string& name, bool quick) {
     // one core for a few hundred episodes (hidden 64, as Table 3.4 at the
     // 2-core size), and the data-fitted window and stride.
     j = {{"name", "models"},
-         {"title", "Every model family under stratified episode-grouped CV, ranked"},
+         {"title", "Every model family under stratified episode-grouped CV (config order; report.md ranks them)"},
          {"cells", {{{"spec", "knn:k=1"}, {"label", "kNN k=1"}},
                     {{"spec", "knn:k=10,weights=distance"}, {"label", "kNN k=10 distance"}},
                     {{"spec", "svm"}, {"label", "SVM (RBF)"}},
@@ -745,13 +747,16 @@ std::string sweep_ranking_markdown(const SweepConfig& c, const std::vector<nlohm
     const Interval ci = mean_interval95(v);
     std::string minus = "-", bw = "-";
     if (const Paired d = paired(episode[k], episode[winner]); i > 0 && d.n > 0) {
-      std::snprintf(buf, sizeof buf, "%+.3f +- %.3f", d.mean, d.se);
+      // One split has no spread: its difference alone, not a +- 0.000 that reads as certainty.
+      if (d.n > 1) std::snprintf(buf, sizeof buf, "%+.3f +- %.3f", d.mean, d.se);
+      else std::snprintf(buf, sizeof buf, "%+.3f", d.mean);
       minus = buf;
       bw = std::to_string(d.better) + " / " + std::to_string(d.worse);
     }
-    std::snprintf(buf, sizeof buf, "| %zu | %s | %.3f | %.3f-%.3f | %.3f | %s | %s | %zu |\n", i + 1,
-                  c.cells[k].label.c_str(), ep[k].mean, std::max(0.0, ci.lo), std::min(1.0, ci.hi), rd[k].mean,
-                  minus.c_str(), bw.c_str(), v.size());
+    char interval[32] = "- (one split)";
+    if (v.size() > 1) std::snprintf(interval, sizeof interval, "%.3f-%.3f", std::max(0.0, ci.lo), std::min(1.0, ci.hi));
+    std::snprintf(buf, sizeof buf, "| %zu | %s | %.3f | %s | %.3f | %s | %s | %zu |\n", i + 1,
+                  c.cells[k].label.c_str(), ep[k].mean, interval, rd[k].mean, minus.c_str(), bw.c_str(), v.size());
     s << buf;
   }
   return s.str();
@@ -803,11 +808,37 @@ std::string sweep_rules_markdown(const SweepConfig& c, const std::vector<nlohman
   return s.str();
 }
 
+namespace {
+
+// `s` as one word of a POSIX shell command: as it is when nothing in it is
+// special, else in single quotes (a ' inside as '\''), so winner.txt runs
+// for data at a path with spaces or quotes.
+std::string shell_word(const std::string& s) {
+  const bool plain = !s.empty() && std::all_of(s.begin(), s.end(), [](char ch) {
+    return std::isalnum(static_cast<unsigned char>(ch)) || (ch != '\0' && std::strchr("_./-=:,+@%", ch) != nullptr);
+  });
+  if (plain) return s;
+  std::string q = "'";
+  for (char ch : s) q += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
+  return q + "'";
+}
+
+}  // namespace
+
+std::size_t sweep_jobs_without_rows(const SweepConfig& c, const std::vector<nlohmann::json>& rows) {
+  std::set<std::string> have;
+  for (const auto& r : rows) have.insert(r.value("job", ""));
+  std::size_t n = 0;
+  for (const auto& j : sweep_jobs(c)) n += have.count(j.id(c)) == 0;
+  return n;
+}
+
 std::string sweep_train_command(const SweepConfig& c, std::size_t k, const std::string& data_name) {
   const SweepCell& cell = c.cells.at(k);
   // --train-frac 1: the sweep chose on its data by CV; the winner fits all of it
   // (plies train's default 0.95 would keep 5 % aside as a check).
-  std::string cmd = "plies train --model " + cell.spec + " " + data_name + " -o model.plies --train-frac 1";
+  std::string cmd = "plies train --model " + shell_word(cell.spec) + " " + shell_word(data_name) +
+                    " -o model.plies --train-frac 1";
   if (!is_deep_spec(cell.spec)) return cmd;
   // The config's train options that differ from plies train's defaults, as flags.
   DeepTrainOptions defaults, given = c.train;
@@ -940,14 +971,29 @@ void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>&
                         "balanced accuracy");
   std::size_t winner = SIZE_MAX;
   std::string ranking = sweep_ranking_markdown(c, rows, winner);
+  // A sweep stopped early (--max-jobs, a kill) ranks the jobs it has, but
+  // names no winner: the top of a few folds of a few cells is not the top.
+  const std::size_t total = sweep_jobs(c).size(), missing = sweep_jobs_without_rows(c, rows);
+  if (missing > 0) {
+    fs::remove(fs::path(out_dir) / "winner.txt", ec);
+    if (winner != SIZE_MAX)
+      ranking = "\n**Incomplete sweep:** " + std::to_string(missing) + " of " + std::to_string(total) +
+                " jobs have no row yet (rerun the same command to run them). The ranking below covers only the jobs "
+                "done, and no `winner.txt` is written until every job has a row.\n" + ranking;
+    winner = SIZE_MAX;
+  }
   if (winner != SIZE_MAX) {
     const std::string cmd = sweep_train_command(c, winner, data_name);
     ranking += "\nThe top cell, " + c.cells[winner].label + ", trained on all of `" + data_name +
                "` (also in `winner.txt`):\n\n    " + cmd + "\n\nand its episodes decided with `--rule " +
                episode_rule_name(c.rule) + "` (plies evaluate / predict; the engine's Vote::decide).\n";
+    const bool quick = c.name.size() > 6 && c.name.compare(c.name.size() - 6, 6, "-quick") == 0;
     write_text_atomic((fs::path(out_dir) / "winner.txt").string(),
                       cmd + "\n# rank 1 of the sweep " + c.name + ": " + c.cells[winner].label +
-                          "; decide episodes with --rule " + episode_rule_name(c.rule) + "\n");
+                          "; decide episodes with --rule " + episode_rule_name(c.rule) + "\n" +
+                          (quick ? "# --quick: a smoke run's folds and epochs; rerun the sweep without --quick to "
+                                   "choose the model to deploy\n"
+                                 : ""));
   }
   std::string md = "# Sweep " + c.name + "\n\n- data: `" + data_name + "`\n- results: `results.jsonl` (one row per job), `results.csv`\n\n" +
                    sweep_markdown(c, rows, simulated) + ranking + sweep_rules_markdown(c, rows) +

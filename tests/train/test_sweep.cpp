@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <set>
 
@@ -234,12 +235,15 @@ TEST(SweepReport, RanksCellsAndWritesTheWinnersCommand) {
                                      {{"spec", "svm"}, {"label", "B"}},
                                      {{"spec", "gru:hidden=8"}, {"label", "C"}}}},
                                    {"rule", "mean-proba"},
+                                   {"cv", {{"scheme", "group-kfold"}, {"folds", 3}}},
                                    {"train", {{"epochs", 12}, {"balanced", false}}}},
                                   "test");
   EXPECT_EQ(c.rule, EpisodeRule::MeanProba);
-  auto row = [](const std::string& cell, std::size_t fold, double ep, double rd) {
+  auto row = [&c](const std::string& cell, std::size_t fold, double ep, double rd) {
+    std::size_t k = 0;
+    while (c.cells[k].spec != cell) ++k;
     nlohmann::json r{{"cell", cell}, {"seed", 0}, {"fold", fold}, {"status", "ok"}, {"reading_bacc", rd},
-                     {"episode_bacc", ep}};
+                     {"episode_bacc", ep}, {"job", SweepJob{k, 0, fold}.id(c)}};
     r["episode_bacc_by_rule"] = {{"mode", ep - 0.1}, {"log-proba", ep}, {"mean-proba", ep}, {"last", 0.5}};
     return r;
   };
@@ -274,6 +278,27 @@ TEST(SweepReport, RanksCellsAndWritesTheWinnersCommand) {
   std::string first;
   std::getline(in, first);
   EXPECT_EQ(first, "plies train --model svm data.h5 -o model.plies --train-frac 1");
+  in.close();
+  // A path the shell would split is one quoted word (winner.txt is run as it is).
+  EXPECT_EQ(sweep_train_command(c, 1, "my data/it's.h5"),
+            "plies train --model svm 'my data/it'\\''s.h5' -o model.plies --train-frac 1");
+  // A sweep with a job still to run ranks what it has but names no winner (and removes an old one).
+  auto partial = rows;
+  partial.pop_back();
+  EXPECT_EQ(sweep_jobs_without_rows(c, rows), 0u);
+  EXPECT_EQ(sweep_jobs_without_rows(c, partial), 1u);
+  write_sweep_report(c, partial, dir.string(), "data.h5", false);
+  EXPECT_FALSE(fs::exists(dir / "winner.txt"));
+  std::ifstream rep(dir / "report.md");
+  const std::string report((std::istreambuf_iterator<char>(rep)), std::istreambuf_iterator<char>());
+  EXPECT_NE(report.find("**Incomplete sweep:** 1 of 9 jobs have no row yet"), std::string::npos) << report;
+  EXPECT_EQ(report.find("winner.txt`):"), std::string::npos) << report;
+  // One split has no interval and no standard error (they read as certainty at 0.000).
+  c.split.folds = 1;
+  const std::vector<nlohmann::json> one = {row("knn:k=1", 0, 0.8, 0.7), row("svm", 0, 0.9, 0.8)};
+  const std::string md1 = sweep_ranking_markdown(c, one, winner);
+  EXPECT_NE(md1.find("| 1 | B | 0.900 | - (one split) | 0.800 | - | - | 1 |"), std::string::npos) << md1;
+  EXPECT_NE(md1.find("| 2 | A | 0.800 | - (one split) | 0.700 | -0.100 | 0 / 1 | 1 |"), std::string::npos) << md1;
   // A bad rule in a config is refused, naming the rules.
   try {
     SweepConfig::from_json({{"cells", {"knn"}}, {"rule", "majority"}}, "cfg.json");
