@@ -88,6 +88,8 @@ void add_cv(CLI::App& app) {
                                                               : ImageTrainOptions{});
     if (!image && !is_deep_model(ms.name)) refuse_deep_options(sub, ms.name);
     const Dataset ds = read_dataset(*data);
+    for (const std::string& n : classes_in_one_group(ds, episode_groups(ds, opt->group_column), labelled_sizes(ds)))
+      std::fprintf(stderr, "plies cv: note: %s\n", n.c_str());
     if (image) {
       require_frames(ds, *data);
       opt->sample = "frame";

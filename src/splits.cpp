@@ -96,6 +96,20 @@ std::string grouping_name(const Dataset& ds, const std::string& column) {
   return ds.groups.empty() ? "episode" : "groups";
 }
 
+std::vector<std::string> classes_in_one_group(const Dataset& ds, const std::vector<int64_t>& groups,
+                                              const std::vector<std::size_t>& sizes) {
+  std::vector<std::set<int64_t>> in(ds.num_classes());
+  for (std::size_t e = 0; e < ds.num_episodes(); ++e)
+    if (sizes[e] > 0 && ds.labels[e] >= 0 && std::size_t(ds.labels[e]) < in.size()) in[std::size_t(ds.labels[e])].insert(groups[e]);
+  std::vector<std::string> notes;
+  for (std::size_t k = 0; k < in.size(); ++k)
+    if (in[k].size() == 1)
+      notes.push_back("class '" + ds.classes[k] + "' has all its episodes in one group (" +
+                      std::to_string(std::count(ds.labels.begin(), ds.labels.end(), int32_t(k))) +
+                      "): a fold that tests them trains on none of the class, so they cannot be decided right there");
+  return notes;
+}
+
 std::vector<int64_t> episode_groups(const Dataset& ds, const std::string& column) {
   const std::size_t E = ds.num_episodes();
   std::vector<int64_t> g(E);

@@ -64,6 +64,13 @@ std::vector<int64_t> episode_groups(const Dataset& ds, const std::string& column
 // What `column` groups DS by, as reports name it: "groups", "episode" or the column.
 std::string grouping_name(const Dataset& ds, const std::string& column);
 
+// A note for each class whose labelled episodes all sit in one group: a fold that tests that group trains on none of the class, so its
+// episodes there cannot be decided right, and the scores average over the
+// other classes where it is not tested. For `plies cv` and `plies sweep` to
+// say before they run; legal, so not refused.
+std::vector<std::string> classes_in_one_group(const Dataset& ds, const std::vector<int64_t>& groups,
+                                              const std::vector<std::size_t>& sizes);
+
 // make_splits over the episodes of `ds`; an Error about the data (too few
 // groups, a class in too few groups) names the file `ds` was read from.
 std::vector<Split> dataset_splits(const Dataset& ds, const std::vector<int64_t>& groups,

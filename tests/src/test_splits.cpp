@@ -167,3 +167,20 @@ TEST(Splits, StoredGroupsAreTheDefaultGrouping) {
   EXPECT_EQ(episode_groups(ds, "episode"), (std::vector<int64_t>{0, 1, 2, 3}));
   EXPECT_EQ(grouping_name(ds, "episode"), "episode");
 }
+
+// A class in one group is legal but can never be decided right where it is
+// tested: cv and sweep say so before they run.
+TEST(Splits, AClassInOneGroupIsNamed) {
+  Dataset ds;
+  ds.channels = {"x"};
+  ds.classes = {"a", "b", "c"};
+  const float r[2] = {0, 1};
+  for (int e = 0; e < 6; ++e) ds.add_episode(r, 2, e < 2 ? 0 : e < 4 ? 1 : 2);  // a a b b c c
+  const auto sizes = labelled_sizes(ds);
+  EXPECT_TRUE(classes_in_one_group(ds, episode_groups(ds, "episode"), sizes).empty());
+  ds.groups = {0, 1, 0, 1, 2, 2};  // c: both episodes in group 2
+  const auto notes = classes_in_one_group(ds, episode_groups(ds, "groups"), sizes);
+  ASSERT_EQ(notes.size(), 1u);
+  EXPECT_EQ(notes[0], "class 'c' has all its episodes in one group (2): a fold that tests them trains on none of the "
+                      "class, so they cannot be decided right there");
+}
