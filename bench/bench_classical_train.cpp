@@ -25,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_util.hpp"
 #include "models/forest.hpp"
 #include "models/svm.hpp"
 #include "src/rng.hpp"
@@ -34,8 +35,7 @@ namespace {
 namespace fs = std::filesystem;
 
 std::size_t env_size(const char* name, std::size_t fallback) {
-  const char* s = std::getenv(name);
-  return s ? std::size_t(std::atoll(s)) : fallback;
+  return std::size_t(plies::bench::env_whole(name, (long long)fallback, 1, 100'000'000));
 }
 
 struct Data {
@@ -45,8 +45,13 @@ struct Data {
   fs::path dir;  // raw copies for the peer
 };
 
+std::map<std::size_t, Data>& data_sets() {
+  static std::map<std::size_t, Data> sets;
+  return sets;
+}
+
 const Data& data(std::size_t n) {
-  static std::map<std::size_t, Data> cache;
+  auto& cache = data_sets();
   auto it = cache.find(n);
   if (it != cache.end()) return it->second;
   Data d;
@@ -83,19 +88,16 @@ double peer_seconds(const std::string& model, const Data& d) {
   static std::map<std::string, double> cache;
   const std::string key = model + "/" + std::to_string(d.n);
   if (auto it = cache.find(key); it != cache.end()) return it->second;
-  const std::string cmd = "/usr/bin/python3 " + std::string(PLIES_SOURCE_DIR) + "/bench/sklearn_train.py " + model +
-                          " " + d.dir.string() + " " + std::to_string(env_size("PLIES_BENCH_PEER_REPS", 3)) +
-                          " 2>/dev/null";
-  FILE* p = ::popen(cmd.c_str(), "r");
-  double v = 0.0;
-  char line[256];
-  while (p && std::fgets(line, sizeof line, p)) v = std::atof(line);
-  if (p) ::pclose(p);
-  return cache[key] = v;
+  const std::string cmd = "/usr/bin/python3 " + plies::bench::peer_script("sklearn_train.py") + " " + model + " " +
+                          d.dir.string() + " " + std::to_string(env_size("PLIES_BENCH_PEER_REPS", 3));
+  const auto out = plies::bench::run_peer(cmd);
+  return cache[key] = out ? plies::bench::last_number(*out) : 0.0;  // 0: the peer failed
 }
 
 void BM_SvmTrain(benchmark::State& state) {
   const Data& d = data(env_size("PLIES_BENCH_SVM_READINGS", 5000));
+  const double peer = peer_seconds("svm", d);  // before plies' fits: no ratio to a peer that did not run
+  if (peer <= 0) return plies::bench::peer_failed(state, "bench/sklearn_train.py svm");
   const int threads = int(state.range(0));
   double total = 0;
   for (auto _ : state) {
@@ -105,7 +107,6 @@ void BM_SvmTrain(benchmark::State& state) {
     benchmark::DoNotOptimize(m.get());
   }
   const double ours = total / double(state.iterations());
-  const double peer = peer_seconds("svm", d);
   state.counters["readings"] = double(d.n);
   state.counters["sklearn_s"] = peer;
   state.counters["x_vs_sklearn"] = peer / ours;
@@ -115,6 +116,8 @@ BENCHMARK(BM_SvmTrain)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMil
 
 void BM_ForestTrain(benchmark::State& state) {
   const Data& d = data(env_size("PLIES_BENCH_FOREST_READINGS", 18838));
+  const double peer = peer_seconds("forest", d), peer2 = peer_seconds("forest2", d);
+  if (peer <= 0 || peer2 <= 0) return plies::bench::peer_failed(state, "bench/sklearn_train.py forest");
   const int threads = int(state.range(0));
   double total = 0;
   for (auto _ : state) {
@@ -124,7 +127,6 @@ void BM_ForestTrain(benchmark::State& state) {
     benchmark::DoNotOptimize(m.get());
   }
   const double ours = total / double(state.iterations());
-  const double peer = peer_seconds("forest", d), peer2 = peer_seconds("forest2", d);
   state.counters["readings"] = double(d.n);
   state.counters["sklearn_s"] = peer;
   state.counters["x_vs_sklearn"] = peer / ours;
@@ -136,4 +138,10 @@ BENCHMARK(BM_ForestTrain)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::k
 
 }  // namespace
 
-BENCHMARK_MAIN();
+// Each data set's raw copy for the peer is removed after the run (it was left in /tmp).
+int main(int argc, char** argv) {
+  return plies::bench::run_main(argc, argv, [] {
+    std::error_code ec;
+    for (const auto& [n, d] : data_sets()) fs::remove_all(d.dir, ec);
+  });
+}

@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "bench/bench_util.hpp"
 #include "datasets/simulator.hpp"
 #include "src/hdf5_store.hpp"
 #include "train/cv.hpp"
@@ -32,17 +33,15 @@ struct Peer {
 };
 
 nlohmann::json run_python(const std::string& cmd) {
-  std::string out;
-  if (std::FILE* p = popen(cmd.c_str(), "r")) {
-    char buf[8192];
-    while (std::fgets(buf, sizeof buf, p)) out += buf;
-    if (pclose(p) != 0) return {};
-  }
-  return nlohmann::json::parse(out, nullptr, false);
+  const auto out = bench::run_peer(cmd);
+  return out ? nlohmann::json::parse(*out, nullptr, false) : nlohmann::json();
 }
+
+bool g_peer_made = false;  // the fixture's folder exists (listing the benchmarks makes none)
 
 Peer& peer() {
   static Peer p = [] {
+    g_peer_made = true;
     Peer q;
     SimOptions opt;
     opt.seed = 1;
@@ -52,7 +51,7 @@ Peer& peer() {
     fs::create_directories(q.dir);
     q.h5 = q.dir / "sim.h5";
     write_dataset(q.ds, q.h5.string());
-    const std::string script = std::string(PLIES_SOURCE_DIR) + "/bench/sklearn_cv.py ";
+    const std::string script = bench::peer_script("sklearn_cv.py") + " ";
     const auto j = run_python("/usr/bin/python3 " + script + q.h5.string() + " --folds 100");
     if (j.is_object()) {
       q.sklearn_s = j["seconds"].get<double>();
@@ -75,6 +74,7 @@ Peer& peer() {
 
 void BM_cv_paper_knn(benchmark::State& state) {
   Peer& p = peer();
+  if (p.sklearn_s <= 0) return bench::peer_failed(state, "bench/sklearn_cv.py");
   CvOptions o;
   o.spec = "knn:k=10,weights=distance";
   o.split.folds = 100;
@@ -103,9 +103,7 @@ void BM_cv_paper_knn(benchmark::State& state) {
 BENCHMARK(BM_cv_paper_knn)->Arg(1)->Arg(2)->UseManualTime()->Iterations(1)->Repetitions(3)->Unit(benchmark::kSecond);
 
 int main(int argc, char** argv) {
-  benchmark::Initialize(&argc, argv);
-  benchmark::RunSpecifiedBenchmarks();
-  benchmark::Shutdown();
-  fs::remove_all(peer().dir);
-  return 0;
+  return bench::run_main(argc, argv, [] {
+    if (g_peer_made) fs::remove_all(peer().dir);  // peer() before: listing had run the whole peer to delete its folder
+  });
 }

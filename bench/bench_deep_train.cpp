@@ -17,6 +17,7 @@
 #include <string>
 #include <thread>
 
+#include "bench/bench_util.hpp"
 #include "models/deep_spec.hpp"
 #include "src/rng.hpp"
 #include "train/deep_trainer.hpp"
@@ -24,8 +25,8 @@
 namespace {
 
 int bench_threads() {
-  const char* s = std::getenv("PLIES_BENCH_THREADS");
-  return s ? std::atoi(s) : int(std::max(1u, std::thread::hardware_concurrency()));
+  return int(plies::bench::env_whole("PLIES_BENCH_THREADS", int(std::max(1u, std::thread::hardware_concurrency())), 1,
+                                     1024));
 }
 
 plies::Dataset synthetic(std::size_t episodes, std::size_t length) {
@@ -46,15 +47,11 @@ plies::Dataset synthetic(std::size_t episodes, std::size_t length) {
 // env: prepended to the command line, e.g. the peer's best thread settings.
 double pytorch_rps(const plies::DeepArch& a, int batch, int window, int threads, const char* env = "") {
   char cmd[1024];
-  std::snprintf(cmd, sizeof cmd, "%s /usr/bin/python3 %s/bench/pytorch_train.py %s %d %d %d %d %d %d %d %d %d 20 2>&1",
-                env, PLIES_SOURCE_DIR, a.name().c_str(), a.conv, a.hidden, a.layers, a.kernel, a.channels, a.classes, batch,
-                window, threads);
-  FILE* p = ::popen(cmd, "r");
-  double v = 0;
-  char line[512];
-  while (p && std::fgets(line, sizeof line, p)) v = std::atof(line);
-  if (p) ::pclose(p);
-  return v;
+  std::snprintf(cmd, sizeof cmd, "%s /usr/bin/python3 %s %s %d %d %d %d %d %d %d %d %d 20", env,
+                plies::bench::peer_script("pytorch_train.py").c_str(), a.name().c_str(), a.conv, a.hidden, a.layers,
+                a.kernel, a.channels, a.classes, batch, window, threads);
+  const auto out = plies::bench::run_peer(cmd);
+  return out ? plies::bench::last_number(*out) : 0.0;  // 0: it failed
 }
 
 void BM_TrainThroughput(benchmark::State& state, const char* spec_text) {
@@ -75,8 +72,9 @@ void BM_TrainThroughput(benchmark::State& state, const char* spec_text) {
   o.val_frac = 0;
   o.threads = threads;
   o.progress = false;
-  plies::train_deep(ds, eps, arch, o, spec.str());  // warm-up: allocator, OpenBLAS threads
   const double peer = pytorch_rps(arch, batch, window, threads);
+  if (peer <= 0) return plies::bench::peer_failed(state, "bench/pytorch_train.py");
+  plies::train_deep(ds, eps, arch, o, spec.str());  // warm-up: allocator, OpenBLAS threads
   // The peer tuned: idle OpenMP threads sleep and OpenBLAS stays on the
   // calling thread (what plies does with set_torch_threads), so the ratio is
   // not won by the peer's default thread settings alone.
@@ -88,7 +86,7 @@ void BM_TrainThroughput(benchmark::State& state, const char* spec_text) {
   }
   state.counters["readings_per_s"] = rps;
   state.counters["pytorch_rps"] = peer;
-  state.counters["x_vs_pytorch"] = peer > 0 ? rps / peer : 0;
+  state.counters["x_vs_pytorch"] = rps / peer;
   state.counters["pytorch_tuned_rps"] = peer_tuned;
   state.counters["x_vs_pytorch_tuned"] = peer_tuned > 0 ? rps / peer_tuned : 0;
   state.counters["threads"] = threads;
@@ -100,4 +98,4 @@ BENCHMARK_CAPTURE(BM_TrainThroughput, gru_256x2, "gru:hidden=256,rnn=2")
 
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) { return plies::bench::run_main(argc, argv, [] {}); }

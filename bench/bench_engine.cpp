@@ -9,7 +9,7 @@
 //   BM_LibTorchStep/<model>  torch::jit::load of export_torchscript's file,
 //                            step(reading, state) per reading, 1 intra-op thread
 //   BM_EnginePush/<model>/<precision>   plies::Engine::push
-// Counters: us_per_reading (mean), best_us (best mean over chunks of 32
+// Counters: us_per_reading (wall-clock mean), best_us (best mean over chunks of 32
 // readings: these shared machines give the core away; ratios use best_us on
 // both sides, as the floor's bandwidth is a best-of); on the engine rows weight_MB (bytes one push
 // streams), bw_GBps (read bandwidth measured here over a buffer of that
@@ -40,6 +40,7 @@
 #include <cstdlib>
 #include <map>
 
+#include "bench/bench_util.hpp"
 #include "datasets/simulator.hpp"
 #include "infer/engine.hpp"
 #include "models/classical.hpp"
@@ -96,7 +97,9 @@ DeepModel random_model(const DeepArch& a) {
   DeepModel m;
   m.arch = a;
   m.spec = a.name();
-  for (int k = 0; k < a.classes; ++k) m.classes.push_back(std::to_string(k) + " layers");
+  // The simulator's class names, so a model kept by PLIES_BENCH_SAVE_DIR
+  // replays simulated data (`plies run --replay`); "1 layers" was refused.
+  for (int k = 0; k < a.classes; ++k) m.classes.push_back(std::to_string(k) + (k == 1 ? " layer" : " layers"));
   for (int c = 0; c < a.channels; ++c) m.channels.push_back("m" + std::to_string(c / 3) + "_" + "xyz"[c % 3]);
   m.scaler.mean.assign(std::size_t(a.channels), 1000.0f);
   m.scaler.scale.assign(std::size_t(a.channels), 30.0f);
@@ -157,7 +160,12 @@ class BestChunk {
       t0_ = now;
     }
   }
-  double best_us() const { return best_; }
+  // Fewer than 32 iterations (a slow model, a short --benchmark_min_time)
+  // leave no whole chunk: the mean of those so far (best_us had read 1e300).
+  double best_us() const {
+    if (n_ >= 32 || n_ == 0) return n_ ? best_ : 0.0;
+    return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0_).count() / double(n_);
+  }
 
  private:
   std::size_t n_ = 0;
@@ -165,10 +173,10 @@ class BestChunk {
   double best_ = 1e300;
 };  // model name -> us per step, this run
 
-void per_reading(benchmark::State& state) {
+// Readings per second and wall-clock us per reading of the loop begun at t0.
+void per_reading(benchmark::State& state, std::chrono::steady_clock::time_point t0) {
+  bench::us_per_reading(state, t0);
   state.SetItemsProcessed(int64_t(state.iterations()));
-  state.counters["us_per_reading"] =
-      benchmark::Counter(double(state.iterations()) * 1e-6, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
 
 void BM_LibTorchStep(benchmark::State& state, DeepKind kind) {
@@ -187,6 +195,7 @@ void BM_LibTorchStep(benchmark::State& state, DeepKind kind) {
   c10::IValue st = mod.get_method("init_state")({});
   std::size_t i = 0;
   BestChunk best;
+  const auto t0 = std::chrono::steady_clock::now();
   for (auto _ : state) {
     auto out = step({rows[i++ % rows.size()], st}).toTuple();
     st = out->elements()[1];
@@ -194,7 +203,7 @@ void BM_LibTorchStep(benchmark::State& state, DeepKind kind) {
     best.tick();
   }
   g_libtorch_us[a.name()] = best.best_us();
-  per_reading(state);
+  per_reading(state, t0);
   state.counters["best_us"] = best.best_us();
 }
 
@@ -202,8 +211,12 @@ void BM_EnginePush(benchmark::State& state, DeepKind kind, stream::Precision p) 
   const auto a = reference_arch(kind);
   const auto path = (tmpdir() / (a.name() + ".plies")).string();
   save_deep_model(random_model(a), path);
-  if (const char* dir = std::getenv("PLIES_BENCH_SAVE_DIR"))  // keep the model, e.g. for plies run
-    fs::copy_file(path, fs::path(dir) / (a.name() + "_random.plies"), fs::copy_options::overwrite_existing);
+  if (const char* dir = std::getenv("PLIES_BENCH_SAVE_DIR")) {  // keep the model, e.g. for plies run
+    std::error_code ec;
+    fs::copy_file(path, fs::path(dir) / (a.name() + "_random.plies"), fs::copy_options::overwrite_existing, ec);
+    if (ec) bench::usage_error(std::string("PLIES_BENCH_SAVE_DIR: cannot write ") + dir + "/" + a.name() +
+                               "_random.plies (" + ec.message() + ")");
+  }
   Engine eng = Engine::open(path, {p});
   const auto raw = raw_readings(512);
   Prediction pr;
@@ -213,6 +226,7 @@ void BM_EnginePush(benchmark::State& state, DeepKind kind, stream::Precision p) 
   const double bw = read_bandwidth(std::size_t(bytes));
   BestChunk best;
   const long news0 = g_news.load();
+  const auto t0 = std::chrono::steady_clock::now();
   for (auto _ : state) {
     eng.push(raw.data() + (i++ % 512) * kC, pr);
     benchmark::DoNotOptimize(pr);
@@ -235,18 +249,21 @@ void BM_EnginePush(benchmark::State& state, DeepKind kind, stream::Precision p) 
     }
   }
   const double floor_us = streamed / bw * 1e6;
-  per_reading(state);
+  per_reading(state, t0);
   state.counters["weight_MB"] = bytes / 1e6;
   state.counters["bw_GBps"] = bw / 1e9;
   state.counters["floor_us"] = floor_us;
   state.counters["best_us"] = us;
   state.counters["x_floor"] = us / floor_us;
+  // The peer's time comes from BM_LibTorchStep of this model earlier in the
+  // same process; without it (a filter, random interleaving) the label says so.
   const auto it = g_libtorch_us.find(a.name());
   if (it != g_libtorch_us.end()) {
     state.counters["libtorch_us"] = it->second;
     state.counters["x_vs_libtorch"] = it->second / us;
   }
-  state.SetLabel(std::string(stream::precision_name(p)) + (stream::have_avx512() ? " avx512" : " portable"));
+  state.SetLabel(std::string(stream::precision_name(p)) + (stream::have_avx512() ? " avx512" : " portable") +
+                 (it == g_libtorch_us.end() ? ", no x_vs_libtorch: BM_LibTorchStep/" + a.name() + " did not run before" : ""));
 }
 
 // ---- classical ------------------------------------------------------------------
@@ -307,12 +324,13 @@ void BM_EngineClassical(benchmark::State& state, const char* spec, bool proba = 
   Prediction pr;
   std::size_t i = 0;
   const long news0 = g_news.load();
+  const auto t0 = std::chrono::steady_clock::now();
   for (auto _ : state) {
     eng.push(f.Q.data() + (i++ % f.m) * kC, pr);
     benchmark::DoNotOptimize(pr);
   }
   state.counters["heap_allocs"] = double(g_news.load() - news0);
-  per_reading(state);
+  per_reading(state, t0);
   if (std::string(spec).rfind("knn", 0) == 0) {
     const double bytes = double(f.n * kC * 4);
     state.counters["floor_us"] = bytes / read_bandwidth(std::size_t(bytes)) * 1e6;
@@ -356,7 +374,6 @@ BENCHMARK_CAPTURE(BM_EngineClassical, forest, "forest:trees=100")->Arg(18838)->U
 // PLIES_BENCH_SAVE_DIR=DIR keeps the random reference-size models as DIR/<arch>_random.plies.
 void BM_PrecisionAccuracy(benchmark::State& state) {
   const char* spec_env = std::getenv("PLIES_BENCH_ACC_SPEC");
-  const char* epochs_env = std::getenv("PLIES_BENCH_ACC_EPOCHS");
   const std::string spec_text = spec_env ? spec_env : "cnn-lstm:conv=4,hidden=64,rnn=2";
   const char* data_env = std::getenv("PLIES_BENCH_ACC_DATA");
   SimOptions so;
@@ -368,7 +385,7 @@ void BM_PrecisionAccuracy(benchmark::State& state) {
   const auto spec = ModelSpec::parse(spec_text);
   const auto arch = deep_arch_from_spec(spec, int(ds.num_channels()), int(ds.num_classes()));
   DeepTrainOptions o;
-  o.epochs = epochs_env ? std::atoi(epochs_env) : 6;
+  o.epochs = int(bench::env_whole("PLIES_BENCH_ACC_EPOCHS", 6, 1, 100000));
   o.threads = 2;
   o.progress = false;
   o.seed = 1;
@@ -423,9 +440,11 @@ BENCHMARK(BM_PrecisionAccuracy)->Iterations(1)->Unit(benchmark::kSecond);
 }  // namespace
 
 int main(int argc, char** argv) {
-  benchmark::Initialize(&argc, argv);
-  benchmark::RunSpecifiedBenchmarks();
-  benchmark::Shutdown();
-  fs::remove_all(tmpdir());
-  return 0;
+  std::error_code ec;
+  if (const char* dir = std::getenv("PLIES_BENCH_SAVE_DIR"); dir && !fs::is_directory(dir, ec))
+    bench::usage_error(std::string("PLIES_BENCH_SAVE_DIR: ") + dir + " is not a folder");
+  return bench::run_main(argc, argv, [] {
+    std::error_code ec;
+    fs::remove_all(fs::temp_directory_path() / ("plies_bench_engine_" + std::to_string(::getpid())), ec);
+  });
 }

@@ -25,12 +25,15 @@
 
 namespace {
 
+// The fixture is written by the first benchmark that reads it: listing the
+// benchmarks or a filter that matches none writes nothing.
+bool g_fixture_written = false;
+
 using plies::bench::copy_bandwidth;
 using plies::bench::median;
 
 std::size_t bench_readings() {
-  const char* s = std::getenv("PLIES_BENCH_READINGS");
-  return s ? std::size_t(std::atoll(s)) : 1'000'000;
+  return std::size_t(plies::bench::env_whole("PLIES_BENCH_READINGS", 1'000'000, 1, 1'000'000'000));
 }
 
 // A 15-channel, 4-class dataset of `n` readings in episodes of 350, at ReSkin-like magnitudes.
@@ -54,22 +57,18 @@ const std::string& bench_file() {
     const auto p = (std::filesystem::temp_directory_path() /
                     ("plies_bench_read_" + std::to_string(::getpid()) + ".h5")).string();
     plies::write_dataset(ds, p);
+    g_fixture_written = true;
     return p;
   }();
   return path;
 }
 
-// The peer, run once per process: median seconds of h5py's reads.
+// The peer, run once per process: median seconds of h5py's reads (0: it failed).
 double h5py_seconds() {
   static const double s = [] {
-    const std::string cmd = "/usr/bin/python3 " + std::string(PLIES_SOURCE_DIR) + "/bench/h5py_read.py " +
-                            bench_file() + " 15 2>/dev/null";
-    FILE* p = ::popen(cmd.c_str(), "r");
-    double v = 0.0;
-    char line[256];
-    while (p && std::fgets(line, sizeof line, p)) v = std::atof(line);
-    if (p) ::pclose(p);
-    return v;
+    const auto out = plies::bench::run_peer("/usr/bin/python3 " + plies::bench::peer_script("h5py_read.py") + " " +
+                                            bench_file() + " 15");
+    return out ? plies::bench::last_number(*out) : 0.0;
   }();
   return s;
 }
@@ -77,6 +76,7 @@ double h5py_seconds() {
 void BM_ReadDataset(benchmark::State& state) {
   const std::string& path = bench_file();
   const double peer = h5py_seconds();
+  if (peer <= 0) return plies::bench::peer_failed(state, "bench/h5py_read.py");
   std::vector<double> times;
   std::size_t n = 0;
   for (auto _ : state) {
@@ -93,7 +93,7 @@ void BM_ReadDataset(benchmark::State& state) {
   state.counters["readings"] = double(n);
   state.counters["plies_ms"] = ours * 1e3;
   state.counters["h5py_ms"] = peer * 1e3;
-  state.counters["x_vs_h5py"] = peer > 0 ? peer / ours : 0.0;
+  state.counters["x_vs_h5py"] = peer / ours;
   state.counters["floor_ms"] = double(bytes) / copy_bandwidth(bytes) * 1e3;
 }
 BENCHMARK(BM_ReadDataset)->Unit(benchmark::kMillisecond)->MinTime(2.0)->UseRealTime();
@@ -101,9 +101,7 @@ BENCHMARK(BM_ReadDataset)->Unit(benchmark::kMillisecond)->MinTime(2.0)->UseRealT
 }  // namespace
 
 int main(int argc, char** argv) {
-  benchmark::Initialize(&argc, argv);
-  benchmark::RunSpecifiedBenchmarks();
-  benchmark::Shutdown();
-  std::filesystem::remove(bench_file());
-  return 0;
+  return plies::bench::run_main(argc, argv, [] {
+    if (g_fixture_written) std::filesystem::remove(bench_file());
+  });
 }

@@ -4,7 +4,7 @@
 // set's size (18,838 training readings) and for 1,000,000.
 // Data: simulated grasps (plies simulate, seed 1 = training, seed 2 = queries),
 // standardised on the training readings.
-// Counters: us_per_reading (CPU time per predict), sklearn_us (scikit-learn's
+// Counters: us_per_reading (wall time per predict), sklearn_us (scikit-learn's
 // median wall time per predict), speedup = sklearn_us / plies' wall time per
 // predict in this run, tree (1 = the KD-tree served), floor_us = bytes one
 // brute-force query must read / 78 GB/s
@@ -24,6 +24,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "bench/bench_util.hpp"
 #include "datasets/simulator.hpp"
 #include "models/knn.hpp"
 #include "models/scaler.hpp"
@@ -97,26 +98,22 @@ Fixture& fixture(std::size_t n) {
   write_raw(dir / "train_y.i32", f->y);
   write_raw(dir / "test_x.f32", f->Q);
   std::ofstream(dir / "shape.txt") << n << " " << f->m << " " << C << "\n";
-  const std::string cmd = "/usr/bin/python3 " + std::string(PLIES_SOURCE_DIR) + "/bench/sklearn_knn_single.py " +
-                          dir.string() + " --reps 300";
-  if (std::FILE* p = popen(cmd.c_str(), "r")) {
-    std::string out;
-    char buf[4096];
-    while (std::fgets(buf, sizeof buf, p)) out += buf;
-    if (pclose(p) == 0) {
-      const auto j = nlohmann::json::parse(out);
+  const std::string cmd = "/usr/bin/python3 " + bench::peer_script("sklearn_knn_single.py") + " " + dir.string() +
+                          " --reps 300";
+  if (const auto out = bench::run_peer(cmd)) {
+    const auto j = nlohmann::json::parse(*out, nullptr, false);
+    if (j.is_object() && j.contains("median_us")) {
       f->sklearn_us = j["median_us"].get<double>();
-      f->sklearn_algorithm = j["algorithm"].get<std::string>();
+      f->sklearn_algorithm = j.value("algorithm", "");
     }
   }
   fs::remove_all(dir);
   return *f;
 }
 
-void report(benchmark::State& state, const Fixture& f, double bytes_per_query) {
+void report(benchmark::State& state, const Fixture& f, double bytes_per_query, std::chrono::steady_clock::time_point t0) {
   state.SetItemsProcessed(int64_t(state.iterations()));
-  state.counters["us_per_reading"] =
-      benchmark::Counter(double(state.iterations()) * 1e-6, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  bench::us_per_reading(state, t0);
   state.counters["floor_us"] = bytes_per_query / 78e9 * 1e6;
   state.counters["sklearn_us"] = f.sklearn_us;
   state.SetLabel("sklearn " + f.sklearn_algorithm);
@@ -124,6 +121,7 @@ void report(benchmark::State& state, const Fixture& f, double bytes_per_query) {
 
 void BM_knn_single(benchmark::State& state, KnnAlgorithm algo, int leaf = 256) {
   Fixture& f = fixture(std::size_t(state.range(0)));
+  if (f.sklearn_us <= 0) return bench::peer_failed(state, "bench/sklearn_knn_single.py");
   KnnConfig cfg;
   cfg.k = 10;
   cfg.weights = KnnWeights::Distance;
@@ -139,7 +137,7 @@ void BM_knn_single(benchmark::State& state, KnnAlgorithm algo, int leaf = 256) {
   }
   const double wall_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
   benchmark::DoNotOptimize(sink);
-  report(state, f, double(f.n * f.C * sizeof(float)));
+  report(state, f, double(f.n * f.C * sizeof(float)), t0);
   // Wall-clock ratio, the way a user waits for it (scikit-learn's median is wall-clock too).
   state.counters["speedup"] = i ? f.sklearn_us / (wall_us / double(i)) : 0.0;
   state.counters["tree"] = knn->uses_tree();
@@ -158,6 +156,7 @@ struct FlannRows {
 
 void BM_knn_nanoflann(benchmark::State& state, int leaf) {
   Fixture& f = fixture(std::size_t(state.range(0)));
+  if (f.sklearn_us <= 0) return bench::peer_failed(state, "bench/sklearn_knn_single.py");
   using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, FlannRows>, FlannRows, -1,
                                                    uint32_t>;
   const FlannRows rows{&f};
@@ -174,7 +173,7 @@ void BM_knn_nanoflann(benchmark::State& state, int leaf) {
   }
   const double wall_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
   benchmark::DoNotOptimize(sink);
-  report(state, f, double(f.n * f.C * sizeof(float)));
+  report(state, f, double(f.n * f.C * sizeof(float)), t0);
   state.counters["speedup"] = i ? f.sklearn_us / (wall_us / double(i)) : 0.0;
 }
 
@@ -185,13 +184,13 @@ void BM_knn_batch(benchmark::State& state) {
   cfg.weights = KnnWeights::Distance;
   auto knn = fit_knn(cfg, f.X.data(), f.y.data(), f.n, f.C, 4);
   std::vector<int> out(f.m);
+  const auto t0 = std::chrono::steady_clock::now();
   for (auto _ : state) {
     knn->predict_batch(f.Q.data(), f.m, out.data());
     benchmark::DoNotOptimize(out.data());
   }
   state.SetItemsProcessed(int64_t(state.iterations() * f.m));
-  state.counters["us_per_reading"] = benchmark::Counter(double(state.iterations() * f.m) * 1e-6,
-                                                        benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  bench::us_per_reading(state, t0, double(f.m));
 }
 
 }  // namespace
@@ -206,8 +205,5 @@ BENCHMARK_CAPTURE(BM_knn_nanoflann, leaf32, 32)->Arg(18838)->Arg(1000000)->Unit(
 BENCHMARK(BM_knn_batch)->Arg(18838)->Unit(benchmark::kMillisecond);
 
 int main(int argc, char** argv) {
-  benchmark::Initialize(&argc, argv);
-  benchmark::RunSpecifiedBenchmarks();
-  benchmark::Shutdown();
-  return 0;
+  return plies::bench::run_main(argc, argv, [] {});
 }

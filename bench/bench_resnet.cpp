@@ -61,8 +61,8 @@ namespace {
 constexpr int kBatch = 64;
 
 int bench_threads() {
-  const char* s = std::getenv("PLIES_BENCH_THREADS");
-  return s ? std::atoi(s) : int(std::max(1u, std::thread::hardware_concurrency()));
+  return int(plies::bench::env_whole("PLIES_BENCH_THREADS", int(std::max(1u, std::thread::hardware_concurrency())), 1,
+                                     1024));
 }
 
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
@@ -79,7 +79,7 @@ class Peer {
       ::dup2(out[1], 1);
       ::close(in[1]);
       ::close(out[0]);
-      const std::string script = std::string(PLIES_SOURCE_DIR) + "/bench/resnet_peer.py";
+      const std::string script = plies::bench::peer_script("resnet_peer.py");
       const std::string s = std::to_string(S), b = std::to_string(B), t = std::to_string(threads);
       ::execl("/usr/bin/python3", "python3", script.c_str(), mode, s.c_str(), b.c_str(), t.c_str(),
               channels_last ? "channels_last" : "nchw", (char*)nullptr);
@@ -217,7 +217,7 @@ void BM_TrainStep(benchmark::State& state) {
   const int S = int(state.range(0)), threads = plies::set_torch_threads(int(state.range(1)));
   const int rounds = S >= 224 ? 5 : 9;
   Peer peer("train", S, kBatch, threads), tuned("train", S, kBatch, threads, /*channels_last=*/true);
-  if (!peer.ok() || !tuned.ok()) return state.SkipWithError("bench/resnet_peer.py did not start (python3-torchvision?)");
+  if (!peer.ok() || !tuned.ok()) return plies::bench::peer_failed(state, "bench/resnet_peer.py");
   plies::ResNet18 net(4);
   at::Generator gen = at::detail::createCPUGenerator(1);
   net->init_parameters(gen);
@@ -289,7 +289,7 @@ void BM_Infer(benchmark::State& state) {
   }
   plies::ImagePredictor pred(m, threads);
   Peer peer("infer", S, B, threads);
-  if (!peer.ok()) return state.SkipWithError("bench/resnet_peer.py did not start (python3-torchvision?)");
+  if (!peer.ok()) return plies::bench::peer_failed(state, "bench/resnet_peer.py");
   std::vector<float> x(std::size_t(B) * 3 * std::size_t(S) * std::size_t(S)), out(std::size_t(B) * 4);
   plies::Rng rng(1);
   for (auto& v : x) v = float(rng.normal());
@@ -342,8 +342,5 @@ int main(int argc, char** argv) {
       if (S < 224 || T == bench_threads())
         benchmark::RegisterBenchmark("BM_TrainStep", BM_TrainStep)
             ->Args({S, T})->ArgNames({"size", "threads"})->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
-  benchmark::Initialize(&n, args.data());
-  benchmark::RunSpecifiedBenchmarks();
-  benchmark::Shutdown();
-  return 0;
+  return plies::bench::run_main(n, args.data(), [] {});
 }

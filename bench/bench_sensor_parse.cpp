@@ -22,6 +22,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -31,14 +32,16 @@
 
 namespace {
 
+// The stream file the peer reads is removed after the run (it was left in /tmp).
+bool g_stream_written = false;
+
 using plies::bench::copy_bandwidth;
 using plies::bench::median;
 
 using plies::sensor::Packet;
 
 std::size_t bench_packets() {
-  const char* s = std::getenv("PLIES_BENCH_PACKETS");
-  return s ? std::size_t(std::atoll(s)) : 400'000;
+  return std::size_t(plies::bench::env_whole("PLIES_BENCH_PACKETS", 400'000, 1, 100'000'000));
 }
 
 struct Stream {
@@ -75,6 +78,7 @@ const Stream& stream() {
     }
     st.packets = bench_packets();
     st.path = (std::filesystem::temp_directory_path() / ("plies_bench_stream_" + std::to_string(::getpid()) + ".bin")).string();
+    g_stream_written = true;
     std::ofstream f(st.path, std::ios::binary);
     f.write(reinterpret_cast<const char*>(st.bytes.data()), std::streamsize(st.bytes.size()));
     return st;
@@ -90,15 +94,16 @@ struct Peer {
 const Peer& peer() {
   static const Peer p = [] {
     Peer r;
-    const std::string cmd = "/usr/bin/python3 " + std::string(PLIES_SOURCE_DIR) + "/bench/reskin_python_driver.py " +
-                            stream().path + " 5 2>/dev/null";
-    FILE* f = ::popen(cmd.c_str(), "r");
-    char line[256];
-    while (f && std::fgets(line, sizeof line, f)) {
-      if (std::strncmp(line, "packets ", 8) == 0) r.packets = std::size_t(std::atoll(line + 8));
-      else r.seconds = std::atof(line);
+    const auto out = plies::bench::run_peer("/usr/bin/python3 " +
+                                            plies::bench::peer_script("reskin_python_driver.py") + " " +
+                                            stream().path + " 5");
+    if (!out) return r;  // seconds 0: it failed
+    std::istringstream lines(*out);
+    std::string line;
+    while (std::getline(lines, line)) {
+      if (line.rfind("packets ", 0) == 0) r.packets = std::size_t(std::atoll(line.c_str() + 8));
+      else if (!line.empty()) r.seconds = std::atof(line.c_str());
     }
-    if (f) ::pclose(f);
     return r;
   }();
   return p;
@@ -108,6 +113,7 @@ const Peer& peer() {
 void BM_ParseStream(benchmark::State& state) {
   const Stream& st = stream();
   const Peer& py = peer();
+  if (py.seconds <= 0) return plies::bench::peer_failed(state, "bench/reskin_python_driver.py");
   std::vector<double> times;
   std::size_t got = 0;
   float field[15];
@@ -126,8 +132,8 @@ void BM_ParseStream(benchmark::State& state) {
   const double ours = median(times);
   state.SetBytesProcessed(int64_t(state.iterations() * st.bytes.size()));
   state.counters["packets_per_s"] = double(got) / ours;
-  state.counters["peer_packets_per_s"] = py.seconds > 0 ? double(py.packets) / py.seconds : 0.0;
-  state.counters["x_vs_python"] = py.seconds > 0 ? (double(got) / ours) / (double(py.packets) / py.seconds) : 0.0;
+  state.counters["peer_packets_per_s"] = double(py.packets) / py.seconds;
+  state.counters["x_vs_python"] = (double(got) / ours) / (double(py.packets) / py.seconds);
   state.counters["packets"] = double(got);
   state.counters["sent"] = double(st.packets);
   state.counters["peer_packets"] = double(py.packets);
@@ -138,4 +144,8 @@ BENCHMARK(BM_ParseStream)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  return plies::bench::run_main(argc, argv, [] {
+    if (g_stream_written) std::filesystem::remove(stream().path);
+  });
+}

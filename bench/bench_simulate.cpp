@@ -5,6 +5,8 @@
 //   ./build/bench/bench_simulate --benchmark_repetitions=3
 #include <benchmark/benchmark.h>
 
+#include <chrono>
+
 #include "datasets/simulator.hpp"
 
 namespace {
@@ -21,6 +23,7 @@ void BM_SimulateDataset(benchmark::State& state) {
   opt.threads = int(state.range(1));
   opt.progress = false;
   std::size_t n = 0;
+  const auto t0 = std::chrono::steady_clock::now();
   for (auto _ : state) {
     plies::Dataset ds = plies::simulate_dataset(config(), opt);
     n = ds.num_readings();
@@ -28,8 +31,10 @@ void BM_SimulateDataset(benchmark::State& state) {
   }
   state.SetItemsProcessed(int64_t(n) * state.iterations());
   state.counters["readings"] = double(n);
-  state.counters["x_realtime"] =
-      benchmark::Counter(double(n) * double(state.iterations()) / 400.0, benchmark::Counter::kIsRate);
+  // Seconds of 400 Hz sensor time per second of simulation: a plain ratio (a
+  // rate counter had printed it with a "/s" unit).
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  state.counters["x_realtime"] = double(n) * double(state.iterations()) / 400.0 / s;
 }
 BENCHMARK(BM_SimulateDataset)->Args({1'000'000, 0})->Args({1'000'000, 1})->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1);
 

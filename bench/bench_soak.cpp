@@ -43,6 +43,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <memory>
 #include <new>
 #include <nlohmann/json.hpp>
@@ -471,7 +472,7 @@ struct Phase {
 
 struct Progress {
   bool tty = false;
-  double every_s = 1;
+  double every_s = 1;  // 0: no progress line (--quiet)
 };
 
 // One phase: `kinds` pushed one after another each tick (order rotated per
@@ -487,7 +488,9 @@ void run_phase(Phase& ph, std::vector<Kind>& ks, const Replay& r, double rate_hz
   for (std::size_t ki : ph.kinds) ks[ki].vdone = 0, ks[ki].vmissed = false;
   const long g0 = g_allocs.load(), th0 = t_allocs;
   const int64_t start = monotonic_ns() + period;
-  int64_t next_rss = monotonic_ns(), next_prog = next_rss + int64_t(prog.every_s * 1e9);
+  // --quiet: never (a huge every_s had overflowed int64 nanoseconds into a line every tick).
+  int64_t next_rss = monotonic_ns(),
+          next_prog = prog.every_s > 0 ? next_rss + int64_t(prog.every_s * 1e9) : std::numeric_limits<int64_t>::max();
   bool last_missed = false;
   for (uint64_t i = 0; i < ph.planned_ticks; ++i) {
     if (g_stop) {
@@ -561,7 +564,7 @@ void run_phase(Phase& ph, std::vector<Kind>& ks, const Replay& r, double rate_hz
       if (rss.size() < rss_cap) rss.push_back({double(done - t_origin) * 1e-9, rss_kib()});  // capacity reserved
       next_rss += 1'000'000'000LL;
     }
-    if (done >= next_prog) {
+    if (prog.every_s > 0 && done >= next_prog) {
       next_prog += int64_t(prog.every_s * 1e9);
       const double el = done_before_s + double(done - start) * 1e-9;
       say("%ssoak %s %6.0f/%.0f s  ticks %llu  misses %llu  rss %.1f MiB  load %.2f%s", prog.tty ? "\r" : "",
@@ -600,8 +603,8 @@ int main(int argc, char** argv) {
       "to 5,000); mlp, cnn, lstm, bilstm, gru, cnn-lstm, cnn-gru at the reference sizes (conv 4 x kernel 5,\n"
       "hidden 256, 2 layers) with SEEDED RANDOM WEIGHTS (latency and allocation do not depend on the values),\n"
       "fp32 unless --precision. bilstm is not causal: each push runs over its trailing window; at the\n"
-      "reference window of 64 one push takes ~7.6 ms on this machine (bench_engine), three periods of 400 Hz,\n"
-      "so the soak runs it with --bilstm-window (default 8) and says so.\n\n"
+      "reference window of 64 one fp32 push takes ~4 ms on this machine (bench_engine: 4.11 ms, more than the\n"
+      "2.5 ms period of 400 Hz), so the soak runs it with --bilstm-window (default 8) and says so.\n\n"
       "--busy (default on): a spinner thread pinned to another core, and the soak thread pinned to --cpu; the\n"
       "report says whether each pinning held. On a loaded machine add --realtime (SCHED_FIFO + mlockall, as a\n"
       "controller runs): without it the soak thread shares its core fairly with other work, and the interleaved\n"
@@ -619,8 +622,8 @@ int main(int argc, char** argv) {
   std::string busy_kind = "spin", data = "eflesh", json_path, kinds_arg, precision = "fp32";
   uint64_t seed = 1;
   app.add_option("--minutes", minutes, "replay length in minutes (fractional: 0.05 is 3 s); per kind with --sequential")
-      ->capture_default_str()->check(CLI::Range(0.0, 1e6));
-  app.add_option("--rate", rate, "readings per second")->capture_default_str()->check(CLI::Range(1.0, 100000.0));
+      ->capture_default_str()->check(CLI::Number)->check(CLI::Range(0.0, 1e6));
+  app.add_option("--rate", rate, "readings per second")->capture_default_str()->check(CLI::Number)->check(CLI::Range(1.0, 100000.0));
   app.add_flag("--sequential", sequential, "each kind alone for --minutes, one after another (default: interleaved)");
   app.add_flag("--busy,!--no-busy", busy, "keep another core busy with a pinned spinner (default on)");
   app.add_option("--busy-kind", busy_kind, "spin: an arithmetic loop; memory: streams over 64 MiB (loads the shared cache and memory)")
@@ -639,7 +642,12 @@ int main(int argc, char** argv) {
   app.add_option("--seed", seed, "random weights and simulation seed")->capture_default_str();
   app.add_option("--json", json_path, "also write every figure to this JSON file");
   app.add_flag("--quiet", quiet, "no progress line");
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);  // prints the message (or the help)
+    return rc == 0 ? 0 : 2;     // 2 for a usage error, as --help says (CLI11's own codes were 105, 109, ...)
+  }
 
   try {
     std::signal(SIGINT, on_signal);
@@ -804,7 +812,7 @@ int main(int argc, char** argv) {
     // ---- the soak (no allocation from here until the report) ----
     Progress prog;
     prog.tty = isatty(2) && !quiet;
-    prog.every_s = quiet ? 1e12 : (prog.tty ? 1.0 : 30.0);
+    prog.every_s = quiet ? 0.0 : (prog.tty ? 1.0 : 30.0);
     const long rss_before = rss_kib();
     const int64_t t_origin = monotonic_ns();
     rss.push_back({0.0, rss_before});

@@ -72,6 +72,12 @@ BENCHMARK_CAPTURE(BM_Sweep, seq_threads, 1, 0)->Unit(benchmark::kSecond)->Iterat
 
 int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
+  // One optional DATA.h5; a flag left after Initialize is a typo of one of
+  // its own (it had been read as the data path).
+  if (argc > 2 || (argc == 2 && argv[1][0] == '-')) {
+    benchmark::ReportUnrecognizedArguments(argc, argv);
+    return 2;
+  }
   if (argc > 1) {
     g_data = argv[1];
   } else {
