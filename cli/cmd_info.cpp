@@ -114,7 +114,7 @@ static nlohmann::json model_info_json(const ModelFile& m, const std::string& pat
   j["values"] = values;
   j["drift_baseline"] = c.contains("baseline") && !c["baseline"].is_null();
   if (c.contains("arch")) j["arch"] = c["arch"];
-  if (c.contains("training")) {
+  if (c.contains("training") && c["training"].is_object()) {  // null in a model saved without a training record
     nlohmann::json t = c["training"];
     t.erase("history");  // per-epoch curves: in the file, too long for a summary
     j["training"] = t;
