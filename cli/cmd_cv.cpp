@@ -102,6 +102,7 @@ void add_cv(CLI::App& app) {
       };
     } else if (is_deep_spec(opt->spec)) {
       deep->progress = opt->progress;
+      deep->group_column = opt->group_column;  // early stopping grouped as the CV around it
       const int threads = opt->threads;
       const std::string spec = opt->spec;
       const EpisodeRule rule = opt->rule;

@@ -73,6 +73,11 @@ void add_train(CLI::App& app) {
                   "Threads for fitting; default 1 for classical models, all cores (intra-op) for deep models")
       ->check(thread_count());
   add_deep_train_options(sub, *deep, true);
+  auto group = std::make_shared<std::string>();
+  sub->add_option("--group-column", *group,
+                  "Group episodes by: episode, groups (stored), or a per-episode metadata column (e.g. session): the "
+                  "held-out share and a deep model's validation split take whole groups; default: the stored groups "
+                  "if the data has them, else episode");
   auto weights = std::make_shared<std::string>();
   add_image_train_options(sub, *weights);
   sub->callback([=] {
@@ -90,7 +95,8 @@ void add_train(CLI::App& app) {
     const Dataset ds = read_dataset(*data);
     if (is_image_model(ms.name)) require_frames(ds, *data);
     const auto sizes = labelled_sizes(ds);
-    const Split split = train_split(ds, sizes, *frac, *seed);  // first: data it refuses gets one line, no notice
+    episode_groups(ds, *group);  // an unknown column: a usage error naming the ones there are
+    const Split split = train_split(ds, sizes, *frac, *seed, *group);  // first: data it refuses gets one line, no notice
     if (const auto unlabelled = unlabelled_episodes(sizes); !unlabelled.empty())
       std::fprintf(stderr, "train: %s\n", left_out_message(unlabelled, ds.num_episodes(), "no labelled reading").c_str());
     if (is_image_model(ms.name)) {
@@ -115,6 +121,7 @@ void add_train(CLI::App& app) {
     if (is_deep_model(ms.name)) {
       DeepTrainOptions o = *deep;
       o.seed = *seed;
+      o.group_column = *group;
       o.threads = sub->count("--threads") ? *threads : 0;
       const DeepArch arch = deep_arch_from_spec(ms, int(ds.num_channels()), int(ds.num_classes()));
       DeepModel m = train_deep(ds, split.train, arch, o, ms.str());

@@ -206,7 +206,8 @@ nlohmann::json held_out_json(const Evaluation& ev, std::size_t episodes) {
 // `plies train`: the split, fit, held-out score and model file of
 // cli/cmd_train.cpp, returning what it prints.
 py::object train(const std::string& spec, py::object data, py::object output_path, double train_frac,
-                 uint64_t seed, std::optional<int> threads, bool progress, const py::kwargs& kw) {
+                 uint64_t seed, const std::string& group_column, std::optional<int> threads, bool progress,
+                 const py::kwargs& kw) {
   const ModelSpec ms = ModelSpec::parse(spec);
   check_model_spec(spec);
   const bool image = is_image_model(ms.name);
@@ -235,7 +236,7 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
     if (image) require_frames(ds, d.where());
     const auto sizes = labelled_sizes(ds);
     r["unlabelled_episodes"] = unlabelled_episodes(sizes);  // left out of training, reported
-    const Split split = train_split(ds, sizes, train_frac, seed);
+    const Split split = train_split(ds, sizes, train_frac, seed, group_column);
     r["train_episodes"] = split.train;
     r["test_episodes"] = split.test;
     r["simulated"] = ds.is_simulated();
@@ -258,6 +259,7 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
       save_image_model(m, output);
     } else if (is_deep_model(ms.name)) {
       deep.seed = seed;
+      deep.group_column = group_column;
       deep.threads = threads ? *threads : 0;
       const DeepArch arch = deep_arch_from_spec(ms, int(ds.num_channels()), int(ds.num_classes()));
       DeepModel m = train_deep(ds, split.train, arch, deep, ms.str());
@@ -311,6 +313,7 @@ py::object cv(const std::string& spec, py::object data, std::optional<std::size_
   auto img = std::make_shared<ImageTrainOptions>();
   model_options(ms, kw, false, deep, *img);
   deep.progress = img->progress = progress;
+  deep.group_column = group_column;  // early stopping grouped as the CV around it
   if (image && opt.vote_window)
     throw UsageError("vote is for tactile models: a resnet18 decides over an episode's frames");
   DataArg d = data_arg(data);
@@ -357,7 +360,7 @@ PYBIND11_MODULE(_train, m) {
   });
 
   m.def("train", &train, "spec"_a, "data"_a, "output"_a, py::kw_only(), "train_frac"_a = 0.95, "seed"_a = 0,
-        "threads"_a = py::none(), "progress"_a = false, R"doc(
+        "group_column"_a = "", "threads"_a = py::none(), "progress"_a = false, R"doc(
 Trains a model and writes its native file, as `plies train --model SPEC DATA -o OUTPUT`.
 
 spec: a model SPEC, classical ("knn:k=10,weights=distance", "svm:C=1", "logreg",
@@ -368,6 +371,9 @@ data: a dataset file name or a plies.Dataset.
 output: the model file to write (plies.Engine(output) loads it; a resnet18 file is for
     `plies evaluate`, `plies predict` and the image policies, not the tactile engine).
 train_frac: per-class share of the episodes to train on (1 = all); the rest is held out and scored.
+group_column: how episodes group ("" = the stored groups, else each episode; "episode", "groups"
+    or a per-episode metadata column): the held-out share and a deep model's validation split
+    take whole groups, as --group-column.
 seed: seed of the split and the model. threads: fitting threads (classical, default 1) or
     LibTorch intra-op threads (deep, default all cores).
 Deep models take the training options of `plies train --help` by keyword, '-' written '_':

@@ -41,7 +41,8 @@ void require_two_classes(const Dataset& ds) {
                                              "'; a classifier needs labelled readings of at least 2 classes"));
 }
 
-Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, double train_frac, uint64_t seed) {
+Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, double train_frac, uint64_t seed,
+                  const std::string& column) {
   require_two_classes(ds);
   if (train_frac >= 1.0) {
     Split split;
@@ -55,7 +56,7 @@ Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, doub
   so.train_frac = train_frac;
   so.seed = seed;
   try {
-    return dataset_splits(ds, episode_groups(ds, ""), sizes, so)[0];
+    return dataset_splits(ds, episode_groups(ds, column), sizes, so)[0];
   } catch (const Error& e) {  // what to do instead: train without a held-out share
     throw Error(std::string(e.what()) + "; --train-frac 1 trains on every episode, with no held-out score");
   }

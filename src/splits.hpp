@@ -80,7 +80,9 @@ std::vector<Split> dataset_splits(const Dataset& ds, const std::vector<int64_t>&
 // training, the rest for testing (the paper scheme, one fold), or, when
 // train_frac >= 1, every episode with a labelled reading and no test.
 // `sizes` from labelled_sizes. Throws as make_splits.
-Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, double train_frac, uint64_t seed);
+// `column` groups the episodes as episode_groups does.
+Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, double train_frac, uint64_t seed,
+                  const std::string& column = "");
 
 // A classifier learns to tell classes apart: throws Error unless labelled
 // readings of at least 2 classes are in `ds` (train_split and run_cv call it;

@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <set>
 #include <thread>
 
 #include "datasets/sequences.hpp"
@@ -17,6 +19,7 @@
 #include "src/number_text.hpp"
 #include "src/progress.hpp"
 #include "src/rng.hpp"
+#include "src/splits.hpp"
 #include "train/trainer_detail.hpp"
 
 namespace plies {
@@ -129,8 +132,57 @@ void augment_window(float* x, std::size_t T, std::size_t C, const DeepTrainOptio
 namespace detail {
 
 // Stratified, episode-grouped validation split of the training episodes.
+namespace {
+
+// split_validation over groups of several episodes (see trainer_detail.hpp).
+void split_validation_by_group(const Dataset& ds, const std::vector<std::size_t>& episodes, double frac,
+                               uint64_t seed, const std::vector<int64_t>& groups, std::vector<std::size_t>& fit,
+                               std::vector<std::size_t>& val) {
+  std::map<int64_t, std::vector<std::size_t>> members;
+  std::vector<int64_t> order;
+  std::vector<std::size_t> left(ds.num_classes(), 0);  // episodes of each class still on the fit side
+  for (auto e : episodes) {
+    auto& m = members[groups[e]];
+    if (m.empty()) order.push_back(groups[e]);
+    m.push_back(e);
+    ++left[std::size_t(ds.labels[e])];
+  }
+  Rng rng(derive_seed(seed, 0x7661));
+  shuffle(order.begin(), order.end(), rng);
+  std::size_t target = std::size_t(std::lround(frac * double(episodes.size())));
+  if (frac > 0 && target == 0 && episodes.size() >= 4) target = 1;
+  std::vector<bool> to_val(order.size(), false);
+  std::size_t taken = 0;
+  for (std::size_t i = 0; i < order.size() && taken < target; ++i) {
+    std::vector<std::size_t> take(left.size(), 0);
+    for (auto e : members[order[i]]) ++take[std::size_t(ds.labels[e])];
+    bool keeps_two = true;
+    for (std::size_t k = 0; k < left.size(); ++k) keeps_two = keeps_two && (take[k] == 0 || left[k] >= take[k] + 2);
+    if (!keeps_two) continue;
+    for (std::size_t k = 0; k < left.size(); ++k) left[k] -= take[k];
+    to_val[i] = true;
+    taken += members[order[i]].size();
+  }
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    auto& side = to_val[i] ? val : fit;
+    side.insert(side.end(), members[order[i]].begin(), members[order[i]].end());
+  }
+  std::sort(fit.begin(), fit.end());
+  std::sort(val.begin(), val.end());
+}
+
+}  // namespace
+
 void split_validation(const Dataset& ds, const std::vector<std::size_t>& episodes, double frac, uint64_t seed,
-                      std::vector<std::size_t>& fit, std::vector<std::size_t>& val) {
+                      std::vector<std::size_t>& fit, std::vector<std::size_t>& val,
+                      const std::vector<int64_t>* groups) {
+  if (groups) {
+    std::set<int64_t> distinct;
+    for (auto e : episodes) distinct.insert((*groups)[e]);
+    if (distinct.size() < episodes.size())  // some group holds several episodes
+      return split_validation_by_group(ds, episodes, frac, seed, *groups, fit, val);
+  }
+  // One episode per group: per class, as the split has always been drawn.
   std::vector<std::vector<std::size_t>> by_class(ds.num_classes());
   for (auto e : episodes) by_class[std::size_t(ds.labels[e])].push_back(e);
   Rng rng(derive_seed(seed, 0x7661));
@@ -317,7 +369,8 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
                 std::to_string(K));
 
   std::vector<std::size_t> fit_eps, val_eps;
-  detail::split_validation(ds, train_episodes, opt.val_frac, opt.seed, fit_eps, val_eps);
+  const std::vector<int64_t> groups = episode_groups(ds, opt.group_column);
+  detail::split_validation(ds, train_episodes, opt.val_frac, opt.seed, fit_eps, val_eps, &groups);
   const auto fit_segs = labelled_segments(ds, fit_eps);
   if (fit_segs.empty()) throw Error("no labelled readings in the training episodes");
   const Scaler scaler = fit_scaler(ds, fit_segs);
@@ -507,6 +560,7 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
                 {"burn_in", opt.burn_in},
                 {"augment", {{"offset", opt.aug_offset}, {"gain", opt.aug_gain}, {"noise", opt.aug_noise}}},
                 {"train_episodes", fit_eps.size()}, {"val_episodes", val_eps.size()},
+                {"val_grouped_by", grouping_name(ds, opt.group_column)},
                 {"source", ds.source}, {"history", prog.history}};
   // Throughput of this call's epochs (median), for benchmarks and logs.
   std::vector<double> rates;

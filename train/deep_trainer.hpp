@@ -35,6 +35,11 @@ struct DeepTrainOptions {
   int burn_in = 0;
   int patience = 8;             // epochs without a better validation score before stopping
   double val_frac = 0.15;       // of each class's training episodes, for early stopping
+  // How the validation split groups episodes (src/splits.hpp episode_groups:
+  // "" = the stored groups if the data has them, else each episode its own;
+  // "episode", "groups" or a per-episode column such as a session): a group
+  // validates whole or fits whole. cv and sweep pass their CV's grouping.
+  std::string group_column;
   bool balanced = true;         // class-weighted loss (inverse reading frequency)
   // Augmentation of each training window, in standardised units (0 = off):
   // a per-channel offset ~ N(0, aug_offset) and gain ~ 1 + N(0, aug_gain)

@@ -386,6 +386,7 @@ nlohmann::json run_sweep_job(const Dataset& ds, const SweepConfig& c, const Swee
   try {
     DeepTrainOptions t = c.train;
     t.progress = false;
+    t.group_column = c.group_column;  // early stopping grouped as the CV around it
     const FoldResult r = run_fold(ds, cell.spec, splits[job.seed_index].at(job.fold), derive_seed(seed, job.fold),
                                   threads, t, c.rule);
     const auto& cm = r.eval.reading;
@@ -840,6 +841,8 @@ std::string sweep_train_command(const SweepConfig& c, std::size_t k, const std::
   std::string cmd = "plies train --model " + shell_word(cell.spec) + " " + shell_word(data_name) +
                     " -o model.plies --train-frac 1";
   if (!is_deep_spec(cell.spec)) return cmd;
+  // The sweep's grouping, which the deep model's early stopping was grouped by.
+  if (!c.group_column.empty()) cmd += " --group-column " + shell_word(c.group_column);
   // The config's train options that differ from plies train's defaults, as flags.
   DeepTrainOptions defaults, given = c.train;
   nlohmann::json def, now;

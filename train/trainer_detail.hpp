@@ -18,8 +18,15 @@ namespace plies::detail {
 // Stratified, episode-grouped validation split of `episodes`: per class,
 // round(frac * n) episodes validate (at least 1 from 4 episodes on, always
 // leaving 2 to fit), drawn with `seed`. fit and val come out sorted.
+// `groups` (per dataset episode; null or all distinct: each episode its
+// own) keeps a group on one side: whole groups, in a seeded order, go to
+// validation until it holds round(frac * n) episodes, each skipped that
+// would leave a class fewer than 2 episodes to fit. Early stopping on a
+// validation split that shares sessions with the fit would reward what
+// the cross-validation around it grouped away.
 void split_validation(const Dataset& ds, const std::vector<std::size_t>& episodes, double frac, uint64_t seed,
-                      std::vector<std::size_t>& fit, std::vector<std::size_t>& val);
+                      std::vector<std::size_t>& fit, std::vector<std::size_t>& val,
+                      const std::vector<int64_t>* groups = nullptr);
 
 // A run's progress, as a checkpoint keeps it.
 struct Progressed {

@@ -139,6 +139,8 @@ def test_options_are_refused_where_the_cli_refuses_them(tmp_path):
         (lambda: plies.cv("knn", slip, folds=1, scheme="group-kfold"), "folds must be at least 2 for group-kfold"),
         (lambda: plies.cv("knn", slip, train_frac=2.0), "train_frac must be in (0, 1), got 2"),
         (lambda: plies.cv("knn", slip, vote=0), "vote must be 1..16777216 predictions, not 0"),
+        (lambda: plies.train("knn", slip, out, group_column="nope"),
+         "group_column 'nope': no such per-episode column (known: episode, file)"),
         (lambda: plies.train("gru:hidden=4", slip, out, epochs=0), "epochs must be at least 1, not 0"),
     ]:
         try:
@@ -165,6 +167,7 @@ def test_the_model_file_records_episodes_left_out(tmp_path):
                       reading_labels=rl, source=ds.source)
     r = plies.train("gru:hidden=4,rnn=1", d, tmp_path / "g.plies", train_frac=1.0, epochs=1, threads=1)
     assert r["unlabelled_episodes"] == [3] and r["training"]["episodes_left_out"] == [3]
+    assert r["training"]["val_grouped_by"] == "episode"
     plies.write_dataset(tmp_path / "u.h5", d)
     code, _, err = plies_cli("train", "--model", "gru:hidden=4,rnn=1", tmp_path / "u.h5", "--train-frac", "1",
                              "--epochs", "1", "--threads", "1", "-o", tmp_path / "c.plies")

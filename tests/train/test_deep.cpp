@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <set>
 
 #include "infer/deep_model.hpp"
 #include "models/deep_spec.hpp"
@@ -18,6 +19,8 @@
 #include "train/deep_eval.hpp"
 #include "train/deep_trainer.hpp"
 #include "train/torchscript_export.hpp"
+#include "train/trainer_detail.hpp"
+#include "src/splits.hpp"
 
 namespace fs = std::filesystem;
 using namespace plies;
@@ -397,4 +400,44 @@ TEST(Deep, BadInputIsRefusedClearly) {
   const auto bad = tmp("bad.plies").string();
   std::ofstream(bad) << "garbage";
   EXPECT_THROW(load_deep_model(bad), Error);
+}
+
+// The early-stopping split takes whole groups when the grouping has groups
+// of several episodes (a session, an object), as the CV around it does;
+// with one episode per group it is the per-class draw it always was.
+TEST(Deep, ValidationSplitKeepsGroupsWhole) {
+  Dataset ds = synthetic(12, 30, 5);  // 36 episodes
+  MetaColumn session;
+  session.name = "session";
+  session.is_numeric = true;
+  for (std::size_t e = 0; e < ds.num_episodes(); ++e) session.numbers.push_back(double(e / 6));  // 6 of 6 episodes
+  ds.episode_meta.push_back(session);
+  const auto all = all_episodes(ds);
+  const auto groups = episode_groups(ds, "session");
+  std::vector<std::size_t> fit, val;
+  plies::detail::split_validation(ds, all, 0.15, 3, fit, val, &groups);
+  ASSERT_EQ(val.size(), 6u);  // one session: 6 >= round(0.15 * 36) = 5
+  std::set<int64_t> fit_groups, val_groups;
+  for (auto e : fit) fit_groups.insert(groups[e]);
+  for (auto e : val) val_groups.insert(groups[e]);
+  for (auto g : val_groups) EXPECT_EQ(fit_groups.count(g), 0u) << "session " << g << " on both sides";
+  for (int k = 0; k < 3; ++k)
+    EXPECT_GE(std::count_if(fit.begin(), fit.end(), [&](std::size_t e) { return ds.labels[e] == k; }), 2);
+  // One episode per group: the per-class draw, unchanged.
+  std::vector<std::size_t> fit1, val1, fit0, val0;
+  const auto singles = episode_groups(ds, "episode");
+  plies::detail::split_validation(ds, all, 0.15, 3, fit1, val1, &singles);
+  plies::detail::split_validation(ds, all, 0.15, 3, fit0, val0);
+  EXPECT_EQ(fit1, fit0);
+  EXPECT_EQ(val1, val0);
+  EXPECT_EQ(val0.size(), 6u);  // 2 of each class's 12
+  // train_deep groups as told, and the file says by what.
+  auto o = tiny_options();
+  o.epochs = 1;
+  o.group_column = "session";
+  const DeepModel m = train_tiny(ds, "gru:hidden=8", o);
+  EXPECT_EQ(m.training["val_grouped_by"], "session");
+  EXPECT_EQ(m.training["val_episodes"], 6);
+  o.group_column = "nope";
+  EXPECT_THROW(train_tiny(ds, "gru:hidden=8", o), UsageError);
 }

@@ -266,6 +266,14 @@ TEST(SweepReport, RanksCellsAndWritesTheWinnersCommand) {
   EXPECT_EQ(sweep_train_command(c, 1, "data.h5"), "plies train --model svm data.h5 -o model.plies --train-frac 1");
   EXPECT_EQ(sweep_train_command(c, 2, "data.h5"),
             "plies train --model gru:hidden=8 data.h5 -o model.plies --train-frac 1 --no-balance --epochs 12");
+  // The sweep's grouping reaches a deep winner's early stopping (--group-column).
+  {
+    SweepConfig g = c;
+    g.group_column = "session";
+    EXPECT_EQ(sweep_train_command(g, 2, "data.h5"), "plies train --model gru:hidden=8 data.h5 -o model.plies "
+                                                    "--train-frac 1 --group-column session --no-balance --epochs 12");
+    EXPECT_EQ(sweep_train_command(g, 1, "data.h5"), "plies train --model svm data.h5 -o model.plies --train-frac 1");
+  }
   const std::string rules = sweep_rules_markdown(c, rows);
   EXPECT_NE(rules.find("| B | 0.800 | 0.900 | 0.900 | 0.500 |"), std::string::npos) << rules;
   EXPECT_NE(rules.find("| mean over 3 cells (best for) | 0.733 (0) | 0.833 (3) | 0.833 (3) | 0.500 (0) |"),
