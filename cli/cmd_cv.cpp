@@ -88,8 +88,6 @@ void add_cv(CLI::App& app) {
                                                               : ImageTrainOptions{});
     if (!image && !is_deep_model(ms.name)) refuse_deep_options(sub, ms.name);
     const Dataset ds = read_dataset(*data);
-    for (const std::string& n : classes_in_one_group(ds, episode_groups(ds, opt->group_column), labelled_sizes(ds)))
-      std::fprintf(stderr, "plies cv: note: %s\n", n.c_str());
     if (image) {
       require_frames(ds, *data);
       opt->sample = "frame";
@@ -113,6 +111,9 @@ void add_cv(CLI::App& app) {
     }
     CvResult r = run_cv(ds, *opt);
     r.data = *data;
+    // Said once the splits are made (data they refuse gets its one-line error alone).
+    for (const std::string& n : classes_in_one_group(ds, episode_groups(ds, opt->group_column), labelled_sizes(ds)))
+      std::fprintf(stderr, "plies cv: note: %s\n", n.c_str());
     const std::string md = cv_markdown(r);
     std::fputs(md.c_str(), stdout);
     const auto j = cv_json(r);

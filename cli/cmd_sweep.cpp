@@ -95,8 +95,6 @@ void add_sweep(CLI::App& app) {
     const Dataset ds = read_dataset(data_path);
     if (o_group->count()) episode_groups(ds, c.group_column);  // an unknown column is named as the option it came from
     check_sweep_against_data(c, ds);
-    for (const std::string& n : classes_in_one_group(ds, episode_groups(ds, c.group_column), labelled_sizes(ds)))
-      std::fprintf(stderr, "plies sweep: note: %s\n", n.c_str());
     check_sweep_resume(c, ds, data_path, opt->out_dir, false);  // refused before anything runs
     opt->data_path = data_path;
     if (*dry) {  // lists the jobs and makes no folder
@@ -110,6 +108,9 @@ void add_sweep(CLI::App& app) {
     std::vector<nlohmann::json> rows =
         launched_by_mpi() ? run_sweep_mpi(ds, c, *opt, root) : run_sweep(ds, c, *opt);
     if (!root) return;
+    // Said once, by the rank that reports, after the splits were made (data they refuse gets its one-line error alone).
+    for (const std::string& n : classes_in_one_group(ds, episode_groups(ds, c.group_column), labelled_sizes(ds)))
+      std::fprintf(stderr, "plies sweep: note: %s\n", n.c_str());
     // A sweep rerun from its own DIR/config.json keeps that file as the user wrote it.
     std::error_code ec;
     if (cfg_path.empty() || !std::filesystem::equivalent(in_dir("config.json"), cfg_path, ec))
