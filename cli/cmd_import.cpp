@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -152,6 +153,25 @@ void add_import(CLI::App& app) {
       check_outputs_spare_inputs({{"-o", *out}}, read);
       write_dataset(ds, *out);
       report(ds, *out);
+      // The rate replay, the drift tracker and the dataset's readers use is
+      // --rate's: said when the time column disagrees (a 250 Hz recording
+      // kept 100 Hz without a word).
+      if (!ds.timestamps.empty()) {
+        std::vector<double> steps;
+        for (std::size_t e = 0; e < ds.num_episodes(); ++e)
+          for (auto i = std::size_t(ds.episode_offsets[e]) + 1; i < std::size_t(ds.episode_offsets[e + 1]); ++i)
+            if (ds.timestamps[i] > ds.timestamps[i - 1]) steps.push_back(ds.timestamps[i] - ds.timestamps[i - 1]);
+        if (!steps.empty()) {
+          std::nth_element(steps.begin(), steps.begin() + long(steps.size() / 2), steps.end());
+          const double hz = 1.0 / steps[steps.size() / 2];
+          if (std::fabs(hz - ds.rate_hz) > 0.1 * ds.rate_hz)
+            std::fprintf(stderr,
+                         "plies import: note: the time column's median step is %.4g s (%.4g Hz), --rate says %g Hz "
+                         "(what plies run --replay and the drift tracker use): give --rate %.4g if that is the "
+                         "recording's rate\n",
+                         1.0 / hz, hz, ds.rate_hz, hz);
+        }
+      }
       // A clock read as a sensor value is a feature that tells episodes apart by when they were recorded.
       if (o.time_column.empty())
         for (const auto& c : ds.channels)

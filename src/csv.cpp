@@ -121,13 +121,25 @@ static bool parse_real(std::string_view s, T& out, bool& too_large) {
   return true;
 }
 
+namespace {
+
+// "is not a number", with the likely cause when the cell shows one: a file
+// separated by ';' (or tabs) reads as one column per line.
+const char* not_a_number(std::string_view cell) {
+  if (cell.find(';') != cell.npos) return "is not a number (a ';'-separated file? plies reads comma-separated CSV)";
+  if (cell.find('\t') != cell.npos) return "is not a number (a tab-separated file? plies reads comma-separated CSV)";
+  return "is not a number";
+}
+
+}  // namespace
+
 float CsvFile::number_f(std::size_t r, std::size_t c, std::string_view column_name) const {
   if (c >= rows_[r].size()) bad_cell(r, c, column_name, "");
   float v;
   bool too_large;
   if (!parse_real(rows_[r][c], v, too_large))
     bad_cell(r, c, column_name, too_large ? "is too large for a 32-bit float reading (at most 3.4e38 in magnitude)"
-                                          : "is not a number");
+                                          : not_a_number(rows_[r][c]));
   if (!std::isfinite(v)) bad_cell(r, c, column_name, "is not finite (NaN or Inf)");
   return v;
 }
@@ -138,7 +150,7 @@ double CsvFile::number(std::size_t r, std::size_t c, std::string_view column_nam
   bool too_large;
   if (!parse_real(rows_[r][c], v, too_large))
     bad_cell(r, c, column_name, too_large ? "is too large for a 64-bit float (at most 1.8e308 in magnitude)"
-                                          : "is not a number");
+                                          : not_a_number(rows_[r][c]));
   if (!std::isfinite(v)) bad_cell(r, c, column_name, "is not finite (NaN or Inf)");
   return v;
 }

@@ -223,3 +223,24 @@ TEST(Cli, FailedImportKeepsExistingOutput) {
   EXPECT_EQ(fs::file_size(out), size);
   EXPECT_EQ(run(plies_bin() + " info " + out.string()).exit_code, 0);
 }
+
+// A time column that disagrees with --rate (a 250 Hz recording imported at
+// the default 100 Hz) is said once, with the rate to give.
+TEST(Cli, ImportNotesATimeColumnAtAnotherRate) {
+  const auto dir = fresh_dir("rate_note");
+  for (const char* name : {"a.csv", "b.csv"}) {
+    std::ofstream f(dir / name);
+    f << "t,x\n";
+    for (int i = 0; i < 20; ++i) f << i * 0.004 << "," << i << "\n";  // 250 Hz
+  }
+  std::ofstream(dir / "labels.csv") << "file,k\na.csv,0\nb.csv,1\n";
+  const std::string cmd = plies_bin() + " import csv " + dir.string() + " --labels " + (dir / "labels.csv").string() +
+                          " --label-column k --time-column t -o " + (dir / "out.h5").string();
+  auto r = run(cmd);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("the time column's median step is 0.004 s (250 Hz), --rate says 100 Hz"), std::string::npos)
+      << r.output;
+  r = run(cmd + " --rate 250");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(r.output.find("median step"), std::string::npos) << r.output;
+}

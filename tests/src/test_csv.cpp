@@ -133,3 +133,14 @@ TEST(Csv, NumbersPastAFloatsRangeAreNamed) {
   EXPECT_NE(test::error_of([&] { f.number(3, 0, "x"); }).find("is too large for a 64-bit float"), std::string::npos);
   EXPECT_EQ(f.number(4, 0), 1e-320);
 }
+
+// A ';'-separated file (a European spreadsheet's CSV) reads as one column a
+// line: the message says what it likely is.
+TEST(Csv, ASemicolonFileIsNamedAsSuch) {
+  CsvFile f(write_tmp("plies_csv_semicolon.csv", "x;y\n1.5;2\n"));
+  const std::string e = test::error_of([&] { f.number_f(1, 0, "x;y"); });
+  EXPECT_NE(e.find("plies_csv_semicolon.csv:2: column 1 (x;y): '1.5;2' is not a number (a ';'-separated file? plies "
+                   "reads comma-separated CSV)"),
+            std::string::npos)
+      << e;
+}
