@@ -28,6 +28,7 @@
 #include "infer/realtime_loop.hpp"
 #include "infer/vote.hpp"
 #include "src/error.hpp"
+#include "src/number_text.hpp"
 #include "src/hdf5_store.hpp"
 #include "sensor/drift.hpp"
 #include "sensor/serial_reader.hpp"
@@ -138,7 +139,9 @@ void run_replay(const RunOptions& given, Engine& eng) {
   RunOptions o = given;
   if (o.rate == 0) o.rate = ds.rate_hz > 0 ? ds.rate_hz : 400.0;
   check_rate(o.rate);
-  if (o.spin_us < 0 || o.spin_us * 1e-6 * o.rate >= 1) throw UsageError("--spin-us: must be >= 0 and below the period");
+  if (o.spin_us < 0 || o.spin_us * 1e-6 * o.rate >= 1)
+    throw UsageError("--spin-us: must be >= 0 and below the period (" + number_text(1e6 / o.rate) + " us at " +
+                     number_text(o.rate) + " Hz), not " + number_text(o.spin_us));
   if (ds.num_channels() != eng.channels())
     throw Error(o.replay + ": " + std::to_string(ds.num_channels()) + " channels per reading, the model " + o.model +
                 " expects " + std::to_string(eng.channels()));

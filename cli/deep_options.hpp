@@ -21,12 +21,12 @@ inline void add_deep_train_options(CLI::App* sub, DeepTrainOptions& o, bool chec
   sub->add_option("--batch", o.batch, "Windows per batch (resnet18: images, default 64)")->capture_default_str()->group(g);
   sub->add_option("--lr", o.lr, "Adam learning rate (cosine-annealed to lr/20; resnet18: constant, default 1e-3)")->capture_default_str()->group(g);
   sub->add_option("--window", o.window,
-                  "Readings per training window; default: the longest episode's labelled readings, at most 128.\n"
+                  "Readings per training window; default (or 0): the longest episode's labelled readings, at most 128.\n"
                   "An episode no longer than the window trains whole and from every --stride readings on, down to\n"
                   "the shortest episode's length; the run prints what it chose (docs/deep-models.md, Windows)")
       ->group(g);
   sub->add_option("--stride", o.stride,
-                  "Readings between window starts; default: a quarter of the shortest suffix (128 -> 32)")
+                  "Readings between window starts; default (or 0): a quarter of the shortest suffix (128 -> 32)")
       ->group(g);
   sub->add_option("--burn-in", o.burn_in,
                   "Unscored readings at the start of each window that begins after its segment's onset")

@@ -99,6 +99,13 @@ TEST(Sequences, DefaultWindowFollowsTheEpisodes) {
   EXPECT_EQ(w.stride, 8u);
   EXPECT_NE(w.why.find("window 64 (given), stride 8 (given)"), std::string::npos) << w.why;
   EXPECT_EQ(choose_windowing(segments_of({1}), 0, 0).stride, 1u);
+  // A window far past every episode: the shortest suffix (a quarter of it) is
+  // longer than them all, so each trains whole and nothing is cut.
+  w = choose_windowing(segments_of({20, 79}), 500, 10);
+  EXPECT_EQ(w.min_length, 125u);
+  EXPECT_NE(w.why.find("2 shorter than the window: each trains whole (no suffix: the shortest trained is 125 readings)"),
+            std::string::npos)
+      << w.why;
 }
 
 TEST(Sequences, BatchesHoldOneLengthAndEveryWindowOnce) {
