@@ -52,6 +52,9 @@ void add_sweep(CLI::App& app) {
   sub->add_option("--workers", opt->workers, "Jobs at once in this process (0 = cores / threads-per-job)")
       ->capture_default_str()->check(thread_count());
   sub->add_option("--threads-per-job", opt->threads_per_job, "Intra-op threads of each job")->capture_default_str()->check(thread_count(1));
+  sub->add_flag("--retry-failed", opt->retry_failed,
+                "Run again the jobs whose row says failed (a transient failure); their old rows are removed. "
+                "Without it a failed job keeps its row and is not rerun");
   sub->add_option("--max-jobs", opt->max_jobs, "Run at most N new jobs (N >= 1), then stop (rerun to continue); default: all")->check(whole_number(1));
   sub->add_option("--folds", *folds, "Override the config's folds")->check(whole_number(1, kMaxFolds));
   sub->add_option("--epochs", *epochs, "Override the config's epochs for deep cells")->check(whole_number(1));
@@ -99,7 +102,8 @@ void add_sweep(CLI::App& app) {
     opt->data_path = data_path;
     if (*dry) {  // lists the jobs and makes no folder
       std::set<std::string> done;
-      for (const auto& r : read_sweep_rows(opt->out_dir)) done.insert(r.value("job", ""));
+      for (const auto& r : read_sweep_rows(opt->out_dir))
+        if (!opt->retry_failed || r.value("status", "") == "ok") done.insert(r.value("job", ""));
       for (const auto& j : sweep_jobs(c))
         std::printf("%s %s\n", done.count(j.id(c)) ? "done" : "todo", j.id(c).c_str());
       return;

@@ -538,6 +538,18 @@ void append_sweep_row(const std::string& out_dir, const nlohmann::json& row) {
   if (n != ssize_t(line.size())) throw Error(p + ": short write");
 }
 
+// With opt.retry_failed, the failed rows leave results.jsonl (rewritten
+// whole, atomically) and `rows`, so their jobs run again; else nothing changes.
+void drop_failed_rows(const SweepRunOptions& opt, std::vector<nlohmann::json>& rows) {
+  if (!opt.retry_failed) return;
+  const auto failed = [](const nlohmann::json& r) { return r.value("status", "") != "ok"; };
+  if (std::none_of(rows.begin(), rows.end(), failed)) return;
+  rows.erase(std::remove_if(rows.begin(), rows.end(), failed), rows.end());
+  std::string text;
+  for (const auto& r : rows) text += r.dump() + "\n";
+  write_text_atomic((fs::path(opt.out_dir) / kResults).string(), text);
+}
+
 // ---------------------------------------------------------------- single process
 
 std::vector<nlohmann::json> run_sweep(const Dataset& ds, const SweepConfig& c, const SweepRunOptions& opt) {
@@ -547,6 +559,7 @@ std::vector<nlohmann::json> run_sweep(const Dataset& ds, const SweepConfig& c, c
   fs::create_directories(opt.out_dir);
   check_sweep_resume(c, ds, opt.data_path, opt.out_dir, true);
   auto rows = read_sweep_rows(opt.out_dir);
+  drop_failed_rows(opt, rows);
   std::set<std::string> done;
   for (const auto& r : rows) done.insert(r.value("job", ""));
   const auto jobs = sweep_jobs(c);

@@ -69,6 +69,7 @@ struct SweepRunOptions {
   int workers = 0;          // jobs at once in this process; 0 = cores / threads_per_job
   int threads_per_job = 1;  // intra-op threads of each job
   std::size_t max_jobs = 0; // run at most this many new jobs, then stop (0 = all): time-slicing, tests
+  bool retry_failed = false;  // rerun the jobs whose row says "failed" (a transient failure: memory, a killed peer)
   bool progress = true;
 };
 
@@ -82,6 +83,9 @@ std::vector<std::vector<Split>> sweep_splits(const Dataset& ds, const SweepConfi
 
 // Rows already in DIR/results.jsonl (a torn last line from a kill is cut off).
 std::vector<nlohmann::json> read_sweep_rows(const std::string& out_dir);
+// With opt.retry_failed: drops the failed rows from `rows` and from
+// DIR/results.jsonl (rewritten atomically), so their jobs run again.
+void drop_failed_rows(const SweepRunOptions& opt, std::vector<nlohmann::json>& rows);
 // Appends one row as one line (one write(2) on an O_APPEND file).
 // The resume guard. DIR/run.json records what DIR/results.jsonl's rows were
 // computed from: the data (its file name and a checksum of its contents) and

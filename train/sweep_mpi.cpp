@@ -49,6 +49,7 @@ std::vector<nlohmann::json> run_sweep_mpi(const Dataset& ds, const SweepConfig& 
     std::filesystem::create_directories(opt.out_dir);
     check_sweep_resume(c, ds, opt.data_path, opt.out_dir, true);
     rows = read_sweep_rows(opt.out_dir);
+    drop_failed_rows(opt, rows);
     std::set<std::string> done;
     for (const auto& r : rows) done.insert(r.value("job", ""));
     std::vector<std::size_t> todo;

@@ -163,6 +163,16 @@ TEST(Sweep, FailedJobIsRecordedAndTheSweepGoesOn) {
   EXPECT_TRUE(fs::exists(dir / "report.md"));
   EXPECT_TRUE(fs::exists(dir / "bars.png"));
   EXPECT_TRUE(fs::exists(dir / "results.csv"));
+  // A rerun leaves a failed job as it is; --retry-failed runs it again in
+  // place of its row (here it fails again, as a deterministic failure does).
+  EXPECT_EQ(run_sweep(ds, c, o).size(), 4u);
+  EXPECT_EQ(read_sweep_rows(dir.string()).size(), 4u);
+  o.retry_failed = true;
+  o.max_jobs = 1;
+  const auto again = run_sweep(ds, c, o);
+  ASSERT_EQ(again.size(), 3u);  // the 2 ok rows, and the one failed job retried so far
+  EXPECT_EQ(read_sweep_rows(dir.string()).size(), 3u);
+  EXPECT_EQ(sweep_jobs_without_rows(c, again), 1u);  // the other failed job: no row until it is rerun
 }
 
 TEST(Sweep, SameRowsForAnyWorkerCount) {
