@@ -29,7 +29,7 @@ std::string validation_summary(const nlohmann::json& training) {
   const int epoch = training.value("best_epoch", 0);
   char line[160];
   if (best < 0)
-    std::snprintf(line, sizeof line, "no validation episodes (--val-frac 0, or too few to spare one): kept the last epoch (%d)",
+    std::snprintf(line, sizeof line, "no validation episodes (--val-frac 0, too few to spare one, or no group small enough): kept the last epoch (%d)",
                   epoch);
   else {
     // The episodes of "trained on N" include these (--val-frac): say so, as the window line counted the fitted ones.

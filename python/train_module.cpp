@@ -236,6 +236,7 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
     if (image) require_frames(ds, d.where());
     const auto sizes = labelled_sizes(ds);
     r["unlabelled_episodes"] = unlabelled_episodes(sizes);  // left out of training, reported
+    episode_groups(ds, group_column);  // an unknown column is refused even with train_frac=1, as the CLI refuses it
     const Split split = train_split(ds, sizes, train_frac, seed, group_column);
     r["train_episodes"] = split.train;
     r["test_episodes"] = split.test;

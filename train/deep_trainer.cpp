@@ -131,7 +131,7 @@ void augment_window(float* x, std::size_t T, std::size_t C, const DeepTrainOptio
 
 namespace detail {
 
-// Stratified, episode-grouped validation split of the training episodes.
+// The validation split of the training episodes (trainer_detail.hpp).
 namespace {
 
 // split_validation over groups of several episodes (see trainer_detail.hpp).
@@ -153,15 +153,31 @@ void split_validation_by_group(const Dataset& ds, const std::vector<std::size_t>
   if (frac > 0 && target == 0 && episodes.size() >= 4) target = 1;
   std::vector<bool> to_val(order.size(), false);
   std::size_t taken = 0;
-  for (std::size_t i = 0; i < order.size() && taken < target; ++i) {
+  // Group i to validation if it leaves every class 2 episodes to fit.
+  const auto take_if_it_keeps_two = [&](std::size_t i) {
     std::vector<std::size_t> take(left.size(), 0);
     for (auto e : members[order[i]]) ++take[std::size_t(ds.labels[e])];
-    bool keeps_two = true;
-    for (std::size_t k = 0; k < left.size(); ++k) keeps_two = keeps_two && (take[k] == 0 || left[k] >= take[k] + 2);
-    if (!keeps_two) continue;
+    for (std::size_t k = 0; k < left.size(); ++k)
+      if (take[k] > 0 && left[k] < take[k] + 2) return false;
     for (std::size_t k = 0; k < left.size(); ++k) left[k] -= take[k];
     to_val[i] = true;
     taken += members[order[i]].size();
+    return true;
+  };
+  // Groups that fit in the share, in the seeded order; if none does (every
+  // group is larger than it), the smallest that keeps two and is at most
+  // twice the share (4 sessions: one, 25 % for 15 %); else none, and the
+  // last epoch is kept. Two sessions must not give half the training
+  // episodes to validation.
+  for (std::size_t i = 0; i < order.size() && taken < target; ++i)
+    if (taken + members[order[i]].size() <= target) take_if_it_keeps_two(i);
+  if (taken == 0 && target > 0) {
+    std::vector<std::size_t> by_size(order.size());
+    for (std::size_t i = 0; i < by_size.size(); ++i) by_size[i] = i;
+    std::stable_sort(by_size.begin(), by_size.end(),
+                     [&](std::size_t a, std::size_t b) { return members[order[a]].size() < members[order[b]].size(); });
+    for (std::size_t i : by_size)
+      if (members[order[i]].size() <= 2 * target && take_if_it_keeps_two(i)) break;
   }
   for (std::size_t i = 0; i < order.size(); ++i) {
     auto& side = to_val[i] ? val : fit;

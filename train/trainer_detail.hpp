@@ -20,10 +20,14 @@ namespace plies::detail {
 // leaving 2 to fit), drawn with `seed`. fit and val come out sorted.
 // `groups` (per dataset episode; null or all distinct: each episode its
 // own) keeps a group on one side: whole groups, in a seeded order, go to
-// validation until it holds round(frac * n) episodes, each skipped that
-// would leave a class fewer than 2 episodes to fit. Early stopping on a
-// validation split that shares sessions with the fit would reward what
-// the cross-validation around it grouped away.
+// validation while they fit in round(frac * n) episodes, each skipped that
+// would leave a class fewer than 2 episodes to fit; if no group fits, the
+// smallest that leaves two and holds at most twice the share, else none.
+// Not stratified: a class may have no
+// validation episode (the record's val_episodes says how many there are).
+// Early stopping on a validation split that shares sessions with the fit
+// would reward what the cross-validation around it grouped away. The image
+// trainer calls it without groups.
 void split_validation(const Dataset& ds, const std::vector<std::size_t>& episodes, double frac, uint64_t seed,
                       std::vector<std::size_t>& fit, std::vector<std::size_t>& val,
                       const std::vector<int64_t>* groups = nullptr);

@@ -423,6 +423,16 @@ TEST(Deep, ValidationSplitKeepsGroupsWhole) {
   for (auto g : val_groups) EXPECT_EQ(fit_groups.count(g), 0u) << "session " << g << " on both sides";
   for (int k = 0; k < 3; ++k)
     EXPECT_GE(std::count_if(fit.begin(), fit.end(), [&](std::size_t e) { return ds.labels[e] == k; }), 2);
+  // Groups larger than the share: the smallest if it is at most twice the
+  // share (4 sessions of 9: one, 9 of 36), else none (2 sessions of 18: not half).
+  for (const auto& [size, want] : {std::pair<std::size_t, std::size_t>{9, 9}, {18, 0}}) {
+    std::vector<int64_t> big(ds.num_episodes());
+    for (std::size_t e = 0; e < big.size(); ++e) big[e] = int64_t(e / size);
+    std::vector<std::size_t> f, v;
+    plies::detail::split_validation(ds, all, 0.15, 3, f, v, &big);
+    EXPECT_EQ(v.size(), want) << "sessions of " << size;
+    EXPECT_EQ(f.size() + v.size(), all.size());
+  }
   // One episode per group: the per-class draw, unchanged.
   std::vector<std::size_t> fit1, val1, fit0, val0;
   const auto singles = episode_groups(ds, "episode");
