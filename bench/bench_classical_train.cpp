@@ -140,6 +140,8 @@ BENCHMARK(BM_ForestTrain)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::k
 
 // Each data set's raw copy for the peer is removed after the run (it was left in /tmp).
 int main(int argc, char** argv) {
+  for (const char* v : {"PLIES_BENCH_SVM_READINGS", "PLIES_BENCH_FOREST_READINGS", "PLIES_BENCH_PEER_REPS"}) env_size(v, 1);
+  plies::bench::peer_script("sklearn_train.py");
   return plies::bench::run_main(argc, argv, [] {
     std::error_code ec;
     for (const auto& [n, d] : data_sets()) fs::remove_all(d.dir, ec);

@@ -24,10 +24,7 @@
 
 namespace {
 
-int bench_threads() {
-  return int(plies::bench::env_whole("PLIES_BENCH_THREADS", int(std::max(1u, std::thread::hardware_concurrency())), 1,
-                                     1024));
-}
+using plies::bench::bench_threads;
 
 plies::Dataset synthetic(std::size_t episodes, std::size_t length) {
   plies::Dataset ds;
@@ -98,4 +95,8 @@ BENCHMARK_CAPTURE(BM_TrainThroughput, gru_256x2, "gru:hidden=256,rnn=2")
 
 }  // namespace
 
-int main(int argc, char** argv) { return plies::bench::run_main(argc, argv, [] {}); }
+int main(int argc, char** argv) {
+  bench_threads();
+  plies::bench::peer_script("pytorch_train.py");
+  return plies::bench::run_main(argc, argv, [] {});
+}

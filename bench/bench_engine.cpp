@@ -443,6 +443,7 @@ int main(int argc, char** argv) {
   std::error_code ec;
   if (const char* dir = std::getenv("PLIES_BENCH_SAVE_DIR"); dir && !fs::is_directory(dir, ec))
     bench::usage_error(std::string("PLIES_BENCH_SAVE_DIR: ") + dir + " is not a folder");
+  bench::env_whole("PLIES_BENCH_ACC_EPOCHS", 6, 1, 100000);
   return bench::run_main(argc, argv, [] {
     std::error_code ec;
     fs::remove_all(fs::temp_directory_path() / ("plies_bench_engine_" + std::to_string(::getpid())), ec);

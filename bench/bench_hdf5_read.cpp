@@ -101,6 +101,8 @@ BENCHMARK(BM_ReadDataset)->Unit(benchmark::kMillisecond)->MinTime(2.0)->UseRealT
 }  // namespace
 
 int main(int argc, char** argv) {
+  bench_readings();
+  plies::bench::peer_script("h5py_read.py");
   return plies::bench::run_main(argc, argv, [] {
     if (g_fixture_written) std::filesystem::remove(bench_file());
   });

@@ -205,5 +205,6 @@ BENCHMARK_CAPTURE(BM_knn_nanoflann, leaf32, 32)->Arg(18838)->Arg(1000000)->Unit(
 BENCHMARK(BM_knn_batch)->Arg(18838)->Unit(benchmark::kMillisecond);
 
 int main(int argc, char** argv) {
+  plies::bench::peer_script("sklearn_knn_single.py");
   return plies::bench::run_main(argc, argv, [] {});
 }

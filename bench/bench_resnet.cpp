@@ -60,10 +60,7 @@ namespace {
 
 constexpr int kBatch = 64;
 
-int bench_threads() {
-  return int(plies::bench::env_whole("PLIES_BENCH_THREADS", int(std::max(1u, std::thread::hardware_concurrency())), 1,
-                                     1024));
-}
+using plies::bench::bench_threads;
 
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
@@ -319,6 +316,7 @@ void BM_Infer(benchmark::State& state) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  plies::bench::peer_script("resnet_peer.py");
   bool quick = false;
   std::vector<char*> args;
   for (int i = 0; i < argc; ++i) {

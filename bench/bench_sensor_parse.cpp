@@ -145,6 +145,8 @@ BENCHMARK(BM_ParseStream)->Unit(benchmark::kMillisecond)->UseRealTime();
 }  // namespace
 
 int main(int argc, char** argv) {
+  bench_packets();
+  plies::bench::peer_script("reskin_python_driver.py");
   return plies::bench::run_main(argc, argv, [] {
     if (g_stream_written) std::filesystem::remove(stream().path);
   });

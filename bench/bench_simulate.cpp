@@ -7,6 +7,7 @@
 
 #include <chrono>
 
+#include "bench/bench_util.hpp"
 #include "datasets/simulator.hpp"
 
 namespace {
@@ -56,4 +57,4 @@ BENCHMARK(BM_SimulateGrasp)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) { return plies::bench::run_main(argc, argv, [] {}); }

@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace plies::bench {
@@ -62,6 +63,11 @@ inline void us_per_reading(benchmark::State& state, std::chrono::steady_clock::t
   state.counters["us_per_reading"] = n > 0 ? us / n : 0.0;
 }
 
+// PLIES_BENCH_THREADS: intra-op threads of the deep benchmarks (default: all cores).
+inline int bench_threads() {
+  return int(env_whole("PLIES_BENCH_THREADS", int(std::max(1u, std::thread::hardware_concurrency())), 1, 1024));
+}
+
 // Set when a benchmark's peer failed: the binary then exits 1 (see run_main).
 inline bool& any_peer_failed() {
   static bool failed = false;
@@ -97,7 +103,9 @@ inline void peer_failed(benchmark::State& state, const std::string& peer) {
                           .c_str());
 }
 
-// main() for the binaries that clean up after their run: unknown flags are a
+// main() for the binaries that clean up after their run (they check their
+// settings and peer scripts before it, so a usage error leaves nothing in
+// /tmp): unknown flags are a
 // usage error (a typo such as --benchmark_repetition=3 had run the default
 // instead), and a failed peer makes the exit status 1.
 template <class AfterRun>
