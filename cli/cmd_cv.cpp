@@ -111,9 +111,7 @@ void add_cv(CLI::App& app) {
     }
     CvResult r = run_cv(ds, *opt);
     r.data = *data;
-    // Said once the splits are made (data they refuse gets its one-line error alone).
-    for (const std::string& n : classes_in_one_group(ds, episode_groups(ds, opt->group_column), labelled_sizes(ds)))
-      std::fprintf(stderr, "plies cv: note: %s\n", n.c_str());
+    note_classes_in_one_group("cv", ds, opt->group_column);
     const std::string md = cv_markdown(r);
     std::fputs(md.c_str(), stdout);
     const auto j = cv_json(r);

@@ -35,7 +35,13 @@ class EpisodeDecisions {
     f_ = std::fopen(out_->temp_path().c_str(), "w");
     if (!f_) throw Error(path_ + ": cannot write");
     std::fprintf(f_, "episode,label,decided,decided_name,rule,%s_voted", unit);
-    for (const MetaColumn& m : ds_.episode_meta) std::fprintf(f_, ",%s", csv_cell(m.name).c_str());
+    // A metadata column named as one of these (a ReSkin layout's `episode`)
+    // is written meta_<name>: a header with two `episode` columns reads
+    // ambiguously (pandas renames one episode.1).
+    const std::string fixed = std::string(",episode,label,decided,decided_name,rule,") + unit + "_voted,";
+    for (const MetaColumn& m : ds_.episode_meta)
+      std::fprintf(f_, ",%s",
+                   csv_cell(fixed.find("," + m.name + ",") == std::string::npos ? m.name : "meta_" + m.name).c_str());
     std::fputc('\n', f_);
   }
   ~EpisodeDecisions() {

@@ -112,9 +112,7 @@ void add_sweep(CLI::App& app) {
     std::vector<nlohmann::json> rows =
         launched_by_mpi() ? run_sweep_mpi(ds, c, *opt, root) : run_sweep(ds, c, *opt);
     if (!root) return;
-    // Said once, by the rank that reports, after the splits were made (data they refuse gets its one-line error alone).
-    for (const std::string& n : classes_in_one_group(ds, episode_groups(ds, c.group_column), labelled_sizes(ds)))
-      std::fprintf(stderr, "plies sweep: note: %s\n", n.c_str());
+    note_classes_in_one_group("sweep", ds, c.group_column);  // by the rank that reports
     // A sweep rerun from its own DIR/config.json keeps that file as the user wrote it.
     std::error_code ec;
     if (cfg_path.empty() || !std::filesystem::equivalent(in_dir("config.json"), cfg_path, ec))

@@ -10,10 +10,12 @@
 #include <climits>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 #include <string>
 
 #include "infer/vote.hpp"
+#include "src/splits.hpp"
 
 namespace plies::cli {
 
@@ -129,6 +131,13 @@ inline CLI::Option* add_rule_option(CLI::App* sub, EpisodeRule& rule) {
                                             : "unknown rule '" + v + "' (known: " + kEpisodeRuleNames + ")";
           },
           "RULE"));
+}
+
+// cv's and sweep's note on classes in one group (src/splits.hpp), on stderr,
+// once the splits are made: data they refuse keeps its one-line error alone.
+inline void note_classes_in_one_group(const char* command, const Dataset& ds, const std::string& group_column) {
+  for (const std::string& n : classes_in_one_group(ds, episode_groups(ds, group_column), labelled_sizes(ds)))
+    std::fprintf(stderr, "plies %s: note: %s\n", command, n.c_str());
 }
 
 // --vote M of evaluate and cv: the span an episode is decided over.

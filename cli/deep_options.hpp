@@ -23,7 +23,8 @@ inline void add_deep_train_options(CLI::App* sub, DeepTrainOptions& o, bool chec
   sub->add_option("--window", o.window,
                   "Readings per training window; default (or 0): the longest episode's labelled readings, at most 128.\n"
                   "An episode no longer than the window trains whole and from every --stride readings on, down to\n"
-                  "the shortest episode's length; the run prints what it chose (docs/deep-models.md, Windows)")
+                  "the shortest episode's length or a quarter of the window, whichever is longer; the run prints what\n"
+                  "it chose (docs/deep-models.md, Windows)")
       ->group(g);
   sub->add_option("--stride", o.stride,
                   "Readings between window starts; default (or 0): a quarter of the shortest suffix (128 -> 32)")

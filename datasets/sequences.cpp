@@ -79,15 +79,17 @@ Windowing choose_windowing(const std::vector<Segment>& segments, std::size_t win
                                         " readings: a quarter of the window";
     why += ", stride " + std::to_string(w.stride) + " (a quarter of " + basis + ")";
   }
-  std::size_t cut = 0;  // shorter than the window and longer than the shortest suffix: cut into suffixes too
-  for (std::size_t n : lengths) w.shorter += n < w.window, cut += n < w.window && n > w.min_length;
+  // Shorter than the window and long enough for a suffix after the whole
+  // (cut_windows: a start every stride while min_length readings remain).
+  std::size_t cut = 0;
+  for (std::size_t n : lengths) w.shorter += n < w.window, cut += n < w.window && n >= w.min_length + w.stride;
   std::sort(lengths.begin(), lengths.end());
   why += "; " + std::to_string(segments.size()) + " episodes of " + std::to_string(shortest) + ".." +
          std::to_string(longest) + " labelled readings (median " +
          std::to_string(lengths.empty() ? 0 : lengths[lengths.size() / 2]) + ")";
   if (w.shorter && cut == 0)  // e.g. --window 500 on episodes of 20..79: no suffix is that long
-    why += ", " + std::to_string(w.shorter) + " shorter than the window: each trains whole (no suffix: the shortest " +
-           "trained is " + std::to_string(w.min_length) + " readings)";
+    why += ", " + std::to_string(w.shorter) + " shorter than the window: each trains whole (no episode is long "
+           "enough for a suffix of the shortest length trained, " + std::to_string(w.min_length) + " readings)";
   else if (w.shorter)
     why += ", " + std::to_string(w.shorter) + " shorter than the window: each trains whole and from every " +
            std::to_string(w.stride) + " readings on to its end, down to " + std::to_string(w.min_length) + " readings";

@@ -102,12 +102,15 @@ std::vector<std::string> classes_in_one_group(const Dataset& ds, const std::vect
   std::vector<std::set<int64_t>> in(ds.num_classes());
   for (std::size_t e = 0; e < ds.num_episodes(); ++e)
     if (sizes[e] > 0 && ds.labels[e] >= 0 && std::size_t(ds.labels[e]) < in.size()) in[std::size_t(ds.labels[e])].insert(groups[e]);
+  std::vector<std::size_t> labelled(in.size(), 0);
+  for (std::size_t e = 0; e < ds.num_episodes(); ++e)
+    if (sizes[e] > 0 && ds.labels[e] >= 0 && std::size_t(ds.labels[e]) < in.size()) ++labelled[std::size_t(ds.labels[e])];
   std::vector<std::string> notes;
   for (std::size_t k = 0; k < in.size(); ++k)
     if (in[k].size() == 1)
-      notes.push_back("class '" + ds.classes[k] + "' has all its episodes in one group (" +
-                      std::to_string(std::count(ds.labels.begin(), ds.labels.end(), int32_t(k))) +
-                      "): a fold that tests them trains on none of the class, so they cannot be decided right there");
+      notes.push_back("class '" + ds.classes[k] + "' has all its episodes (" + std::to_string(labelled[k]) +
+                      ") in one group: a fold that tests them trains on none of the class, so they cannot be decided "
+                      "right there");
   return notes;
 }
 

@@ -67,7 +67,7 @@ std::string grouping_name(const Dataset& ds, const std::string& column);
 // A note for each class whose labelled episodes all sit in one group: a fold that tests that group trains on none of the class, so its
 // episodes there cannot be decided right, and the scores average over the
 // other classes where it is not tested. For `plies cv` and `plies sweep` to
-// say before they run; legal, so not refused.
+// say once the splits are made; legal, so not refused.
 std::vector<std::string> classes_in_one_group(const Dataset& ds, const std::vector<int64_t>& groups,
                                               const std::vector<std::size_t>& sizes);
 

@@ -307,7 +307,7 @@ SweepConfig SweepConfig::preset(const std::string& name, bool quick) {
     j["seeds"] = std::vector<uint64_t>{0};
     j["train"] = quick ? nlohmann::json{{"epochs", 3}, {"patience", 2}} : nlohmann::json::object();
     SweepConfig c = from_json(j, "preset " + name);
-    if (quick) c.name += "-quick";
+    if (quick) c.name += "-quick", c.quick = true;
     return c;
   } else {
     throw UsageError("unknown preset '" + name + "' (known: table3.4, table3.5, table3.6, models)");
@@ -316,7 +316,7 @@ SweepConfig SweepConfig::preset(const std::string& name, bool quick) {
   j["seeds"] = quick ? std::vector<uint64_t>{0} : std::vector<uint64_t>{0, 1};
   j["train"] = quick ? nlohmann::json{{"epochs", 6}, {"patience", 3}} : nlohmann::json{{"epochs", 30}};
   SweepConfig c = from_json(j, "preset " + name);
-  if (quick) c.name += "-quick";
+  if (quick) c.name += "-quick", c.quick = true;
   return c;
 }
 
@@ -662,6 +662,15 @@ Paired paired(const SplitScores& cell, const SplitScores& base) {
   return p;
 }
 
+// "mean +- se"; one split has no spread: its difference alone, not a
+// +- 0.000 that reads as certainty.
+std::string paired_text(const Paired& d) {
+  char buf[48];
+  if (d.n > 1) std::snprintf(buf, sizeof buf, "%+.3f +- %.3f", d.mean, d.se);
+  else std::snprintf(buf, sizeof buf, "%+.3f", d.mean);
+  return buf;
+}
+
 std::vector<CellStats> cell_stats(const SweepConfig& c, const std::vector<nlohmann::json>& rows) {
   const auto index = cell_index(c);
   std::vector<std::vector<double>> rb(c.cells.size()), eb(c.cells.size());
@@ -761,10 +770,7 @@ std::string sweep_ranking_markdown(const SweepConfig& c, const std::vector<nlohm
     const Interval ci = mean_interval95(v);
     std::string minus = "-", bw = "-";
     if (const Paired d = paired(episode[k], episode[winner]); i > 0 && d.n > 0) {
-      // One split has no spread: its difference alone, not a +- 0.000 that reads as certainty.
-      if (d.n > 1) std::snprintf(buf, sizeof buf, "%+.3f +- %.3f", d.mean, d.se);
-      else std::snprintf(buf, sizeof buf, "%+.3f", d.mean);
-      minus = buf;
+      minus = paired_text(d);
       bw = std::to_string(d.better) + " / " + std::to_string(d.worse);
     }
     char interval[32] = "- (one split)";
@@ -903,8 +909,8 @@ std::string sweep_analysis_markdown(const SweepConfig& c, const std::vector<nloh
       if (d.n == 0)
         std::snprintf(buf, sizeof buf, "| %s | - | - | 0 |\n", c.cells[k].label.c_str());
       else
-        std::snprintf(buf, sizeof buf, "| %s | %+.3f +- %.3f | %zu / %zu | %zu |\n", c.cells[k].label.c_str(), d.mean,
-                      d.se, d.better, d.worse, d.n);
+        std::snprintf(buf, sizeof buf, "| %s | %s | %zu / %zu | %zu |\n", c.cells[k].label.c_str(),
+                      paired_text(d).c_str(), d.better, d.worse, d.n);
       s << buf;
     }
   }
@@ -1003,11 +1009,10 @@ void write_sweep_report(const SweepConfig& c, const std::vector<nlohmann::json>&
     ranking += "\nThe top cell, " + c.cells[winner].label + ", trained on all of `" + data_name +
                "` (also in `winner.txt`):\n\n    " + cmd + "\n\nand its episodes decided with `--rule " +
                episode_rule_name(c.rule) + "` (plies evaluate / predict; the engine's Vote::decide).\n";
-    const bool quick = c.name.size() > 6 && c.name.compare(c.name.size() - 6, 6, "-quick") == 0;
     write_text_atomic((fs::path(out_dir) / "winner.txt").string(),
                       cmd + "\n# rank 1 of the sweep " + c.name + ": " + c.cells[winner].label +
                           "; decide episodes with --rule " + episode_rule_name(c.rule) + "\n" +
-                          (quick ? "# --quick: a smoke run's folds and epochs; rerun the sweep without --quick to "
+                          (c.quick ? "# --quick: a smoke run's folds and epochs; rerun the sweep without --quick to "
                                    "choose the model to deploy\n"
                                  : ""));
   }

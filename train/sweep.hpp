@@ -45,6 +45,7 @@ struct SweepConfig {
   std::string episode_groups;
   DeepTrainOptions train;      // for deep cells
   EpisodeRule rule = kDefaultEpisodeRule;  // the episode decision the report ranks by (all are in the rows)
+  bool quick = false;  // a --quick preset: its winner.txt says it is a smoke run
 
   // Throws UsageError("<where>: ...") naming the bad key.
   static SweepConfig from_json(const nlohmann::json& j, const std::string& where);

@@ -164,17 +164,19 @@ TEST(CliSensor, LiveRunGivesPredictsLabelsReadingForReading) {
   Child live({plies_bin(), "run", "--model", model, "--port", eo.link, "--json", "-", "--each-reading", "--rule",
               "log-proba", "--vote", "100000"});
   ASSERT_FALSE(live.event("ready").is_null());
-  // A second 'start' restarts the open grasp, and says so; an empty grasp
-  // decides nothing. The episodes below are grasps 1...
+  // A second 'start' restarts the open grasp and says how many readings it
+  // discarded; an empty grasp decides nothing. The episodes below are grasps 1...
   live.say("start");
   nlohmann::json st = live.event("start");
   ASSERT_FALSE(st.is_null());
   EXPECT_EQ(st["restarted"], false);
+  ASSERT_TRUE(board.send(0, 5));
+  for (int i = 0; i < 5; ++i) ASSERT_FALSE(live.event("reading").is_null());
   live.say("start");
   st = live.event("start");
   ASSERT_FALSE(st.is_null());
   EXPECT_EQ(st["restarted"], true);
-  EXPECT_EQ(st["discarded"], 0);  // no board reading yet
+  EXPECT_EQ(st["discarded"], 5);
   EXPECT_EQ(st["grasp"], 0);
   live.say("end");
   const nlohmann::json empty = live.event("decision");
@@ -185,7 +187,7 @@ TEST(CliSensor, LiveRunGivesPredictsLabelsReadingForReading) {
   std::vector<double> latency, done;
   std::vector<uint64_t> seqs;
   std::size_t compared = 0, e_tested = 0;
-  uint64_t sent_before = 0;
+  uint64_t sent_before = 5;  // the restarted grasp's
   for (std::size_t e = 0; e < ds.num_episodes(); ++e) {
     // As predict decides: the grasp from its onset (first labelled reading) to
     // its last labelled reading; "start" before it, "end" after it.

@@ -103,7 +103,8 @@ TEST(Sequences, DefaultWindowFollowsTheEpisodes) {
   // longer than them all, so each trains whole and nothing is cut.
   w = choose_windowing(segments_of({20, 79}), 500, 10);
   EXPECT_EQ(w.min_length, 125u);
-  EXPECT_NE(w.why.find("2 shorter than the window: each trains whole (no suffix: the shortest trained is 125 readings)"),
+  EXPECT_NE(w.why.find("2 shorter than the window: each trains whole (no episode is long enough for a suffix of the "
+                       "shortest length trained, 125 readings)"),
             std::string::npos)
       << w.why;
 }

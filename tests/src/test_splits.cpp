@@ -169,7 +169,7 @@ TEST(Splits, StoredGroupsAreTheDefaultGrouping) {
 }
 
 // A class in one group is legal but can never be decided right where it is
-// tested: cv and sweep say so before they run.
+// tested: cv and sweep say so.
 TEST(Splits, AClassInOneGroupIsNamed) {
   Dataset ds;
   ds.channels = {"x"};
@@ -178,9 +178,9 @@ TEST(Splits, AClassInOneGroupIsNamed) {
   for (int e = 0; e < 6; ++e) ds.add_episode(r, 2, e < 2 ? 0 : e < 4 ? 1 : 2);  // a a b b c c
   const auto sizes = labelled_sizes(ds);
   EXPECT_TRUE(classes_in_one_group(ds, episode_groups(ds, "episode"), sizes).empty());
-  ds.groups = {0, 1, 0, 1, 2, 2};  // c: both episodes in group 2
+  ds.groups = {0, 1, 0, 1, 5, 5};  // c: both episodes in group 5
   const auto notes = classes_in_one_group(ds, episode_groups(ds, "groups"), sizes);
   ASSERT_EQ(notes.size(), 1u);
-  EXPECT_EQ(notes[0], "class 'c' has all its episodes in one group (2): a fold that tests them trains on none of the "
+  EXPECT_EQ(notes[0], "class 'c' has all its episodes (2) in one group: a fold that tests them trains on none of the "
                       "class, so they cannot be decided right there");
 }
