@@ -82,8 +82,7 @@ void add_cv(CLI::App& app) {
     if (!weights->empty() && !is_image_model(ms.name))
       throw UsageError("--weights is for resnet18 (torchvision weights); " + ms.name + " has none to load");
     const bool image = is_image_model(ms.name);
-    if (image && opt->vote_window)
-      throw UsageError("--vote is for tactile models: a resnet18 decides over an episode's frames");
+    refuse_vote_for_image(image, opt->vote_window);
     const auto io = std::make_shared<ImageTrainOptions>(image ? image_train_options(sub, ms, *deep, *weights)
                                                               : ImageTrainOptions{});
     if (!image && !is_deep_model(ms.name)) refuse_deep_options(sub, ms.name);

@@ -41,7 +41,7 @@ void add_evaluate(CLI::App& app) {
     const Dataset ds = read_dataset(*data);
     const bool image = mf.kind == kImageModelKind;
     if (image) require_frames(ds, *data);
-    if (image && *vote) throw UsageError("--vote is for tactile models: a resnet18 decides over an episode's frames");
+    refuse_vote_for_image(image, *vote);
     // The samples scored: labelled readings, or labelled frames for an image model.
     const auto sizes = image ? labelled_frame_counts(ds) : labelled_sizes(ds);
     const std::string unit = image ? "frame" : "reading";
@@ -124,7 +124,7 @@ void add_evaluate(CLI::App& app) {
       j["reading"] = level(ev.reading);
       j["episode"] = level(ev.episode);
       j["episode"]["rule"] = episode_rule_name(ev.rule);
-      j["episode"]["vote"] = *vote ? nlohmann::json(*vote) : nlohmann::json("episode");  // the span voted over
+      j["episode"]["vote"] = vote_span_json(*vote);  // the span voted over
       for (EpisodeRule r : kAllEpisodeRules) {
         const auto& c = ev.episode_by_rule[std::size_t(r)];
         j["episode"]["by_rule"][episode_rule_name(r)] = {{"balanced_accuracy", c.balanced_accuracy()},

@@ -1,9 +1,9 @@
 // plies sweep CONFIG|--preset NAME data.h5 -o DIR: ablation grids, resumable,
 // in parallel on this machine or across machines under mpirun.
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <set>
 
 #include "cli/commands.hpp"
 #include "src/atomic_file.hpp"
@@ -101,11 +101,13 @@ void add_sweep(CLI::App& app) {
     check_sweep_resume(c, ds, data_path, opt->out_dir, false);  // refused before anything runs
     opt->data_path = data_path;
     if (*dry) {  // lists the jobs and makes no folder
-      std::set<std::string> done;
-      for (const auto& r : read_sweep_rows(opt->out_dir))
-        if (!opt->retry_failed || r.value("status", "") == "ok") done.insert(r.value("job", ""));
-      for (const auto& j : sweep_jobs(c))
-        std::printf("%s %s\n", done.count(j.id(c)) ? "done" : "todo", j.id(c).c_str());
+      std::vector<nlohmann::json> rows;  // a failed row counts as done unless --retry-failed
+      for (auto& r : read_sweep_rows(opt->out_dir))
+        if (!opt->retry_failed || r.value("status", "") == "ok") rows.push_back(std::move(r));
+      const auto jobs = sweep_jobs(c);
+      const auto todo = sweep_todo(c, rows);
+      for (std::size_t i = 0; i < jobs.size(); ++i)
+        std::printf("%s %s\n", std::binary_search(todo.begin(), todo.end(), i) ? "todo" : "done", jobs[i].id(c).c_str());
       return;
     }
     bool root = true;

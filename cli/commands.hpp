@@ -15,6 +15,7 @@
 #include <string>
 
 #include "infer/vote.hpp"
+#include "src/error.hpp"
 #include "src/splits.hpp"
 
 namespace plies::cli {
@@ -138,6 +139,11 @@ inline CLI::Option* add_rule_option(CLI::App* sub, EpisodeRule& rule) {
 inline void note_classes_in_one_group(const char* command, const Dataset& ds, const std::string& group_column) {
   for (const std::string& n : classes_in_one_group(ds, episode_groups(ds, group_column), labelled_sizes(ds)))
     std::fprintf(stderr, "plies %s: note: %s\n", command, n.c_str());
+}
+
+// --vote M is for tactile models (evaluate, cv): UsageError for an image model.
+inline void refuse_vote_for_image(bool image, std::size_t vote_window) {
+  if (image && vote_window) throw UsageError("--vote is for tactile models: a resnet18 decides over an episode's frames");
 }
 
 // --vote M of evaluate and cv: the span an episode is decided over.

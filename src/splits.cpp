@@ -100,11 +100,12 @@ std::string grouping_name(const Dataset& ds, const std::string& column) {
 std::vector<std::string> classes_in_one_group(const Dataset& ds, const std::vector<int64_t>& groups,
                                               const std::vector<std::size_t>& sizes) {
   std::vector<std::set<int64_t>> in(ds.num_classes());
-  for (std::size_t e = 0; e < ds.num_episodes(); ++e)
-    if (sizes[e] > 0 && ds.labels[e] >= 0 && std::size_t(ds.labels[e]) < in.size()) in[std::size_t(ds.labels[e])].insert(groups[e]);
   std::vector<std::size_t> labelled(in.size(), 0);
   for (std::size_t e = 0; e < ds.num_episodes(); ++e)
-    if (sizes[e] > 0 && ds.labels[e] >= 0 && std::size_t(ds.labels[e]) < in.size()) ++labelled[std::size_t(ds.labels[e])];
+    if (sizes[e] > 0 && ds.labels[e] >= 0 && std::size_t(ds.labels[e]) < in.size()) {
+      in[std::size_t(ds.labels[e])].insert(groups[e]);
+      ++labelled[std::size_t(ds.labels[e])];
+    }
   std::vector<std::string> notes;
   for (std::size_t k = 0; k < in.size(); ++k)
     if (in[k].size() == 1)

@@ -87,6 +87,10 @@ Evaluation start_evaluation(std::size_t K, EpisodeRule rule) {
   return ev;
 }
 
+nlohmann::json vote_span_json(std::size_t vote_window) {
+  return vote_window ? nlohmann::json(vote_window) : nlohmann::json("episode");
+}
+
 Vote episode_vote(std::size_t vote_window, std::size_t longest, std::size_t K) {
   return Vote(vote_window ? std::min(vote_window, longest) : longest, K);
 }
@@ -307,7 +311,7 @@ nlohmann::json cv_json(const CvResult& r) {
     by_rule[episode_rule_name(rule)] = {{"mean", m.mean}, {"std", m.std}};
   }
   j["episode"] = {{"rule", episode_rule_name(r.options.rule)},
-                  {"vote", r.options.vote_window ? nlohmann::json(r.options.vote_window) : nlohmann::json("episode")},
+                  {"vote", vote_span_json(r.options.vote_window)},
                   {"balanced_accuracy",
                    {{"mean", r.episode_balanced_accuracy.mean}, {"std", r.episode_balanced_accuracy.std}}},
                   {"balanced_accuracy_by_rule", by_rule},

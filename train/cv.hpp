@@ -64,6 +64,9 @@ struct Evaluation {
 // over their last `vote_window` of them (0: all), for K classes.
 Vote episode_vote(std::size_t vote_window, std::size_t longest, std::size_t K);
 
+// The span a report names for `vote_window`: M, or "episode" for 0 (all).
+nlohmann::json vote_span_json(std::size_t vote_window);
+
 // An empty evaluation of K classes deciding episodes by `rule`.
 Evaluation start_evaluation(std::size_t K, EpisodeRule rule);
 // Closes one episode: `vote` holds its reading predictions (every labelled

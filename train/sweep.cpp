@@ -560,12 +560,9 @@ std::vector<nlohmann::json> run_sweep(const Dataset& ds, const SweepConfig& c, c
   check_sweep_resume(c, ds, opt.data_path, opt.out_dir, true);
   auto rows = read_sweep_rows(opt.out_dir);
   drop_failed_rows(opt, rows);
-  std::set<std::string> done;
-  for (const auto& r : rows) done.insert(r.value("job", ""));
   const auto jobs = sweep_jobs(c);
   std::vector<SweepJob> todo;
-  for (const auto& j : jobs)
-    if (!done.count(j.id(c))) todo.push_back(j);
+  for (std::size_t i : sweep_todo(c, rows)) todo.push_back(jobs[i]);
   if (opt.max_jobs && todo.size() > opt.max_jobs) todo.resize(opt.max_jobs);
 
   const int cores = int(std::max(1u, std::thread::hardware_concurrency()));
@@ -845,12 +842,18 @@ std::string shell_word(const std::string& s) {
 
 }  // namespace
 
-std::size_t sweep_jobs_without_rows(const SweepConfig& c, const std::vector<nlohmann::json>& rows) {
+std::vector<std::size_t> sweep_todo(const SweepConfig& c, const std::vector<nlohmann::json>& rows) {
   std::set<std::string> have;
   for (const auto& r : rows) have.insert(r.value("job", ""));
-  std::size_t n = 0;
-  for (const auto& j : sweep_jobs(c)) n += have.count(j.id(c)) == 0;
-  return n;
+  const auto jobs = sweep_jobs(c);
+  std::vector<std::size_t> todo;
+  for (std::size_t i = 0; i < jobs.size(); ++i)
+    if (!have.count(jobs[i].id(c))) todo.push_back(i);
+  return todo;
+}
+
+std::size_t sweep_jobs_without_rows(const SweepConfig& c, const std::vector<nlohmann::json>& rows) {
+  return sweep_todo(c, rows).size();
 }
 
 std::string sweep_train_command(const SweepConfig& c, std::size_t k, const std::string& data_name) {

@@ -124,7 +124,9 @@ std::string sweep_ranking_markdown(const SweepConfig& c, const std::vector<nlohm
 // Each cell's episode-level balanced accuracy under every rule (rows'
 // episode_bacc_by_rule), and the mean over cells: how the rule was chosen.
 std::string sweep_rules_markdown(const SweepConfig& c, const std::vector<nlohmann::json>& rows);
-// The config's jobs that have no row in `rows` (0: the sweep is complete).
+// The config's jobs (indices into sweep_jobs(c)) that have no row in
+// `rows`: what a run still has to do; none: the sweep is complete.
+std::vector<std::size_t> sweep_todo(const SweepConfig& c, const std::vector<nlohmann::json>& rows);
 std::size_t sweep_jobs_without_rows(const SweepConfig& c, const std::vector<nlohmann::json>& rows);
 // The `plies train` command line that trains cell `k` on `data_name` as the
 // sweep trained it (deep cells: the config's non-default train options).

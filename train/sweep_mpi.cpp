@@ -14,7 +14,6 @@
 #include <chrono>
 #include <filesystem>
 #include <mutex>
-#include <set>
 #include <thread>
 
 #include "src/error.hpp"
@@ -50,11 +49,7 @@ std::vector<nlohmann::json> run_sweep_mpi(const Dataset& ds, const SweepConfig& 
     check_sweep_resume(c, ds, opt.data_path, opt.out_dir, true);
     rows = read_sweep_rows(opt.out_dir);
     drop_failed_rows(opt, rows);
-    std::set<std::string> done;
-    for (const auto& r : rows) done.insert(r.value("job", ""));
-    std::vector<std::size_t> todo;
-    for (std::size_t i = 0; i < jobs.size(); ++i)
-      if (!done.count(jobs[i].id(c))) todo.push_back(i);
+    std::vector<std::size_t> todo = sweep_todo(c, rows);
     if (opt.max_jobs && todo.size() > opt.max_jobs) todo.resize(opt.max_jobs);
 
     std::mutex mu;  // guards next, rows and the results file
