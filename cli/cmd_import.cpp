@@ -137,6 +137,10 @@ void add_import(CLI::App& app) {
     sub->add_option("--channels", *channels,
                     "Glob patterns over header names to keep as channels, comma-separated (e.g. 'b1_*'); default: all");
     sub->add_option("--classes", *classes, "Class names in order (comma-separated); other labels are errors");
+    auto exclude = std::make_shared<std::string>();
+    sub->add_option("--exclude", *exclude,
+                    "Glob patterns over DIR's file names that are not episodes, comma-separated (e.g. "
+                    "'labels_*.csv,notes.csv'); every other CSV there needs a label");
     sub->add_option("--time-column", opt->time_column,
                     "Header column of each reading's time in seconds (e.g. Unix time): stored as the timestamps, "
                     "from each episode's first reading, not as a channel");
@@ -148,6 +152,7 @@ void add_import(CLI::App& app) {
       CsvDirOptions o = *opt;
       if (sub->count("--channels")) o.channel_patterns = comma_list("--channels", *channels);
       if (sub->count("--classes")) o.classes = comma_list("--classes", *classes);
+      if (sub->count("--exclude")) o.exclude_patterns = comma_list("--exclude", *exclude);
       o.files_read = &read;
       const Dataset ds = import_csv_dir(*dir, o);
       check_outputs_spare_inputs({{"-o", *out}}, read);

@@ -263,13 +263,24 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
     label_text.push_back(y);
   }
 
-  // Every episode CSV in DIR must have a label (the labels file itself excepted).
+  // Every episode CSV in DIR must have a label (the labels file itself and
+  // --exclude's files excepted): a forgotten label is an error, not a
+  // silently smaller data set.
+  auto excluded = [&](const std::string& name) {
+    for (const auto& pat : opt.exclude_patterns)
+      if (fnmatch(pat.c_str(), name.c_str(), 0) == 0) return true;
+    return false;
+  };
+  for (std::size_t e = 0; e < files.size(); ++e)
+    if (excluded(files[e]))
+      throw Error(labels.where(e + 1) + "file '" + files[e] + "' is labelled here and matches --exclude");
   const fs::path labels_abs = fs::weakly_canonical(opt.labels_file);
   for (const auto& p : sorted_entries(dir, false)) {
     // Any case: an unlisted E12.CSV had been skipped without a word.
     if (lower(p.extension().string()) != ".csv" || fs::weakly_canonical(p) == labels_abs) continue;
-    if (!seen.count(p.filename().string()))
-      throw Error(p.string() + ": no label for this episode in " + opt.labels_file);
+    if (!seen.count(p.filename().string()) && !excluded(p.filename().string()))
+      throw Error(p.string() + ": no label for this episode in " + opt.labels_file +
+                  " (a CSV in the folder that is not an episode: --exclude '" + p.filename().string() + "')");
   }
 
   // Classes: explicit, or the sorted distinct labels (numerically if all integers).

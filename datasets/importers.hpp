@@ -48,6 +48,7 @@ struct CsvDirOptions {
   std::string label_column;              // required: column of labels_file
   std::string file_column = "file";      // column of labels_file naming the episode file
   std::vector<std::string> channel_patterns;  // glob patterns over header names; empty = all
+  std::vector<std::string> exclude_patterns;  // glob patterns over DIR's file names that are not episodes
   std::vector<std::string> classes;      // explicit class names in order; a label outside is an error
   std::string time_column;               // header column stored as /timestamps (seconds), not a channel; "" = none
   double rate_hz = 100.0;

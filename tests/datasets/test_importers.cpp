@@ -168,7 +168,15 @@ TEST(ImportCsv, BadInputsNameTheirPlace) {
   {
     const auto root = csv_tree("unlabelled_file");
     write(root / "d.csv", "x,y,t\n1,1,1\n");
-    expect_error([&] { import_csv_dir(root.string(), csv_opts(root)); }, {"d.csv", "no label"});
+    expect_error([&] { import_csv_dir(root.string(), csv_opts(root)); }, {"d.csv", "no label", "--exclude 'd.csv'"});
+    // A second labels file beside the episodes is named as not an episode;
+    // the episodes import as before, and a labelled file cannot be excluded.
+    auto o = csv_opts(root);
+    o.exclude_patterns = {"?.csv.bak", "d*.csv"};
+    const Dataset ds = import_csv_dir(root.string(), o);
+    EXPECT_EQ(ds.num_episodes(), 3u);
+    o.exclude_patterns = {"a.csv"};
+    expect_error([&] { import_csv_dir(root.string(), o); }, {"labels.csv:2", "'a.csv' is labelled here and matches --exclude"});
   }
   {
     const auto root = csv_tree("no_column");
