@@ -140,6 +140,12 @@ BENCHMARK(BM_ForestTrain)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::k
 
 // Each data set's raw copy for the peer is removed after the run (it was left in /tmp).
 int main(int argc, char** argv) {
+  plies::bench::help_if_asked(argc, argv,
+      "bench_classical_train: training the RBF SVM and the random forest on simulated readings against\n"
+      "scikit-learn's SVC and RandomForestClassifier (n_jobs 1 and 2) on the same standardised arrays.\n"
+      "Ratios: x_vs_sklearn, x_vs_sklearn_jobs2 (> 1: plies faster).\n"
+      "Settings (environment): PLIES_BENCH_SVM_READINGS (5000), PLIES_BENCH_FOREST_READINGS (18838),\n"
+      "PLIES_BENCH_PEER_REPS (3).");
   for (const char* v : {"PLIES_BENCH_SVM_READINGS", "PLIES_BENCH_FOREST_READINGS", "PLIES_BENCH_PEER_REPS"}) env_size(v, 1);
   plies::bench::peer_script("sklearn_train.py");
   return plies::bench::run_main(argc, argv, [] {

@@ -103,6 +103,10 @@ void BM_cv_paper_knn(benchmark::State& state) {
 BENCHMARK(BM_cv_paper_knn)->Arg(1)->Arg(2)->UseManualTime()->Iterations(1)->Repetitions(3)->Unit(benchmark::kSecond);
 
 int main(int argc, char** argv) {
+  plies::bench::help_if_asked(argc, argv,
+      "bench_cv: 100 random episode-grouped splits of kNN (k=10, distance) on the default simulated set,\n"
+      "the reference protocol, against scikit-learn running the same 100 folds. Ratio: speedup (> 1: plies\n"
+      "faster). No settings.");
   bench::peer_script("sklearn_cv.py");
   return bench::run_main(argc, argv, [] {
     if (g_peer_made) fs::remove_all(peer().dir);  // peer() before: listing had run the whole peer to delete its folder

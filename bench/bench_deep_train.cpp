@@ -96,6 +96,10 @@ BENCHMARK_CAPTURE(BM_TrainThroughput, gru_256x2, "gru:hidden=256,rnn=2")
 }  // namespace
 
 int main(int argc, char** argv) {
+  plies::bench::help_if_asked(argc, argv,
+      "bench_deep_train: training readings per second of plies' LibTorch trainer against PyTorch for\n"
+      "Python on the same model, batch, window and threads. Ratios: x_vs_pytorch, x_vs_pytorch_tuned.\n"
+      "Settings (environment): PLIES_BENCH_THREADS (all cores).");
   bench_threads();
   plies::bench::peer_script("pytorch_train.py");
   return plies::bench::run_main(argc, argv, [] {});

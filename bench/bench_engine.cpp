@@ -440,6 +440,12 @@ BENCHMARK(BM_PrecisionAccuracy)->Iterations(1)->Unit(benchmark::kSecond);
 }  // namespace
 
 int main(int argc, char** argv) {
+  plies::bench::help_if_asked(argc, argv,
+      "bench_engine: engine latency per reading (one push, batch 1) of every model at the reference sizes,\n"
+      "against LibTorch's TorchScript step() on the same weights, and the floor. Ratios: x_vs_libtorch\n"
+      "(BM_LibTorchStep/<model> must run earlier in the same run), x_floor.\n"
+      "Settings (environment): PLIES_BENCH_ACC_DATA, PLIES_BENCH_ACC_SPEC, PLIES_BENCH_ACC_EPOCHS (6): the\n"
+      "precision benchmark's training; PLIES_BENCH_SAVE_DIR: write the models there; PLIES_BENCH_MODEL_OUT.");
   std::error_code ec;
   if (const char* dir = std::getenv("PLIES_BENCH_SAVE_DIR"); dir && !fs::is_directory(dir, ec))
     bench::usage_error(std::string("PLIES_BENCH_SAVE_DIR: ") + dir + " is not a folder");

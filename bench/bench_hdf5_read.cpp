@@ -101,6 +101,10 @@ BENCHMARK(BM_ReadDataset)->Unit(benchmark::kMillisecond)->MinTime(2.0)->UseRealT
 }  // namespace
 
 int main(int argc, char** argv) {
+  plies::bench::help_if_asked(argc, argv,
+      "bench_hdf5_read: reading a dataset file back (plies read_dataset) against h5py reading the same\n"
+      "arrays into numpy, and the memcpy floor. Ratio: x_vs_h5py; floor_ms.\n"
+      "Settings (environment): PLIES_BENCH_READINGS (1000000 readings of 15 channels).");
   bench_readings();
   plies::bench::peer_script("h5py_read.py");
   return plies::bench::run_main(argc, argv, [] {

@@ -205,6 +205,10 @@ BENCHMARK_CAPTURE(BM_knn_nanoflann, leaf32, 32)->Arg(18838)->Arg(1000000)->Unit(
 BENCHMARK(BM_knn_batch)->Arg(18838)->Unit(benchmark::kMillisecond);
 
 int main(int argc, char** argv) {
+  plies::bench::help_if_asked(argc, argv,
+      "bench_knn: one-reading kNN prediction (brute SIMD and KD-tree) against scikit-learn's\n"
+      "KNeighborsClassifier.predict, at 18,838 and 1,000,000 training readings. Ratio: speedup; floor_us.\n"
+      "No settings.");
   plies::bench::peer_script("sklearn_knn_single.py");
   return plies::bench::run_main(argc, argv, [] {});
 }

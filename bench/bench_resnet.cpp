@@ -316,6 +316,10 @@ void BM_Infer(benchmark::State& state) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  plies::bench::help_if_asked(argc, argv,
+      "bench_resnet: ResNet-18 (the image baseline) training images/s and inference ms per frame against\n"
+      "PyTorch + torchvision on the same model, batch, size and threads. Ratio: x_vs_pytorch.\n"
+      "Settings: --quick (56 x 56 only), PLIES_BENCH_THREADS (all cores).");
   plies::bench::peer_script("resnet_peer.py");
   bool quick = false;
   std::vector<char*> args;

@@ -145,6 +145,10 @@ BENCHMARK(BM_ParseStream)->Unit(benchmark::kMillisecond)->UseRealTime();
 }  // namespace
 
 int main(int argc, char** argv) {
+  plies::bench::help_if_asked(argc, argv,
+      "bench_sensor_parse: parsing the ReSkin board's byte stream against the Python driver's parser on\n"
+      "the same bytes, and the memcpy floor. Ratio: x_vs_python; floor_ns_per_packet.\n"
+      "Settings (environment): PLIES_BENCH_PACKETS (400000).");
   bench_packets();
   plies::bench::peer_script("reskin_python_driver.py");
   return plies::bench::run_main(argc, argv, [] {

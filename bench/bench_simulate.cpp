@@ -57,4 +57,10 @@ BENCHMARK(BM_SimulateGrasp)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
-int main(int argc, char** argv) { return plies::bench::run_main(argc, argv, [] {}); }
+int main(int argc, char** argv) {
+  plies::bench::help_if_asked(argc, argv,
+      "bench_simulate: simulator throughput, readings per second for a 1,000,000-reading set and for one\n"
+      "grasp. Counter: x_realtime (sensor seconds per wall second at 400 Hz). No peer: no public simulator\n"
+      "of this sensor exists. No settings.");
+  return plies::bench::run_main(argc, argv, [] {});
+}

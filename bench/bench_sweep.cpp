@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <thread>
 
+#include "bench/bench_util.hpp"
 #include "src/hdf5_store.hpp"
 #include "train/sweep.hpp"
 
@@ -71,6 +72,9 @@ BENCHMARK_CAPTURE(BM_Sweep, seq_threads, 1, 0)->Unit(benchmark::kSecond)->Iterat
 }  // namespace
 
 int main(int argc, char** argv) {
+  plies::bench::help_if_asked(argc, argv,
+      "bench_sweep [DATA.h5]: the same 4 cells x 3 folds sweep with one job per core against the jobs one\n"
+      "after another. Counter: jobs_per_s of each arm. DATA.h5 defaults to a simulated set it writes.");
   benchmark::Initialize(&argc, argv);
   // One optional DATA.h5; a flag left after Initialize is a typo of one of
   // its own (it had been read as the data path).

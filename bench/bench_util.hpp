@@ -103,6 +103,22 @@ inline void peer_failed(benchmark::State& state, const std::string& peer) {
                           .c_str());
 }
 
+// `--help`: what this binary measures, against which peer, and its
+// settings, then Google Benchmark's own flags (the library's list alone had
+// said none of it). Called first in main(), before any setting is checked.
+inline void help_if_asked(int argc, char** argv, const char* what) {
+  for (int i = 1; i < argc; ++i)
+    if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-h") == 0) {
+      std::printf("%s\nbench/README.md has the figures and how to read them. Google Benchmark's flags:\n\n", what);
+      std::fflush(stdout);
+      int n = 2;
+      char help[] = "--help";
+      char* args[] = {argv[0], help, nullptr};
+      benchmark::Initialize(&n, args);  // prints the flags and exits 0
+      std::exit(0);
+    }
+}
+
 // main() for the binaries that clean up after their run (they check their
 // settings and peer scripts before it, so a usage error leaves nothing in
 // /tmp): unknown flags are a
