@@ -11,6 +11,7 @@
 #include "sensor/board_emulator.hpp"
 #include "src/error.hpp"
 #include "src/hdf5_store.hpp"
+#include "src/number_text.hpp"
 
 namespace plies::cli {
 
@@ -21,7 +22,7 @@ void on_signal(int) { g_stop = true; }
 
 struct EmulateOptions {
   std::string replay, link, faults = "none", variant = "binary";
-  double rate = 400, duration = 0, temperature = 30;
+  double rate = 400, duration = 0, temperature = 30, wait_reader = 0;
   bool loop = false;
   uint64_t seed = 1;
   int chips = 0;
@@ -54,11 +55,15 @@ void emulate(const EmulateOptions& o) {
   eo.seed = o.seed;
   eo.link = o.link;
   eo.temperature_c = o.temperature;
+  if (o.wait_reader > 0) eo.wait_reader_s = o.wait_reader;
   sensor::BoardEmulator em(fluxes.data(), ds.num_readings(), eo);
   std::printf("plies emulate: a %d-chip board (%s variant) on %s, linked at %s: %zu readings at %g Hz%s\n",
               eo.format.chips, o.variant.c_str(), em.device().c_str(), o.link.c_str(), ds.num_readings(), o.rate,
               o.loop ? ", looping" : "");
-  std::printf("waiting for a reader to open %s (Ctrl-C stops)\n", o.link.c_str());
+  if (o.wait_reader > 0)
+    std::printf("waiting up to %g s for a reader to open %s (Ctrl-C stops)\n", o.wait_reader, o.link.c_str());
+  else
+    std::printf("waiting for a reader to open %s (Ctrl-C stops)\n", o.link.c_str());
   std::fflush(stdout);
   em.set_on_status([](const std::string& m) {
     std::printf("plies emulate: %s\n", m.c_str());
@@ -66,7 +71,7 @@ void emulate(const EmulateOptions& o) {
   });
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
-  em.run(&g_stop);
+  const bool finished = em.run(&g_stop);
   const auto& c = em.counters();
   std::printf("sent %llu packets whole, %llu bytes; faults: %llu garbage bursts (%llu bytes), %llu splits, %llu merges, "
               "%llu CR LF inside floats, %llu stalls, %llu disconnects (%llu bytes cut)\n",
@@ -74,6 +79,11 @@ void emulate(const EmulateOptions& o) {
               (unsigned long long)c.garbage_bytes, (unsigned long long)c.splits, (unsigned long long)c.merges,
               (unsigned long long)c.crlf, (unsigned long long)c.stalls, (unsigned long long)c.disconnects,
               (unsigned long long)c.cut_bytes);
+  // Given up on a reader (not stopped by a signal): a scripted run that
+  // waits on this process learns that its reader never came.
+  if (!finished && !g_stop)
+    throw Error("no reader had " + o.link + " open for " + number_text(o.wait_reader) +
+                " s (--wait-reader); the board stopped");
 }
 
 }  // namespace
@@ -85,7 +95,8 @@ void add_emulate(CLI::App& app) {
       "stream at the board's rate, behind a symlink that stays put when the board is \"replugged\". Temperatures, "
       "which datasets do not keep, are made up (a slow course around --temperature). Streaming starts when a reader "
       "opens the link and pauses while none has it open; --duration counts the seconds streamed, not the pauses, "
-      "so a board left with no reader waits for the next one (Ctrl-C or SIGTERM stops it).\n"
+      "so a board left with no reader waits for the next one (Ctrl-C or SIGTERM stops it; --wait-reader S gives up "
+      "after S seconds without one, exit 1).\n"
       "Faults (--faults, rates per second): garbage (random bytes between packets), split (one packet in several "
       "writes), merge (several packets in one write), crlf (CR LF bytes inside a float), stall (the board stops for "
       "stall-s seconds, then sends the backlog), disconnect=T1;T2 (unplugged at those seconds for disconnect-s; "
@@ -101,6 +112,10 @@ void add_emulate(CLI::App& app) {
       ->required()->check(non_empty_path());
   sub->add_option("--rate", o->rate, "Packets per second")->capture_default_str()->check(finite_number(0, true));
   sub->add_option("--duration", o->duration, "Seconds to stream (0 = one pass over the readings)")
+      ->capture_default_str()->check(finite_number(0));
+  sub->add_option("--wait-reader", o->wait_reader,
+                  "Give up, exit 1, when no reader has the link open for this many seconds, at the start or after a "
+                  "reader closed it (0 = wait for ever)")
       ->capture_default_str()->check(finite_number(0));
   sub->add_flag("--loop", o->loop, "Wrap around the readings until --duration or Ctrl-C");
   sub->add_option("--faults", o->faults, "Faults to inject, e.g. 'garbage=2,split=5,merge=5,crlf=5,stall=0.5,disconnect=20;40' (quoted: ';'), or all")

@@ -280,6 +280,16 @@ TEST(CliSensor, BadPortsAndStreamsAreOneLineErrors) {
     EXPECT_EQ(count_lines(r.output), 2) << r.output;  // the greeting, then the one-line error
     EXPECT_NE(r.output.find(want), std::string::npos) << r.output;
   }
+
+  // A board whose reader never comes gives up after --wait-reader, exit 1
+  // (it had waited for ever: a script's `wait` on it hung).
+  const std::string lonely = (d / "lonely").string();
+  const RunResult alone = run(plies_bin() + " emulate --replay " + data + " --link " + lonely + " --wait-reader 0.3");
+  EXPECT_EQ(alone.exit_code, 1) << alone.output;
+  EXPECT_NE(alone.output.find("plies: error: no reader had " + lonely + " open for 0.3 s (--wait-reader)"),
+            std::string::npos)
+      << alone.output;
+  EXPECT_FALSE(fs::exists(fs::symlink_status(lonely))) << "the link is left behind";
 }
 
 namespace {
