@@ -111,10 +111,11 @@ void add_sweep(CLI::App& app) {
       return;
     }
     bool root = true;
+    SweepRunOptions run_opt = *opt;
+    run_opt.on_start = [&] { note_classes_in_one_group("sweep", ds, c.group_column); };  // by the rank that reports
     std::vector<nlohmann::json> rows =
-        launched_by_mpi() ? run_sweep_mpi(ds, c, *opt, root) : run_sweep(ds, c, *opt);
+        launched_by_mpi() ? run_sweep_mpi(ds, c, run_opt, root) : run_sweep(ds, c, run_opt);
     if (!root) return;
-    note_classes_in_one_group("sweep", ds, c.group_column);  // by the rank that reports
     // A sweep rerun from its own DIR/config.json keeps that file as the user wrote it.
     std::error_code ec;
     if (cfg_path.empty() || !std::filesystem::equivalent(in_dir("config.json"), cfg_path, ec))

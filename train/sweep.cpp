@@ -564,6 +564,7 @@ std::vector<nlohmann::json> run_sweep(const Dataset& ds, const SweepConfig& c, c
   std::vector<SweepJob> todo;
   for (std::size_t i : sweep_todo(c, rows)) todo.push_back(jobs[i]);
   if (opt.max_jobs && todo.size() > opt.max_jobs) todo.resize(opt.max_jobs);
+  if (opt.on_start) opt.on_start();
 
   const int cores = int(std::max(1u, std::thread::hardware_concurrency()));
   const int tpj = std::max(1, opt.threads_per_job);

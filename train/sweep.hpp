@@ -12,6 +12,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -72,6 +73,11 @@ struct SweepRunOptions {
   std::size_t max_jobs = 0; // run at most this many new jobs, then stop (0 = all): time-slicing, tests
   bool retry_failed = false;  // rerun the jobs whose row says "failed" (a transient failure: memory, a killed peer)
   bool progress = true;
+  // Called once, by the process that reports, when the data, the splits and
+  // the resume check have passed and the jobs are about to run: the CLI's
+  // notes on the data go there, so they come before hours of jobs and a
+  // refusal before it stays a one-line error.
+  std::function<void()> on_start;
 };
 
 // Everything one job's row holds, computed on this rank. Never throws for a

@@ -51,6 +51,7 @@ std::vector<nlohmann::json> run_sweep_mpi(const Dataset& ds, const SweepConfig& 
     drop_failed_rows(opt, rows);
     std::vector<std::size_t> todo = sweep_todo(c, rows);
     if (opt.max_jobs && todo.size() > opt.max_jobs) todo.resize(opt.max_jobs);
+    if (opt.on_start) opt.on_start();
 
     std::mutex mu;  // guards next, rows and the results file
     std::size_t next = 0;
