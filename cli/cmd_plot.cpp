@@ -56,6 +56,10 @@ void plot_episodes(const EpisodePlotOptions& o) {
                 " (--nth counts from 0; the most episodes of one class: " + std::to_string(most) + ")");
   make_output_directory(o.out_dir);
   const std::size_t C = ds.num_channels();
+  // A magnetometer is drawn per chip as the change from its approach; other
+  // channels as they are (their start is no rest state).
+  const plot::ChannelLayout layout = plot::channel_panels(ds.channels);
+  const bool relative = layout.magnetometer && !o.raw;
   const std::string tag = ds.is_simulated() ? " [simulated]" : "";
   std::vector<plot::Panel> overview;
   for (std::size_t k = 0; k < ds.num_classes(); ++k) {
@@ -68,7 +72,7 @@ void plot_episodes(const EpisodePlotOptions& o) {
     // Baseline: mean of the first 0.25 s (the approach, no contact).
     const std::size_t nb = std::max<std::size_t>(1, std::min(n, std::size_t(0.25 * ds.rate_hz)));
     std::vector<double> base(C, 0.0);
-    if (!o.raw)
+    if (relative)
       for (std::size_t i = 0; i < nb; ++i)
         for (std::size_t c = 0; c < C; ++c) base[c] += ds.reading(b + i)[c] / double(nb);
     std::vector<double> t(n);
@@ -83,14 +87,12 @@ void plot_episodes(const EpisodePlotOptions& o) {
         }
     char span[96] = "";
     if (g0 >= 0) std::snprintf(span, sizeof span, ", grasp %.2f-%.2f s", g0, g1);
-    const std::string ylab = o.raw ? "B (uT)" : "B - B(start) (uT)";
+    const std::string ylab = !layout.magnetometer ? "value" : relative ? "B - B(start) (uT)" : "B (uT)";
     plot::Panel all{ds.classes[k] + " (episode " + std::to_string(e) + span + ")" + tag, "time (s)", ylab, {}};
-    // Per-chip panels: chips are channel triples when C is a multiple of 3.
-    const std::size_t per = C % 3 == 0 ? 3 : C;
     std::vector<plot::Panel> chips;
-    for (std::size_t c0 = 0; c0 < C; c0 += per) {
-      plot::Panel p{"chip " + std::to_string(c0 / per) + ": " + ds.classes[k] + tag, "time (s)", ylab, {}};
-      for (std::size_t c = c0; c < c0 + per; ++c) {
+    for (const plot::ChannelPanel& cp : layout.panels) {
+      plot::Panel p{cp.title + ": " + ds.classes[k] + tag, "time (s)", ylab, {}};
+      for (std::size_t c = cp.first; c < cp.first + cp.count; ++c) {
         plot::Series s{ds.channels[c], t, std::vector<double>(n)};
         for (std::size_t i = 0; i < n; ++i) s.y[i] = ds.reading(b + i)[c] - base[c];
         p.series.push_back(s);
@@ -256,12 +258,15 @@ void add_plot(CLI::App& app) {
   plt->require_subcommand(1);
   auto* sub = plt->add_subcommand("episodes",
                                   "The channels of one episode per class over time: episode_<class>.png (one panel "
-                                  "per chip) and episodes_overview.png.\nExample: plies plot episodes gray.h5 -o docs/img/");
+                                  "per chip of a magnetometer's x/y/z triples, else up to 4 channels a panel) and "
+                                  "episodes_overview.png.\nExample: plies plot episodes gray.h5 -o docs/img/");
   auto o = std::make_shared<EpisodePlotOptions>();
   sub->add_option("DATA", o->data, "Dataset file (.h5)")->required();
   sub->add_option("-o,--output", o->out_dir, "Output directory (made if missing)")->check(non_empty_path())->required();
   sub->add_option("--nth", o->nth, "Plot the n-th episode of each class (0 = first)")->capture_default_str()->check(whole_number(0));
-  sub->add_flag("--raw", o->raw, "Absolute values (default: change from the episode's first 0.25 s)");
+  sub->add_flag("--raw", o->raw,
+                "A magnetometer's absolute values (default: the change from the episode's first 0.25 s, its "
+                "approach); other channels are always drawn as they are");
   sub->callback([o] {
     check_output_folder("-o", o->out_dir);
     plot_episodes(*o);

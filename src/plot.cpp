@@ -3,6 +3,7 @@
 #include "src/plot.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -394,6 +395,41 @@ void write_bar_chart(const std::string& png_path, const std::vector<std::string>
   cv::line(img, {ax.area.x, zero_y}, {ax.area.x + ax.area.width, zero_y}, kAxis, 1);
   draw_legend(img, names, ax.area.x + ax.area.width + 14, ax.area.y, plot_h, true);
   save_png(png_path, img);
+}
+
+ChannelLayout channel_panels(const std::vector<std::string>& channels) {
+  const std::size_t C = channels.size();
+  // A triple is <prefix>x, <prefix>y, <prefix>z with one prefix (any case).
+  auto triple_prefix = [&](std::size_t c0, std::string& prefix) {
+    for (std::size_t j = 0; j < 3; ++j) {
+      const std::string& n = channels[c0 + j];
+      if (n.empty() || std::tolower(static_cast<unsigned char>(n.back())) != "xyz"[j]) return false;
+      if (j == 0) prefix = n.substr(0, n.size() - 1);
+      else if (n.compare(0, n.size() - 1, prefix) != 0) return false;
+    }
+    return true;
+  };
+  ChannelLayout out;
+  out.magnetometer = C > 0 && C % 3 == 0;
+  std::vector<ChannelPanel> chips;
+  for (std::size_t c0 = 0; out.magnetometer && c0 < C; c0 += 3) {
+    std::string prefix;
+    out.magnetometer = triple_prefix(c0, prefix);
+    while (!prefix.empty() && (prefix.back() == '_' || prefix.back() == '-' || prefix.back() == '.')) prefix.pop_back();
+    chips.push_back({prefix.empty() ? "chip " + std::to_string(c0 / 3) : prefix, c0, 3});
+  }
+  if (out.magnetometer) {
+    out.panels = std::move(chips);
+    return out;
+  }
+  // At most 4 lines a panel, the panels as even as that allows (10: 4, 3, 3).
+  const std::size_t n_panels = (C + 3) / 4;
+  for (std::size_t p = 0, c0 = 0; p < n_panels; ++p) {
+    const std::size_t count = (C - c0 + (n_panels - p) - 1) / (n_panels - p);
+    out.panels.push_back({count == 1 ? channels[c0] : channels[c0] + " .. " + channels[c0 + count - 1], c0, count});
+    c0 += count;
+  }
+  return out;
 }
 
 }  // namespace plies::plot

@@ -14,6 +14,7 @@
 // skipped (line plots break the line there).
 #pragma once
 
+#include <cstddef>
 #include <string>
 #include <vector>
 
@@ -54,6 +55,22 @@ struct BarGroup {
 // Grouped bar chart: one cluster per category, one bar per group, legend of groups.
 void write_bar_chart(const std::string& png_path, const std::vector<std::string>& categories,
                      const std::vector<BarGroup>& groups, const std::string& title, const std::string& ylabel);
+
+// How a dataset's channels are split into panels. A magnetometer's channels
+// come as triples named <prefix>x, <prefix>y, <prefix>z (m0_x m0_y m0_z, or
+// b1_m4_x ...): one panel per chip, titled by the prefix ("m0"). Any other
+// channels (a microphone's cepstra, a force sensor's axes) are drawn as they
+// are, at most 4 to a panel, titled by the first and last name: a panel
+// titled "chip" and an axis in uT had been drawn for them too.
+struct ChannelPanel {
+  std::string title;
+  std::size_t first = 0, count = 0;
+};
+struct ChannelLayout {
+  bool magnetometer = false;
+  std::vector<ChannelPanel> panels;
+};
+ChannelLayout channel_panels(const std::vector<std::string>& channels);
 
 // Tick positions ("nice" numbers: 1, 2, 5 x 10^k) covering [lo, hi] with
 // about `target` ticks. Exposed for tests.

@@ -107,3 +107,31 @@ TEST(Plot, BadInputThrowsErrorNamingTheFile) {
   }
   EXPECT_FALSE(fs::exists(p));
 }
+
+// A magnetometer's x/y/z triples are one panel per chip, named by the prefix;
+// anything else is drawn in panels of at most 4 channels, none called a chip.
+TEST(Plot, ChannelPanelsFollowTheChannelNames) {
+  using plot::channel_panels;
+  const auto mag = channel_panels({"b0_m0_x", "b0_m0_y", "b0_m0_z", "b0_m1_X", "b0_m1_Y", "b0_m1_Z"});
+  EXPECT_TRUE(mag.magnetometer);
+  ASSERT_EQ(mag.panels.size(), 2u);
+  EXPECT_EQ(mag.panels[1].title, "b0_m1");
+  EXPECT_EQ(mag.panels[1].first, 3u);
+  EXPECT_EQ(mag.panels[1].count, 3u);
+  EXPECT_EQ(channel_panels({"x", "y", "z"}).panels.at(0).title, "chip 0");
+
+  std::vector<std::string> cepstra;
+  for (int c = 0; c < 12; ++c) cepstra.push_back("c" + std::to_string(c));  // 12 = 4 triples, but not x/y/z
+  const auto jv = channel_panels(cepstra);
+  EXPECT_FALSE(jv.magnetometer);
+  ASSERT_EQ(jv.panels.size(), 3u);
+  EXPECT_EQ(jv.panels[0].title, "c0 .. c3");
+  const auto ten = channel_panels({"a", "b", "c", "d", "e", "f", "g", "h", "i", "j"});
+  ASSERT_EQ(ten.panels.size(), 3u);
+  EXPECT_EQ(ten.panels[0].count + ten.panels[1].count + ten.panels[2].count, 10u);
+  EXPECT_EQ(ten.panels[2].count, 3u);
+  EXPECT_EQ(ten.panels[2].first, 7u);
+  // A triple whose prefixes differ is not a chip.
+  EXPECT_FALSE(channel_panels({"m0_x", "m1_y", "m0_z"}).magnetometer);
+  EXPECT_EQ(channel_panels({"force"}).panels.at(0).title, "force");
+}
