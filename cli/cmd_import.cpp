@@ -35,8 +35,15 @@ std::vector<std::string> comma_list(const std::string& flag, const std::string& 
 }  // namespace
 
 static void report(const Dataset& ds, const std::string& out) {
-  std::printf("wrote %s: %s, %s, %s, %s, %g Hz\n", out.c_str(), count_of((long long)ds.num_episodes(), "episode").c_str(),
-              count_of((long long)ds.num_readings(), "reading").c_str(),
+  // The labelled share, when some readings are outside the grasp (reskin's 0, --labelled-column).
+  const std::string labelled =
+      ds.reading_labels.empty()
+          ? ""
+          : " (" + std::to_string(std::count_if(ds.reading_labels.begin(), ds.reading_labels.end(),
+                                                [](int32_t y) { return y != kUnlabelled; })) +
+                " labelled)";
+  std::printf("wrote %s: %s, %s%s, %s, %s, %g Hz\n", out.c_str(), count_of((long long)ds.num_episodes(), "episode").c_str(),
+              count_of((long long)ds.num_readings(), "reading").c_str(), labelled.c_str(),
               count_of((long long)ds.num_channels(), "channel").c_str(),
               count_of((long long)ds.num_classes(), "class", "classes").c_str(), ds.rate_hz);
   // What is legal but is most often a slip in the labels or the files: said, not refused.
@@ -144,6 +151,10 @@ void add_import(CLI::App& app) {
     sub->add_option("--time-column", opt->time_column,
                     "Header column of each reading's time in seconds (e.g. Unix time): stored as the timestamps, "
                     "from each episode's first reading, not as a channel");
+    sub->add_option("--labelled-column", opt->labelled_column,
+                    "Header column of 0/1 in each episode CSV: 1 marks a reading of the labelled grasp (it carries the "
+                    "episode's label), 0 one outside it (the approach, the release: unlabelled, as plies simulate "
+                    "marks them); not a channel. Default: every reading has its episode's label");
     sub->add_option("--rate", opt->rate_hz, "Sampling rate in Hz")->capture_default_str()->check(finite_number(0, true));
     sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(dataset_path())->required();
     add_frame_options(sub, opt->frames, "FRAMES/<episode file stem>/ (e.g. FRAMES/seq_002/ for seq_002.csv)");

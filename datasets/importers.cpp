@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#include <string_view>
 #include <set>
 
 #include "datasets/frames.hpp"
@@ -310,6 +311,8 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
   std::vector<std::size_t> picked;  // header columns kept as channels
   std::vector<std::string> header;  // header of the first episode, every file must match
   std::size_t time_col = SIZE_MAX;  // --time-column's index in the header
+  std::size_t mask_col = SIZE_MAX;  // --labelled-column's index in the header
+  std::vector<int32_t> row_labels;
   std::vector<float> rows;
   std::vector<double> times;
   for (std::size_t e = 0; e < files.size(); ++e) {
@@ -329,16 +332,21 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
     std::vector<std::string> h(csv.row(0).begin(), csv.row(0).end());
     if (e == 0) {
       header = h;
-      if (!opt.time_column.empty()) {
-        time_col = std::size_t(std::find(h.begin(), h.end(), opt.time_column) - h.begin());
-        if (time_col == h.size()) {
+      auto header_column = [&](const std::string& name, const char* flag) {
+        const auto c = std::size_t(std::find(h.begin(), h.end(), name) - h.begin());
+        if (c == h.size()) {
           std::string have;
-          for (const auto& c : h) have += (have.empty() ? "" : ", ") + c;
-          throw Error(csv.where(0) + "no column '" + opt.time_column + "' (--time-column; columns: " + have + ")");
+          for (const auto& x : h) have += (have.empty() ? "" : ", ") + x;
+          throw Error(csv.where(0) + "no column '" + name + "' (" + flag + "; columns: " + have + ")");
         }
-      }
+        return c;
+      };
+      if (!opt.time_column.empty()) time_col = header_column(opt.time_column, "--time-column");
+      if (!opt.labelled_column.empty()) mask_col = header_column(opt.labelled_column, "--labelled-column");
+      if (mask_col != SIZE_MAX && mask_col == time_col)
+        throw UsageError("--labelled-column and --time-column name the same column '" + opt.time_column + "'");
       for (std::size_t c = 0; c < h.size(); ++c) {
-        if (c == time_col) continue;
+        if (c == time_col || c == mask_col) continue;
         bool keep = opt.channel_patterns.empty();
         for (const auto& pat : opt.channel_patterns) keep |= fnmatch(pat.c_str(), h[c].c_str(), 0) == 0;
         if (keep) picked.push_back(c);
@@ -382,6 +390,7 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
     if (csv.rows() < 2) throw Error(file.string() + ": empty episode (a header but no readings)");
     rows.clear();
     times.clear();
+    row_labels.clear();
     for (std::size_t r = 1; r < csv.rows(); ++r) {
       if (csv.row(r).size() != header.size())
         throw Error(csv.where(r) + "has " + std::to_string(csv.row(r).size()) + " columns, expected " +
@@ -396,11 +405,23 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
                       std::string(csv.row(r)[time_col]) + " is before the previous reading's time (--time-column must not decrease)");
         times.push_back(t);
       }
+      if (mask_col != SIZE_MAX) {
+        // 1: inside the labelled grasp (the episode's label); 0: outside it.
+        const std::string_view v = csv.row(r)[mask_col];
+        if (v != "0" && v != "1")
+          throw Error(csv.where(r) + "column " + std::to_string(mask_col + 1) + " (" + header[mask_col] + "): '" +
+                      std::string(v) + "' is not 0 or 1 (--labelled-column: 1 marks a reading of the labelled grasp)");
+        row_labels.push_back(v == "1" ? it->second : kUnlabelled);
+      }
     }
     for (std::size_t i = 1; i < times.size(); ++i) times[i] -= times[0];
     if (!times.empty()) times[0] = 0;
-    ds.add_episode(rows.data(), csv.rows() - 1, it->second, times.empty() ? nullptr : times.data());
+    ds.add_episode(rows.data(), csv.rows() - 1, it->second, times.empty() ? nullptr : times.data(),
+                   row_labels.empty() ? nullptr : row_labels.data());
   }
+  // Every reading labelled: the episode labels say it all (as import reskin keeps it).
+  if (std::none_of(ds.reading_labels.begin(), ds.reading_labels.end(), [](int32_t y) { return y == kUnlabelled; }))
+    ds.reading_labels.clear();
 
   // Remaining columns of the labels file: per-episode metadata, numeric when every value is.
   for (std::size_t c = 0; c < head.size(); ++c) {

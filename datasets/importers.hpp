@@ -51,6 +51,7 @@ struct CsvDirOptions {
   std::vector<std::string> exclude_patterns;  // glob patterns over DIR's file names that are not episodes
   std::vector<std::string> classes;      // explicit class names in order; a label outside is an error
   std::string time_column;               // header column stored as /timestamps (seconds), not a channel; "" = none
+  std::string labelled_column;           // header column of 0/1: 1 = a reading of the labelled grasp, 0 = unlabelled; "" = all labelled
   double rate_hz = 100.0;
   FrameImportOptions frames;
   std::vector<std::string>* files_read = nullptr;  // if set, receives every file read (the CLI's overwrite check)

@@ -119,6 +119,36 @@ TEST(ImportCsv, StringLabelsAndMetadata) {
   EXPECT_EQ(ds.meta("cloth")->texts[1], "white");
 }
 
+// --labelled-column: a 0/1 column marks each reading inside (1, the
+// episode's label) or outside (0, unlabelled) the labelled grasp, and is
+// not a channel; a value other than 0 or 1 names its file, line and column.
+TEST(ImportCsv, LabelledColumnMarksTheGraspReadings) {
+  const auto root = csv_tree("labelled");
+  write(root / "a.csv", "x,y,t,g\n1,2,0,0\n3,4,1,1\n");
+  write(root / "b.csv", "x,y,t,g\n5,6,0,1\n");
+  write(root / "c.csv", "x,y,t,g\n7,8,0,1\n9,10,1,0\n");
+  auto o = csv_opts(root);
+  o.channel_patterns.clear();
+  o.time_column = "t";
+  o.labelled_column = "g";
+  const Dataset ds = import_csv_dir(root.string(), o);
+  EXPECT_EQ(ds.channels, (std::vector<std::string>{"x", "y"}));
+  EXPECT_EQ(ds.reading_labels, (std::vector<int32_t>{kUnlabelled, 1, 0, 1, kUnlabelled}));  // a, c up (1), b down (0)
+  EXPECT_EQ(ds.labelled_range(0), (std::pair<std::size_t, std::size_t>{1, 2}));
+
+  // Every reading marked 1: the episode labels say it all, as without the column.
+  write(root / "a.csv", "x,y,t,g\n1,2,0,1\n3,4,1,1\n");
+  write(root / "c.csv", "x,y,t,g\n7,8,0,1\n9,10,1,1\n");
+  EXPECT_TRUE(import_csv_dir(root.string(), o).reading_labels.empty());
+
+  write(root / "c.csv", "x,y,t,g\n7,8,0,1\n9,10,1,yes\n");
+  expect_error([&] { import_csv_dir(root.string(), o); }, {"c.csv:3", "column 4 (g)", "'yes' is not 0 or 1"});
+  o.labelled_column = "grasp";
+  expect_error([&] { import_csv_dir(root.string(), o); }, {"a.csv:1", "no column 'grasp' (--labelled-column"});
+  o.labelled_column = "t";
+  EXPECT_THROW(import_csv_dir(root.string(), o), UsageError);
+}
+
 // --time-column: the clock is the timestamps (seconds from each episode's
 // first reading, in double: Unix time in a float channel lost its
 // milliseconds and read as a constant), not a channel.
