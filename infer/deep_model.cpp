@@ -1,6 +1,8 @@
 #include "infer/deep_model.hpp"
 
+#include <climits>
 #include <cmath>
+#include <cstdint>
 
 #include "src/error.hpp"
 
@@ -40,21 +42,28 @@ DeepArch DeepArch::from_json(const nlohmann::json& j, const std::string& where) 
   auto get_int = [&](const char* key, int lo, int hi) {
     if (!j.contains(key) || !j[key].is_number_integer())
       throw Error(where + ": architecture field '" + key + "' is missing or not an integer");
-    const int v = j[key].get<int>();
+    // Read wide: get<int> had cut 2^40 to 0 in the message.
+    const int64_t v = j[key].is_number_unsigned() && j[key].get<uint64_t>() > uint64_t(INT64_MAX)
+                          ? INT64_MAX
+                          : j[key].get<int64_t>();
     if (v < lo || v > hi)
       throw Error(where + ": architecture field '" + key + "' = " + std::to_string(v) + ", expected " +
                   std::to_string(lo) + ".." + std::to_string(hi));
-    return v;
+    return int(v);
   };
   if (!j.contains("arch") || !j["arch"].is_string() || !parse_deep_kind(j["arch"].get<std::string>(), a.kind))
     throw Error(where + ": unknown or missing deep architecture name");
   a.channels = get_int("channels", 1, 1 << 16);
   a.classes = get_int("classes", 2, 1 << 16);
-  a.conv = get_int("conv", 0, 64);
+  // What each kind has at least one of: a file that says 0 recurrent layers
+  // had opened as a cnn without its LSTM and predicted otherwise.
+  a.conv = get_int("conv", a.has_conv() ? 1 : 0, 64);
   a.kernel = get_int("kernel", 1, 1024);
   a.hidden = get_int("hidden", 1, 1 << 16);
-  a.layers = get_int("layers", 0, 64);
+  a.layers = get_int("layers", a.has_rnn() || a.kind == DeepKind::Mlp ? 1 : 0, 64);
   a.window = get_int("window", 1, 1 << 20);
+  if (j.contains("dropout") && !j["dropout"].is_number())
+    throw Error(where + ": architecture field 'dropout' is not a number");
   a.dropout = j.value("dropout", 0.0f);
   return a;
 }
@@ -122,9 +131,13 @@ DeepModel deep_model_from_file(const ModelFile& f) {
   DeepModel m;
   if (!f.config.contains("arch")) throw Error(where + ": no architecture in the model file");
   m.arch = DeepArch::from_json(f.config["arch"], where);
-  m.spec = f.config.value("spec", m.arch.name());
-  m.classes = f.config.value("classes", std::vector<std::string>{});
-  m.channels = f.config.value("channels", std::vector<std::string>{});
+  try {  // a hand-edited header: a number where a name belongs is this file's error, not a json type_error
+    m.spec = f.config.value("spec", m.arch.name());
+    m.classes = f.config.value("classes", std::vector<std::string>{});
+    m.channels = f.config.value("channels", std::vector<std::string>{});
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(where + ": the model's spec, classes or channels are not text (" + e.what() + ")");
+  }
   if (int(m.classes.size()) != m.arch.classes || int(m.channels.size()) != m.arch.channels)
     throw Error(where + ": class or channel names do not match the architecture's sizes");
   m.training = f.config.value("training", nlohmann::json::object());
@@ -140,6 +153,13 @@ DeepModel deep_model_from_file(const ModelFile& f) {
     for (float w : m.weights[name])
       if (!std::isfinite(w)) throw Error(where + ": weight tensor '" + name + "' holds NaN or inf; the file is damaged");
   }
+  // Every tensor is one the architecture reads: one left over means the
+  // header and the weights disagree (an edited header), not a smaller model.
+  for (const auto& [name, t] : f.tensors)
+    if (!m.weights.count(name) && name != "scaler.mean" && name != "scaler.scale" && name != kModelChecksumTensor)
+      throw Error(where + ": tensor '" + name + "' is not one a " + m.arch.name() + " of these sizes has (conv " +
+                  std::to_string(m.arch.conv) + ", layers " + std::to_string(m.arch.layers) +
+                  "): the header and the weights disagree");
   return m;
 }
 

@@ -169,7 +169,13 @@ std::shared_ptr<const EngineModel> EngineModel::from_file(const ModelFile& f, En
 }
 
 std::shared_ptr<const EngineModel> EngineModel::load(const std::string& path, EngineOptions opt) {
-  return from_file(read_model_file(path), opt);
+  try {
+    return from_file(read_model_file(path), opt);
+  } catch (const nlohmann::json::exception& e) {
+    // A header field of the wrong type that no check above names: still this
+    // file's plies::Error, never a json exception past the caller's catch.
+    throw Error(path + ": the model's header does not read (" + e.what() + ")");
+  }
 }
 
 std::size_t EngineModel::weight_bytes() const {

@@ -190,6 +190,7 @@ void write_model_file(const ModelFile& m, const std::string& given) {
 }
 
 ModelFile read_model_file(const std::string& path, const std::string& expected_kind) {
+  if (path.empty()) throw Error("no model file given (an empty path)");  // had been ": no such file"
   require_regular_file(path, "a model file");
   std::ifstream f(path, std::ios::binary);
   if (!f) throw Error(path + ": cannot open model file (" + std::strerror(errno) + ")");

@@ -280,3 +280,36 @@ TEST(ModelFileDamage, CraftedVersionOneFilesAreRefusedNamingTheFile) {
             std::string::npos)
       << tiny_scale;
 }
+
+// A deep model's header edited by hand, sealed again: each edit is this
+// file's plies::Error, never a json exception past the documented catch, nor
+// a model that opens and predicts otherwise (0 recurrent layers had opened as
+// a cnn without its LSTM; 'hidden' = 2^40 had been reported as 0).
+TEST(ModelFileDamage, EditedDeepHeadersAreRefusedNamingTheFile) {
+  const DeepModel m = test::random_deep_model(test::make_arch(DeepKind::CnnLstm, 4, 3, 8, 1), 5);
+  const std::string where = test::temp_file("plies_damage", "deep_edit.plies").string();
+  const auto open_edited = [&](const std::function<void(nlohmann::json&)>& edit) {
+    ModelFile f = deep_model_to_file(m);
+    edit(f.config);
+    write_model_file(f, where);
+    return test::error_of([&] { Engine::open(where); });
+  };
+  EXPECT_EQ(open_edited([](nlohmann::json&) {}), "no error");
+  EXPECT_EQ(open_edited([](nlohmann::json& c) { c["arch"]["layers"] = 0; }),
+            where + ": architecture field 'layers' = 0, expected 1..64");
+  EXPECT_EQ(open_edited([](nlohmann::json& c) { c["arch"]["hidden"] = int64_t(1) << 40; }),
+            where + ": architecture field 'hidden' = 1099511627776, expected 1..65536");
+  EXPECT_EQ(open_edited([](nlohmann::json& c) { c["arch"]["dropout"] = nullptr; }),
+            where + ": architecture field 'dropout' is not a number");
+  const std::string numbers = open_edited([](nlohmann::json& c) { c["classes"] = {1, 2, 3}; });
+  EXPECT_EQ(numbers.rfind(where + ": the model's spec, classes or channels are not text", 0), 0u) << numbers;
+  // A header that names a smaller model than its weights: a tensor left over.
+  EXPECT_EQ(open_edited([](nlohmann::json& c) { c["arch"]["conv"] = 1; }),
+            where + ": tensor 'conv1.bias' is not one a cnn-lstm of these sizes has (conv 1, layers 1): the header and "
+                    "the weights disagree");
+  // Any other field of the wrong type is still this file's plies::Error.
+  const std::string spec = open_edited([](nlohmann::json& c) { c["training"] = 7; c["baseline"] = "x"; });
+  EXPECT_EQ(spec.rfind(where + ": ", 0), 0u) << spec;
+  EXPECT_EQ(spec.find("not a plies::Error"), std::string::npos) << spec;
+  EXPECT_EQ(test::error_of([] { Engine::open(""); }), "no model file given (an empty path)");
+}
