@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "src/error.hpp"
+#include "src/interrupt.hpp"
 #include "src/rng.hpp"
 
 namespace plies {
@@ -208,7 +209,10 @@ std::unique_ptr<ForestPredictor> fit_forest(const ForestOptions& opt, const floa
   auto worker = [&] {
     try {
       TreeBuilder b(Z, y, n, C, K, mtry, opt.max_depth, opt.min_samples_split);
-      for (std::size_t t; (t = next.fetch_add(1)) < T;) trees[t] = b.build(derive_seed(base, t));
+      for (std::size_t t; (t = next.fetch_add(1)) < T;) {
+        throw_if_stop_requested();  // Python's Ctrl-C (src/interrupt.hpp)
+        trees[t] = b.build(derive_seed(base, t));
+      }
     } catch (...) {
       std::lock_guard<std::mutex> lock(failure_mutex);
       if (!failure) failure = std::current_exception();

@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "src/error.hpp"
+#include "src/interrupt.hpp"
 #include "src/rng.hpp"
 
 namespace plies {
@@ -243,6 +244,7 @@ std::unique_ptr<SvmPredictor> fit_svm(const SvmOptions& opt, const float* Z, con
     std::vector<double> yy;
     for (std::size_t p; (p = next.fetch_add(1)) < P;) {
       try {
+        throw_if_stop_requested();  // Python's Ctrl-C (src/interrupt.hpp); libsvm has no hook inside a pair
         const auto [i, j] = pairs[p];
         const std::size_t ci = count[i], cj = count[j];
         x.assign(rows.begin() + long(start[i]), rows.begin() + long(start[i] + ci));

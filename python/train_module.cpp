@@ -18,6 +18,7 @@
 #include "models/deep_spec.hpp"
 #include "models/spec.hpp"
 #include "python/keyword_spelling.hpp"
+#include "python/sigint_stop.hpp"
 #include "src/atomic_file.hpp"
 #include "src/dataset.hpp"
 #include "src/error.hpp"
@@ -45,7 +46,9 @@ struct DataArg {
   const Dataset* given = nullptr;
   std::string path;  // "" for an in-memory dataset
   const Dataset& get() const { return owned ? *owned : *given; }
-  std::string where() const { return path.empty() ? "data" : path; }  // for messages
+  std::string where() const {  // for messages
+    return !path.empty() ? path : given && !given->file.empty() ? given->file : "data";
+  }
 };
 // A file name given as str or os.PathLike; nullopt for anything else.
 std::optional<std::string> path_of(py::handle v) {
@@ -224,6 +227,9 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
   DataArg d = data_arg(data);
   std::vector<std::string> inputs;
   if (!d.path.empty()) inputs.push_back(d.path);
+  // A plies.Dataset read from a file: that file is an input too (output= its
+  // name had written the model over the user's dataset).
+  if (d.given && !d.given->file.empty()) inputs.push_back(d.given->file);
   if (image && !img.weights.empty()) inputs.push_back(img.weights);
   check_outputs_spare_inputs({{"output", output},
                               {"metrics", image ? img.metrics_log : deep.metrics_log},
@@ -231,6 +237,7 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
                              inputs);
   nlohmann::json r;
   {
+    const SigintStops stops;  // Ctrl-C stops at the next batch, fold or tree: KeyboardInterrupt
     py::gil_scoped_release nogil;
     const Dataset& ds = d.get();
     if (image) require_frames(ds, d.where());
@@ -257,6 +264,7 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
         r["held_out"] = held_out_json(ev, split.test.size());
         r["held_out"]["sample"] = "frame";  // what reading_balanced_accuracy scores here, as in plies.cv's dict
       }
+      throw_if_stop_requested();  // a Ctrl-C during the held-out evaluation: no file
       save_image_model(m, output);
     } else if (is_deep_model(ms.name)) {
       deep.seed = seed;
@@ -270,6 +278,7 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
       r["deep"] = true;
       r["training"] = m.training;
       if (!split.test.empty()) r["held_out"] = held_out_json(evaluate_deep(m, ds, split.test), split.test.size());
+      throw_if_stop_requested();
       save_deep_model(m, output);
     } else {
       ClassicalModel m = fit_classical_model(ds, split.train, spec, seed, threads ? *threads : 1);
@@ -280,6 +289,7 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
       r["deep"] = false;
       r["train_readings"] = n_train;
       if (!split.test.empty()) r["held_out"] = held_out_json(evaluate_classical(m, ds, split.test), split.test.size());
+      throw_if_stop_requested();
       save_classical_model(m, output);
     }
   }
@@ -320,6 +330,7 @@ py::object cv(const std::string& spec, py::object data, std::optional<std::size_
   DataArg d = data_arg(data);
   nlohmann::json j;
   {
+    const SigintStops stops;  // Ctrl-C stops at the next fold, batch or tree: KeyboardInterrupt
     py::gil_scoped_release nogil;
     const Dataset& ds = d.get();
     if (image) {  // as `plies cv --model resnet18`: frames are the first level
@@ -333,7 +344,7 @@ py::object cv(const std::string& spec, py::object data, std::optional<std::size_
         return run_fold(ds, spec, s, fold_seed, threads, deep, r, nullptr, v).eval;
       };
     CvResult res = run_cv(ds, opt);
-    res.data = d.path;
+    res.data = !d.path.empty() || !d.given ? d.path : d.given->file;  // a Dataset read from a file names it
     j = cv_json(res);
   }
   return to_python(j);
@@ -357,6 +368,8 @@ PYBIND11_MODULE(_train, m) {
       PyErr_SetString(error.ptr(), keyword_spelling(e.what()).c_str());
     } catch (const UsageError& e) {
       PyErr_SetString(usage_error.ptr(), keyword_spelling(e.what()).c_str());
+    } catch (const Interrupted&) {  // Ctrl-C in train or cv (python/sigint_stop.hpp)
+      PyErr_SetNone(PyExc_KeyboardInterrupt);
     }
   });
 

@@ -13,6 +13,7 @@
 #include "models/classical.hpp"
 #include "models/scaler.hpp"
 #include "src/error.hpp"
+#include "src/interrupt.hpp"
 #include "src/progress.hpp"
 #include "src/rng.hpp"
 
@@ -197,6 +198,7 @@ CvResult run_cv(const Dataset& ds, const CvOptions& opt) {
         if (err) return;
       }
       try {
+        throw_if_stop_requested();  // Python's Ctrl-C (src/interrupt.hpp)
         CvFold& fold = r.folds[f];
         const Split& s = splits[f];
         const auto tf = std::chrono::steady_clock::now();

@@ -15,6 +15,7 @@
 #include "datasets/sequences.hpp"
 #include "models/deep_net.hpp"
 #include "src/error.hpp"
+#include "src/interrupt.hpp"
 #include "src/metrics.hpp"
 #include "src/number_text.hpp"
 #include "src/progress.hpp"
@@ -492,6 +493,7 @@ DeepModel train_deep(const Dataset& ds, const std::vector<std::size_t>& train_ep
     double loss_sum = 0;
     std::size_t correct = 0, counted = 0;
     for (const auto& batch : batches_by_length(windows, order, std::size_t(opt.batch))) {
+      throw_if_stop_requested();  // Python's Ctrl-C (src/interrupt.hpp)
       const std::size_t B = batch.size(), T = windows[batch[0]].length;
       xb.resize(B * T * C);
       yb.resize(B * T);

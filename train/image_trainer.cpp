@@ -11,6 +11,7 @@
 #include "datasets/sequences.hpp"
 #include "models/resnet18.hpp"
 #include "src/error.hpp"
+#include "src/interrupt.hpp"
 #include "src/metrics.hpp"
 #include "src/number_text.hpp"
 #include "src/progress.hpp"
@@ -356,6 +357,7 @@ ImageModel train_image_model(const Dataset& ds, const std::vector<std::size_t>& 
     std::size_t correct = 0, pos = 0;
     std::vector<double> step_rates;  // images/s of each full batch's step (forward, loss, backward, Adam)
     for (const std::size_t B : sizes) {
+      throw_if_stop_requested();  // Python's Ctrl-C (src/interrupt.hpp)
       const auto ta = Clock::now();
       xb.resize(B * per);
       yb.resize(B);

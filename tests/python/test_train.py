@@ -190,7 +190,7 @@ def test_cv_knn_equals_plies_cv_json(tmp_path):
     strip = lambda folds: [{k: v for k, v in f.items() if not k.endswith("_seconds")} for f in folds]
     assert strip(py["per_fold"]) == strip(cli["per_fold"])
     mem = plies.cv("knn:k=5", plies.read_dataset(data), folds=3, scheme="group-kfold")
-    assert mem["reading"] == cli["reading"] and mem["data"] == ""
+    assert mem["reading"] == cli["reading"] and mem["data"] == data  # the file the Dataset was read from
     # vote=M is --vote M: episodes decided over their last M labelled predictions.
     code, _, err = plies_cli("cv", "--model", "knn:k=5", data, "--folds", "3", "--scheme", "group-kfold",
                              "--rule", "mode", "--vote", "20", "--json", j)
@@ -235,3 +235,59 @@ def test_cv_releases_the_gil():
     # Measured: about 0.6 of the run with the GIL held (json.loads of the result
     # holds it too), 0.01-0.05 s with it released.
     assert longest < 0.25 * done["seconds"], (longest, done["seconds"], spins)
+
+
+def test_ctrl_c_stops_train_and_cv_and_writes_nothing(tmp_path):
+    """SIGINT during plies.train (and cv) raises KeyboardInterrupt at the next
+    batch, fold or tree and writes no model: Python's own handler had waited
+    for the call to end (a Ctrl-C at 6 s landed at 132 s, the file written)."""
+    import signal
+    import subprocess
+    import sys
+    out = tmp_path / "stopped.plies"
+    script = f"""
+import sys, plies
+plies.cv  # LibTorch's start-up before the clock
+for call in ("train", "cv"):
+    print("started", call, flush=True)
+    try:
+        if call == "train":
+            plies.train("gru:hidden=64,rnn=2", {fixture_file("slip.h5")!r}, {str(out)!r}, epochs=500, threads=1)
+        else:
+            plies.cv("gru:hidden=64,rnn=2", {fixture_file("slip.h5")!r}, folds=5, epochs=500, threads=1)
+        print("finished", call, flush=True)
+    except KeyboardInterrupt:
+        print("interrupted", call, flush=True)
+"""
+    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    seen = []
+    for call in ("train", "cv"):
+        assert p.stdout.readline().split() == ["started", call]
+        time.sleep(1.5)  # inside the training loop
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        line = p.stdout.readline().split()
+        seen.append((line, time.monotonic() - t0))
+    p.wait(timeout=60)
+    assert [s[0] for s in seen] == [["interrupted", "train"], ["interrupted", "cv"]], (seen, p.stderr.read())
+    assert all(s[1] < 20 for s in seen), seen  # one batch of a 2x64 GRU is milliseconds; 20 s for a loaded machine
+    assert not out.exists()
+    assert p.returncode == 0
+
+
+def test_train_refuses_to_write_over_the_dataset_it_was_given(tmp_path):
+    """A Dataset read from a file names that file: output= the same path is
+    refused, as the CLI refuses it (the model had replaced the dataset)."""
+    import shutil
+    path = tmp_path / "mine.h5"
+    shutil.copy(fixture_file("slip.h5"), path)
+    before = path.read_bytes()
+    ds = plies.read_dataset(str(path))
+    try:
+        plies.train("knn", ds, str(path))
+        assert False, "expected plies.UsageError"
+    except plies.UsageError as e:
+        assert "is an input of this command" in str(e), str(e)
+    assert path.read_bytes() == before
+    # cv's result names the file the Dataset came from.
+    assert plies.cv("knn:k=5", ds, folds=2, scheme="group-kfold")["data"] == str(path)
