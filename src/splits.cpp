@@ -31,6 +31,10 @@ const char* split_scheme_name(SplitScheme s) {
 }
 
 void require_two_classes(const Dataset& ds) {
+  if (ds.num_classes() > kMostClassesLearned)
+    throw Error(in_file(ds, std::to_string(ds.num_classes()) + " classes; plies learns at most " +
+                                std::to_string(kMostClassesLearned) +
+                                " (what the engine's predictions and the episode vote hold)"));
   const ClassCounts c = count_classes(ds);
   std::vector<std::string> seen;
   for (std::size_t k = 0; k < c.readings.size(); ++k)

@@ -84,9 +84,15 @@ std::vector<Split> dataset_splits(const Dataset& ds, const std::vector<int64_t>&
 Split train_split(const Dataset& ds, const std::vector<std::size_t>& sizes, double train_frac, uint64_t seed,
                   const std::string& column = "");
 
+// The most classes plies learns: what the engine's Prediction and the
+// episode vote hold (infer/engine.hpp's kMaxClasses; train/cv.cpp checks the
+// two agree). A 42-class set had trained and then been refused by the engine.
+inline constexpr std::size_t kMostClassesLearned = 32;
+
 // A classifier learns to tell classes apart: throws Error unless labelled
-// readings of at least 2 classes are in `ds` (train_split and run_cv call it;
-// with one class every score would be 1.000 and mean nothing).
+// readings of at least 2 classes are in `ds` and it names at most
+// kMostClassesLearned (train_split, run_cv and the sweep call it; with one
+// class every score would be 1.000 and mean nothing).
 void require_two_classes(const Dataset& ds);
 
 // Labelled readings (reading_label >= 0) per episode.

@@ -10,6 +10,7 @@
 #include <numeric>
 #include <thread>
 
+#include "infer/engine.hpp"
 #include "models/classical.hpp"
 #include "models/scaler.hpp"
 #include "src/error.hpp"
@@ -18,6 +19,8 @@
 #include "src/rng.hpp"
 
 namespace plies {
+
+static_assert(kMostClassesLearned == kMaxClasses, "train only what the engine streams");
 
 namespace {
 double seconds_since(std::chrono::steady_clock::time_point t0) {

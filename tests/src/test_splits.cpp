@@ -184,3 +184,24 @@ TEST(Splits, AClassInOneGroupIsNamed) {
   EXPECT_EQ(notes[0], "class 'c' has all its episodes (2) in one group: a fold that tests them trains on none of the "
                       "class, so they cannot be decided right there");
 }
+
+// More classes than the engine and the vote hold: refused before training
+// (a 42-class set had trained, then the engine refused the model).
+TEST(Splits, MoreClassesThanTheEngineHoldsAreRefused) {
+  Dataset ds;
+  ds.channels = {"x"};
+  for (std::size_t k = 0; k <= kMostClassesLearned; ++k) {
+    ds.classes.push_back("c" + std::to_string(k));
+    const float v = float(k);
+    ds.add_episode(&v, 1, int32_t(k));
+  }
+  try {
+    require_two_classes(ds);
+    FAIL() << "33 classes accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("33 classes; plies learns at most 32"), std::string::npos) << e.what();
+  }
+  ds.classes.pop_back();
+  ds.labels.back() = 0;
+  EXPECT_NO_THROW(require_two_classes(ds));
+}
