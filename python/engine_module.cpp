@@ -641,6 +641,22 @@ to its last labelled reading, a read-only view; empty if none is labelled.
 What plies evaluate and predict stream a deep model over, after a reset:
 push these, not the whole episode, to decide a grasp as they do.
 )doc")
+      .def(
+          "grasp_labels",
+          [](const Dataset& d, py::ssize_t i) {
+            const std::size_t e = episode_index(d, i);
+            const auto [begin, end] = d.labelled_range(e);
+            py::array_t<int32_t> out(py::ssize_t(end - begin));
+            for (std::size_t r = begin; r < end; ++r) out.mutable_at(py::ssize_t(r - begin)) = d.reading_label(r, e);
+            return out;
+          },
+          "e"_a, R"doc(
+int32 [n]: the label of each reading of grasp(e), a new array: the
+episode's class, or -1 for a reading inside the grasp that reading_labels
+marks unlabelled. plies evaluate pushes such a reading (the model's state
+goes on) but leaves it out of the vote: add to a Vote only where this is
+>= 0 to decide as it does.
+)doc")
       .def("__repr__", [](const Dataset& d) {
         return "<plies.Dataset " + std::to_string(d.num_episodes()) + " episodes, " + std::to_string(d.num_readings()) +
                " readings x " + std::to_string(d.num_channels()) + " channels, " + std::to_string(d.num_classes()) +

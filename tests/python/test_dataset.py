@@ -108,6 +108,16 @@ def test_grasp_is_the_labelled_segment(tmp_path):
     assert np.shares_memory(ds.grasp(3), ds.readings) and not ds.grasp(3).flags.writeable
     with pytest.raises(IndexError):
         ds.grasp(4)
+    # grasp_labels(e): each grasp reading's label, -1 for the gap inside it (pushed, not voted).
+    y1 = ds.labels[1]
+    np.testing.assert_array_equal(ds.grasp_labels(1), [y1, y1, y1, -1, y1, y1])
+    assert ds.grasp_labels(2).shape == (0,)
+    assert len(ds.grasp_labels(0)) == len(ds.grasp(0)) and (ds.grasp_labels(0) == ds.labels[0]).all()
+    # Without stored reading labels every reading has its episode's.
+    b = small_arrays()
+    del b["reading_labels"]
+    whole = plies.Dataset(**b)
+    np.testing.assert_array_equal(whole.grasp_labels(2), np.full(len(whole.episode(2)), whole.labels[2]))
 
 
 def test_dataset_is_checked_as_plies_checks_it():
