@@ -29,7 +29,8 @@ void add_simulate(CLI::App& app) {
   auto epc = std::make_shared<long long>(0);
   auto quiet = std::make_shared<bool>(false);
   sub->add_option("--cloth", opt->cloth, "Cloth name from the cloth table")->capture_default_str();
-  sub->add_option("--cloths", *cloths, "Cloth table (JSON)")->capture_default_str();
+  sub->add_option("--cloths", *cloths,
+                  "Cloth table (JSON, docs/simulator.md); default: the one built into plies (datasets/cloths.json)");
   auto* o_epc = sub->add_option("--episodes-per-class", *epc, "Episodes of each class");
   auto* o_rd = sub->add_option("--readings", opt->readings, "Simulate enough episodes for this many readings in total");
   o_epc->excludes(o_rd);
@@ -62,7 +63,7 @@ void add_simulate(CLI::App& app) {
   sub->add_flag("-q,--quiet", *quiet, "No progress bar");
   sub->add_option("-o,--output", *out, "Dataset file to write (.h5)")->check(dataset_path())->required();
   sub->callback([=, &app] {
-    check_outputs_spare_inputs({{"-o", *out}}, {*cloths});
+    check_outputs_spare_inputs({{"-o", *out}}, {*cloths});  // "" (the built-in table) is no file
     if (o_epc->count() && *epc <= 0) throw UsageError("--episodes-per-class must be positive, got " + std::to_string(*epc));
     if (o_epc->count() && *epc > 1'000'000) throw UsageError("--episodes-per-class: at most 1000000");
     if (o_rd->count() && opt->readings <= 0)

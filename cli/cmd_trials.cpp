@@ -69,7 +69,8 @@ void add_trials(CLI::App& app) {
   sub->add_option("--spin-us", spec->spin_us,
                   "--realtime: busy-wait this many us before each release (hides the kernel's wake-up latency)")
       ->capture_default_str()->check(finite_number(0));
-  sub->add_option("--cloths", *cloths, "Cloth table (JSON)")->capture_default_str();
+  sub->add_option("--cloths", *cloths,
+                  "Cloth table (JSON, docs/simulator.md); default: the one built into plies (datasets/cloths.json)");
   sub->add_option("--world", *world,
                   "Trial-world parameters to change, key=value,... (docs/policy.md), e.g. position_sd_mm=0.8,slip=0.05");
   sub->add_option("--policy", *policy_set,

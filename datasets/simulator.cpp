@@ -20,13 +20,15 @@
 #include "src/number_text.hpp"
 #include "src/progress.hpp"
 
-#ifndef PLIES_CLOTHS_JSON
-#define PLIES_CLOTHS_JSON "datasets/cloths.json"
-#endif
-
 namespace plies {
 
-std::string default_cloths_path() { return PLIES_CLOTHS_JSON; }
+const char* builtin_cloths_json() {
+  return
+#include "cloths_builtin.inc"
+      ;
+}
+
+std::string default_cloths_path() { return ""; }
 
 const Cloth& SimConfig::cloth(const std::string& name) const {
   for (const auto& c : cloths)
@@ -36,12 +38,18 @@ const Cloth& SimConfig::cloth(const std::string& name) const {
   throw UsageError("unknown cloth '" + name + "' (known: " + known + "; table " + path + ")");
 }
 
-SimConfig load_sim_config(const std::string& path) {
-  std::ifstream f(path);
-  if (!f) throw Error(path + ": cannot open the cloth table");
+SimConfig load_sim_config(const std::string& file) {
+  const bool builtin = file.empty();
+  const std::string path = builtin ? std::string("datasets/cloths.json (built into plies)") : file;
   nlohmann::json j;
   try {
-    j = nlohmann::json::parse(f);
+    if (builtin) {
+      j = nlohmann::json::parse(builtin_cloths_json());
+    } else {
+      std::ifstream f(file);
+      if (!f) throw Error(path + ": cannot open the cloth table");
+      j = nlohmann::json::parse(f);
+    }
   } catch (const nlohmann::json::exception& e) {
     throw Error(path + ": not valid JSON: " + e.what());
   }

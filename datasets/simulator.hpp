@@ -67,10 +67,12 @@ struct SimConfig {
   const Cloth& cloth(const std::string& name) const;
 };
 
-// The cloth table compiled in (PLIES_CLOTHS_JSON = datasets/cloths.json).
+// The cloth table built in: datasets/cloths.json's text at build time.
+const char* builtin_cloths_json();
+// "": the built-in table (what --cloths defaults to).
 std::string default_cloths_path();
-// Reads and checks a cloth table. Throws plies::Error naming the file, the
-// cloth and the field on any problem.
+// Reads and checks a cloth table ("" = the built-in one). Throws plies::Error
+// naming the file, the cloth and the field on any problem.
 SimConfig load_sim_config(const std::string& path = default_cloths_path());
 
 // The actual contact of one grasp (what the robot really did). Defaults are

@@ -267,7 +267,7 @@ TEST(Camera, ClothAppearanceIsCheckedLikeTheOtherFields) {
     }
   }
   {  // the physics of the shipped first cloth (required), the look of another
-    nlohmann::json x = nlohmann::json::parse(std::ifstream(default_cloths_path()))["cloths"][0];
+    nlohmann::json x = nlohmann::json::parse(builtin_cloths_json())["cloths"][0];
     x["name"] = "x";
     x["colour_rgb"] = {1, 2, 3};
     x["texture"] = "weave";

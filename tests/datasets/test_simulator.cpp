@@ -124,7 +124,7 @@ TEST(SimConfig, BadTableNamesFileClothAndField) {
   EXPECT_THROW(load_sim_config((temp_dir() / "missing.json").string()), Error);
   // A physical field left out is refused, not filled in with a default (the
   // shipped gray_towel without its friction simulated another cloth).
-  nlohmann::json table = nlohmann::json::parse(std::ifstream(default_cloths_path()));
+  nlohmann::json table = nlohmann::json::parse(builtin_cloths_json());
   nlohmann::json towel = table["cloths"][0];
   towel.erase("friction");
   { std::ofstream(p) << nlohmann::json{{"cloths", {towel}}}.dump(); }
