@@ -10,6 +10,7 @@ set_source_files_properties(svm_predictor.cpp PROPERTIES COMPILE_OPTIONS "-ffp-c
 target_link_libraries(plies_infer PRIVATE $<BUILD_INTERFACE:Eigen3::Eigen>)
 # The real-time engine (issue 6): streaming kernels, Engine, C API (plies_infer.h) and its C example.
 target_sources(plies_infer PRIVATE stream_kernels.cpp engine.cpp c_api.cpp)
+set_source_files_properties(c_api.cpp PROPERTIES COMPILE_DEFINITIONS PLIES_VERSION="${PROJECT_VERSION}")
 add_executable(plies_controller_example examples/controller.c)
 target_include_directories(plies_controller_example PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(plies_controller_example PRIVATE plies::infer m)

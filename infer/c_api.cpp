@@ -119,4 +119,6 @@ int plies_rule_from_name(const char* name) {
 
 const char* plies_last_error(void) { return g_error.c_str(); }
 
+const char* plies_version(void) { return PLIES_VERSION; }
+
 }  // extern "C"

@@ -115,6 +115,10 @@ int plies_rule_from_name(const char* name);
  * the next of those calls on this thread: copy the text to keep it. */
 const char* plies_last_error(void);
 
+/* The library's version, "MAJOR.MINOR.PATCH" (the project's; `plies --version`
+ * prints the CLI's): before 1.0 a minor release may change the API. */
+const char* plies_version(void);
+
 #ifdef __cplusplus
 }
 #endif

@@ -271,6 +271,7 @@ PYBIND11_MODULE(_engine, m) {
   using namespace plies;
   using namespace plies::python;
   m.doc() = "plies' engine, episode vote and dataset store (the C++ library, no LibTorch). Use the package `plies`.";
+  m.attr("__version__") = PLIES_VERSION;  // the project's version, as plies --version and plies_version() say
 
   // plies::Error -> plies.Error (RuntimeError), UsageError -> plies.UsageError (ValueError): the same one-line message.
   static py::exception<Error> error(m, "Error", PyExc_RuntimeError);
@@ -302,8 +303,9 @@ Outputs are the C++ engine's, bit for bit. Causal models stream: push gives
 exactly what the windowed model gives; recurrent state is carried from
 reset(). bilstm runs over the trailing `streaming_window` readings.
 
-A reading with NaN or Inf gives label -1 and NaN probabilities and leaves the
-state untouched; a reading of the wrong width raises plies.UsageError
+A reading with NaN or Inf, or a value beyond a million standard deviations
+of the training data (a garbled frame), gives label -1 and NaN probabilities
+and leaves the state untouched; a reading of the wrong width raises plies.UsageError
 (a ValueError). One Engine serves one thread at a time: while predict() runs
 (it releases the GIL), push, reset or predict on the same engine from another
 thread raise plies.UsageError; make one Engine per thread.
@@ -349,7 +351,8 @@ Consumes one reading and returns (label, proba).
 reading: [channels] raw (unstandardised) values; float32 C-contiguous is used
     as is, anything else (a list, float64) is converted first.
 Returns (label, proba): the predicted class (int) and a new float32 array
-    [classes] of probabilities; (-1, NaNs) for a reading with NaN or Inf.
+    [classes] of probabilities; (-1, NaNs) for a reading with NaN or Inf or a
+    value beyond a million training standard deviations.
 Raises plies.UsageError if the reading's width is not `channels`.
 See push_into for a form that allocates nothing.
 )doc")
@@ -406,7 +409,7 @@ Streams a whole sequence: reset() (unless reset=False), then push every row.
 readings: [N, channels]; float32 C-contiguous is read in place (no copy),
     anything else is converted first.
 Returns (labels, proba): int32 [N] and float32 [N, classes], row t being what
-    push gave for reading t (label -1 and NaNs for a reading with NaN or Inf).
+    push gave for reading t (label -1 and NaNs for a reading push refuses).
 The engine keeps the state after the last row. Releases the GIL while it runs.
 )doc")
       .def_property_readonly("channels", [](const PyEngine& e) { return e.eng.channels(); },
@@ -526,6 +529,10 @@ reference policy), 'log-proba' (highest mean log-probability, floored at
           },
           "Mean of log(max(p, 1e-4)) per class over the votes held (zeros if empty).")
       .def("count", &Vote::count, "label"_a, "Votes held for `label`.")
+      .def("__repr__", [](const Vote& v) {
+        return "<plies.Vote " + std::to_string(v.size()) + " of the last " + std::to_string(v.capacity()) +
+               " predictions, " + std::to_string(v.classes()) + " classes>";
+      })
       .def_property_readonly("size", &Vote::size, "Predictions held (at most capacity).")
       .def_property_readonly("capacity", &Vote::capacity, "M.")
       .def_property_readonly("classes", &Vote::classes, "K.")

@@ -62,8 +62,11 @@ DataArg data_arg(py::handle data) {
     a.path = *path;
     py::gil_scoped_release nogil;
     a.owned = read_dataset(a.path);
-  } else {
+  } else if (py::isinstance<Dataset>(data)) {
     a.given = &data.cast<const Dataset&>();
+  } else {  // pybind's cast had said "Unable to cast Python instance to C++ type", naming nothing
+    throw py::type_error("data takes a dataset file name (str or os.PathLike) or a plies.Dataset, not " +
+                         std::string(py::str(py::type::of(data).attr("__name__"))));
   }
   return a;
 }

@@ -19,6 +19,7 @@ each carrying plies' one-line message.
 """
 
 from plies._engine import (  # noqa: F401  (the package's API)
+    __version__,
     Dataset,
     Engine,
     Error,
@@ -30,7 +31,7 @@ from plies._engine import (  # noqa: F401  (the package's API)
     write_dataset,
 )
 
-__all__ = ["Engine", "Vote", "Dataset", "read_dataset", "write_dataset", "cv", "train", "Error", "UsageError",
+__all__ = ["__version__", "Engine", "Vote", "Dataset", "read_dataset", "write_dataset", "cv", "train", "Error", "UsageError",
            "episode_rules", "default_episode_rule"]
 
 

@@ -191,3 +191,16 @@ def test_dataset_labels_must_be_integers_and_meta_columns_one_kind(tmp_path):
     a = small_arrays()
     plies.write_dataset(tmp_path / "ok.h5", **a)  # os.PathLike
     assert plies.read_dataset(tmp_path / "ok.h5").labels.tolist() == [0, 1, 2, 1]
+
+
+def test_data_of_another_type_and_the_version_are_named():
+    """data= neither a file name nor a Dataset is a TypeError naming the
+    argument (pybind had said "Unable to cast Python instance to C++ type");
+    __version__ is the project's, as `plies --version` prints it."""
+    for bad in (5, np.zeros((10, 4))):
+        with pytest.raises(TypeError, match=r"^data takes a dataset file name \(str or os.PathLike\) or a plies.Dataset, not "):
+            plies.train("knn", bad, "never.plies")
+    assert not os.path.exists("never.plies")
+    code, out, _ = plies_cli("--version")
+    assert code == 0 and out.split() == ["plies", plies.__version__]
+    assert repr(plies.Vote(5, 3)) == "<plies.Vote 0 of the last 5 predictions, 3 classes>"
