@@ -142,17 +142,29 @@ int main(int argc, char** argv) {
     ROS_FATAL("plies: ~model is not set (expected the path of a model file from 'plies train', e.g. _model:=knn.plies)");
     return 1;
   }
-  pnh.param<std::string>("rule", rule_name, plies::episode_rule_name(plies::kDefaultEpisodeRule));
-  pnh.param("vote_length", vote_length, 160);  // the reference policy's ~160 predictions per grasp
-  pnh.param<std::string>("precision", precision_name, "fp32");
-  pnh.param("drop_temperatures", drop_temperatures, true);
+  // A parameter given with the wrong type is an error: ros::param falls back
+  // to the default without a word (_vote_length:=abc had run with 160).
+  auto typed = [&](const char* key, auto& value, const char* expected) {
+    if (pnh.hasParam(key) && !pnh.getParam(key, value)) {
+      ROS_FATAL("plies: ~%s is not %s", key, expected);
+      return false;
+    }
+    return true;
+  };
+  rule_name = plies::episode_rule_name(plies::kDefaultEpisodeRule);
+  precision_name = "fp32";
+  if (!typed("rule", rule_name, "a string") ||
+      !typed("vote_length", vote_length, "an integer (a number of predictions, e.g. 160)") ||
+      !typed("precision", precision_name, "a string") ||
+      !typed("drop_temperatures", drop_temperatures, "true or false"))
+    return 1;
   plies::EpisodeRule rule;
   if (!plies::parse_episode_rule(rule_name, rule)) {
     ROS_FATAL("plies: ~rule '%s' is not a rule (expected one of %s)", rule_name.c_str(), plies::kEpisodeRuleNames);
     return 1;
   }
-  if (vote_length < 1) {
-    ROS_FATAL("plies: ~vote_length %d (expected a number of predictions >= 1)", vote_length);
+  if (vote_length < 1 || std::size_t(vote_length) > plies::kMaxVoteWindow) {  // before the model loads
+    ROS_FATAL("plies: ~vote_length %d (expected a number of predictions in 1..%zu)", vote_length, plies::kMaxVoteWindow);
     return 1;
   }
   plies::EngineOptions opt;

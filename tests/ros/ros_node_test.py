@@ -157,6 +157,17 @@ def main():
         fail(f"bad ~model: exit {rc}, expected 1 and one FATAL line naming the file", [logs["node_bad"]])
     print("bad model: exit 1, " + re.sub(r"\x1b\[[0-9;]*m", "", out[0]).strip())  # without rosconsole's colours
 
+    # A parameter of the wrong type: one FATAL line naming it, exit 1 (it had run with the default).
+    bad = start([a.node, "__name:=plies_bad_vote", f"_model:={models['a']}", "_vote_length:=abc"], logs["node_bad"], env)
+    try:
+        rc = bad.wait(20)
+    except subprocess.TimeoutExpired:
+        fail("the node with _vote_length:=abc did not exit", [logs["node_bad"]])
+    with open(logs["node_bad"]) as f:
+        out = [l for l in f.read().splitlines() if l.strip()]
+    if rc != 1 or len(out) != 1 or "~vote_length is not an integer" not in out[0]:
+        fail(f"_vote_length:=abc: exit {rc}, expected 1 and one FATAL line naming it", [logs["node_bad"]])
+
     start([a.node, "__name:=plies_a", f"_model:={models['a']}", "_rule:=mode", "_vote_length:=300"], logs["node_a"], env)
     start([a.node, "__name:=plies_b", f"_model:={models['b']}", "_rule:=log-proba", "_vote_length:=300",
            "_commands_topic:=/b/commands", "_output_topic:=/b/output", "_proba_topic:=/b/proba"], logs["node_b"], env)
