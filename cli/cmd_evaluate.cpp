@@ -51,6 +51,7 @@ void add_evaluate(CLI::App& app) {
     for (std::size_t e = 0; e < all.size(); ++e) all[e] = e;
     Evaluation ev;
     std::string spec, weights_source;
+    TrainingBaseline trained;  // the training data's rate, for the note
     if (image) {
       const ImageModel m = image_model_from_file(mf);
       check_image_model_matches(m, ds, *model, *data);
@@ -62,11 +63,13 @@ void add_evaluate(CLI::App& app) {
       check_deep_model_matches(m, ds, *model, *data);
       ev = evaluate_deep(m, ds, all, *rule, *vote);
       spec = m.spec;
+      trained = m.baseline;
     } else {
       const ClassicalModel m = classical_model_from_file(mf);
       check_model_matches(m, ds, *model, *data);
       ev = evaluate_classical(m, ds, all, *rule, *vote);
       spec = m.spec;
+      trained = m.baseline;
     }
     const std::size_t K = ds.num_classes();
     const std::vector<std::size_t> unscored = unlabelled_episodes(sizes);
@@ -134,6 +137,7 @@ void add_evaluate(CLI::App& app) {
       j["episodes_not_scored"] = unscored;
       write_text_atomic(*json, j.dump(2) + "\n");
     }
+    note_rate_mismatch("evaluate", trained, ds.rate_hz, *model, *data);  // after the work, as every note
   });
 }
 

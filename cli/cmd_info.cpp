@@ -113,6 +113,10 @@ static nlohmann::json model_info_json(const ModelFile& m, const std::string& pat
   j["tensors"] = tensors;
   j["values"] = values;
   j["drift_baseline"] = c.contains("baseline") && !c["baseline"].is_null();
+  // The training data's rate (models trained since 2026-12-24); null when not recorded.
+  j["trained_rate_hz"] = j["drift_baseline"].get<bool>() && c["baseline"].is_object() && c["baseline"].contains("rate_hz")
+                             ? c["baseline"]["rate_hz"]
+                             : nlohmann::json();
   if (c.contains("arch")) j["arch"] = c["arch"];
   if (c.contains("training") && c["training"].is_object()) {  // null in a model saved without a training record
     nlohmann::json t = c["training"];
@@ -138,6 +142,9 @@ static void print_model_text(const nlohmann::json& j) {
   if (!image)
     std::printf("  drift      %s\n", j["drift_baseline"].get<bool>() ? "training baseline stored (plies run's drift check)"
                                                                      : "no training baseline (no drift check)");
+  if (j["trained_rate_hz"].is_number())
+    std::printf("  rate       trained on readings at %g Hz (evaluate, predict and run note data at another rate)\n",
+                j["trained_rate_hz"].get<double>());
   if (!j.contains("training")) return;
   const nlohmann::json& t = j["training"];
   const std::string source = t.value("source", "");

@@ -145,6 +145,7 @@ static void predict_deep_csv(const ModelFile& file, const std::string& model, co
   bar.finish();
   commit_predictions(f, ao, decisions, out);
   std::printf("wrote %s: %zu readings\n", out.c_str(), ds.num_readings());
+  note_rate_mismatch("predict", m.baseline, ds.rate_hz, model, data);
 }
 
 // Image models: one row per camera frame, episode by episode; the frame's
@@ -259,6 +260,7 @@ void add_predict(CLI::App& app) {
     bar.finish();
     commit_predictions(f, ao, decisions, *out);
     std::printf("wrote %s: %zu readings\n", out->c_str(), ds.num_readings());
+    note_rate_mismatch("predict", m.baseline, ds.rate_hz, *model, *data);
   });
 }
 

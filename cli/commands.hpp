@@ -14,6 +14,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "infer/training_baseline.hpp"
 #include "infer/vote.hpp"
 #include "src/error.hpp"
 #include "src/splits.hpp"
@@ -139,6 +140,14 @@ inline CLI::Option* add_rule_option(CLI::App* sub, EpisodeRule& rule) {
 inline void note_classes_in_one_group(const char* command, const Dataset& ds, const std::string& group_column) {
   for (const std::string& n : classes_in_one_group(ds, episode_groups(ds, group_column), labelled_sizes(ds)))
     std::fprintf(stderr, "plies %s: note: %s\n", command, n.c_str());
+}
+
+// After a command's work: the note that the data's rate is not the model's
+// training rate (infer/training_baseline.hpp), if it is not.
+inline void note_rate_mismatch(const char* command, const TrainingBaseline& b, double data_hz,
+                               const std::string& model, const std::string& data) {
+  const std::string n = rate_mismatch_note(b, data_hz, model, data);
+  if (!n.empty()) std::fprintf(stderr, "plies %s: note: %s\n", command, n.c_str());
 }
 
 // --vote M is for tactile models (evaluate, cv): UsageError for an image model.

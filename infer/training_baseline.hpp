@@ -6,7 +6,9 @@
 // Files from before it have none: the drift check then says so.
 #pragma once
 
+#include <cmath>
 #include <cstddef>
+#include <cstdio>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 #include <string>
@@ -18,11 +20,17 @@ namespace plies {
 struct TrainingBaseline {
   std::vector<float> lo, hi, centre;  // [C] each, uT (raw readings)
   std::size_t episodes = 0;           // episodes it was taken from
+  // The training data's sampling rate (Hz; 0 = not recorded, files from
+  // before 2026-12-24): data at another rate is noted by evaluate, predict
+  // and run, since a deep model's windows and state span other times there.
+  double rate_hz = 0;
   bool empty() const { return centre.empty(); }
 
   nlohmann::json to_json() const {
-    return {{"lo", lo}, {"hi", hi}, {"centre", centre}, {"episodes", episodes},
-            {"how", "readings before each episode's grasp onset (or its first 20): per-channel min, max and mean"}};
+    nlohmann::json j = {{"lo", lo}, {"hi", hi}, {"centre", centre}, {"episodes", episodes},
+                        {"how", "readings before each episode's grasp onset (or its first 20): per-channel min, max and mean"}};
+    if (rate_hz > 0) j["rate_hz"] = rate_hz;
+    return j;
   }
   // From a model file's config; empty when absent. Throws std::runtime_error
   // (the caller names the file) when present but not [C] finite values.
@@ -34,6 +42,11 @@ struct TrainingBaseline {
     b.hi = j.at("hi").get<std::vector<float>>();
     b.centre = j.at("centre").get<std::vector<float>>();
     b.episodes = j.value("episodes", std::size_t(0));
+    if (j.contains("rate_hz")) {
+      if (!j["rate_hz"].is_number() || !(j["rate_hz"].get<double>() > 0) || !(j["rate_hz"].get<double>() < 1e9))
+        throw std::runtime_error("baseline.rate_hz is not a sampling rate in Hz");
+      b.rate_hz = j["rate_hz"].get<double>();
+    }
     for (const auto& [name, v] : {std::pair<const char*, const std::vector<float>*>{"lo", &b.lo},
                                   {"hi", &b.hi}, {"centre", &b.centre}})
       if (v->size() != C)
@@ -45,5 +58,19 @@ struct TrainingBaseline {
     return b;
   }
 };
+
+// A note when `data_hz` (the data's rate) differs from the training data's
+// by more than 5 %; "" when it does not, or when either is not known.
+inline std::string rate_mismatch_note(const TrainingBaseline& b, double data_hz, const std::string& model_path,
+                                      const std::string& data_path) {
+  if (!(b.rate_hz > 0) || !(data_hz > 0) || std::abs(data_hz - b.rate_hz) <= 0.05 * b.rate_hz) return "";
+  auto hz = [](double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%g Hz", v);
+    return std::string(buf);
+  };
+  return model_path + " was trained on readings at " + hz(b.rate_hz) + ", " + data_path + " is at " + hz(data_hz) +
+         ": a window or a recurrent state spans other times there (resample the data, or train at its rate)";
+}
 
 }  // namespace plies

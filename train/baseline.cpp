@@ -29,6 +29,7 @@ TrainingBaseline training_baseline(const Dataset& ds, const std::vector<std::siz
   }
   b.centre.resize(C);
   for (std::size_t c = 0; c < C; ++c) b.centre[c] = std::clamp(float(sum[c] / double(n_rest)), b.lo[c], b.hi[c]);
+  b.rate_hz = ds.rate_hz;
   return b;
 }
 
