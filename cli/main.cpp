@@ -19,6 +19,7 @@
 #include <utility>
 
 #include "cli/commands.hpp"
+#include "infer/engine.hpp"
 #include "src/dead_temporaries.hpp"
 #include "src/error.hpp"
 
@@ -75,6 +76,12 @@ int main(int argc, char** argv) {
 #if !PLIES_CLI_WITH_TORCH
   if (argc < 2 || !runs_without_torch(argc, argv)) return hand_off_to_torch_build(argv);
 #endif
+  try {
+    plies::require_cpu_features();  // a binary built for another CPU: one line, not SIGILL
+  } catch (const plies::Error& e) {
+    std::fprintf(stderr, "plies: error: %s\n", e.what());
+    return 1;
+  }
   plies::remove_temporaries_on_interrupt();  // Ctrl-C leaves no ".NAME.tmp.PID" behind
   CLI::App app{
       "plies: learn what a robot's fingertip feels.\n"
@@ -82,7 +89,7 @@ int main(int argc, char** argv) {
       "Run 'plies SUBCOMMAND --help' for each subcommand's options.",
       "plies"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", "plies 0.1.0");
+  app.set_version_flag("--version", "plies " PLIES_VERSION);
   plies::cli::add_import(app);
   plies::cli::add_info(app);
   plies::cli::add_simulate(app);

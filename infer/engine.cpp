@@ -29,7 +29,43 @@ namespace {
 std::shared_ptr<EngineModel> pack_deep(const DeepModel& dm, EngineOptions opt);
 }  // namespace
 
+void require_cpu_features() {
+#if defined(__x86_64__) && defined(__GNUC__)
+  // The instruction sets this file was compiled for (PLIES_NATIVE=ON: the
+  // build machine's, -march=native), each checked on this CPU: a library
+  // built on an AVX-512 workstation and copied to a robot's PC without it
+  // must say so at open, not die of SIGILL at the first push.
+  const char* missing = nullptr;
+#define PLIES_NEEDS(macro_defined, feature) \
+  if (!missing && (macro_defined) && !__builtin_cpu_supports(feature)) missing = feature;
+#ifdef __AVX2__
+  PLIES_NEEDS(true, "avx2")
+#endif
+#ifdef __FMA__
+  PLIES_NEEDS(true, "fma")
+#endif
+#ifdef __AVX512F__
+  PLIES_NEEDS(true, "avx512f")
+#endif
+#ifdef __AVX512BW__
+  PLIES_NEEDS(true, "avx512bw")
+#endif
+#ifdef __AVX512VL__
+  PLIES_NEEDS(true, "avx512vl")
+#endif
+#ifdef __AVX512VNNI__
+  PLIES_NEEDS(true, "avx512vnni")
+#endif
+#undef PLIES_NEEDS
+  if (missing)
+    throw Error(std::string("this plies was built for CPUs with ") + missing +
+                " (-DPLIES_NATIVE=ON compiles for the build machine), and this CPU lacks it: build plies on this "
+                "machine, or with -DPLIES_NATIVE=OFF");
+#endif
+}
+
 std::shared_ptr<const EngineModel> EngineModel::from_deep(const DeepModel& dm, EngineOptions opt) {
+  require_cpu_features();
   return pack_deep(dm, opt);
 }
 
@@ -122,6 +158,7 @@ std::shared_ptr<EngineModel> pack_deep(const DeepModel& dm, EngineOptions opt) {
 }  // namespace
 
 std::shared_ptr<const EngineModel> EngineModel::from_file(const ModelFile& f, EngineOptions opt) {
+  require_cpu_features();
   const std::string where = f.path.empty() ? std::string("model") : f.path;
   if (f.kind == "deep") {
     auto m = pack_deep(deep_model_from_file(f), opt);

@@ -48,6 +48,11 @@
 
 namespace plies {
 
+// Throws plies::Error when this CPU lacks an instruction set the engine was
+// compiled for (PLIES_NATIVE=ON builds for the build machine's CPU); every
+// open calls it, and so does plies' main().
+void require_cpu_features();
+
 // The most classes a Prediction holds (checked at open).
 inline constexpr std::size_t kMaxClasses = 32;
 

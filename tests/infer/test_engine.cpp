@@ -515,8 +515,8 @@ TEST(EngineCApi, OpenPushResetClose) {
   save_deep_model(m, path);
   EXPECT_EQ(plies_open(tmp("missing.plies").c_str()), nullptr);
   EXPECT_NE(std::string(plies_last_error()).find("missing.plies"), std::string::npos) << plies_last_error();
-  // The library's version is the project's (CMakeLists.txt), as plies --version prints it.
-  EXPECT_STREQ(plies_version(), PLIES_TEST_VERSION);
+  // The library's version is the one plies --version prints.
+  EXPECT_EQ(test::run(test::plies_bin() + " --version").output, "plies " + std::string(plies_version()) + "\n");
   EXPECT_EQ(plies_open_precision(path.c_str(), "fp8"), nullptr);
   plies_engine* e = plies_open(path.c_str());
   ASSERT_NE(e, nullptr) << plies_last_error();
