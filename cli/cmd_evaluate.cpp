@@ -51,7 +51,7 @@ void add_evaluate(CLI::App& app) {
     for (std::size_t e = 0; e < all.size(); ++e) all[e] = e;
     Evaluation ev;
     std::string spec, weights_source;
-    TrainingBaseline trained;  // the training data's rate, for the note
+    TrainingBaseline trained;  // a deep model's training rate, for the note (a classical one reads each reading alone)
     if (image) {
       const ImageModel m = image_model_from_file(mf);
       check_image_model_matches(m, ds, *model, *data);
@@ -63,13 +63,12 @@ void add_evaluate(CLI::App& app) {
       check_deep_model_matches(m, ds, *model, *data);
       ev = evaluate_deep(m, ds, all, *rule, *vote);
       spec = m.spec;
-      trained = m.baseline;
+      trained = m.baseline;  // a deep model's windows and state span time: the rate matters
     } else {
       const ClassicalModel m = classical_model_from_file(mf);
       check_model_matches(m, ds, *model, *data);
       ev = evaluate_classical(m, ds, all, *rule, *vote);
       spec = m.spec;
-      trained = m.baseline;
     }
     const std::size_t K = ds.num_classes();
     const std::vector<std::size_t> unscored = unlabelled_episodes(sizes);

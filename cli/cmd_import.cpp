@@ -60,6 +60,12 @@ static void report(const Dataset& ds, const std::string& out) {
   if (single)
     std::fprintf(stderr, "plies import: note: %s of one reading (the first: episode %zu)\n",
                  count_of((long long)single, "episode").c_str(), first_single);
+  // Episodes with no labelled reading (--labelled-column all 0, reskin's label 0 throughout).
+  const std::vector<std::size_t> none = unlabelled_episodes(labelled_sizes(ds));
+  if (!none.empty())
+    std::fprintf(stderr, "plies import: note: %s of %zu with no labelled reading (train, cv and evaluate leave them "
+                         "out; the first: episode %zu)\n",
+                 count_of((long long)none.size(), "episode").c_str(), ds.num_episodes(), none.front());
   if (!ds.frames.empty())
     std::printf("frames: %zu of %d x %d (%.1f KiB each), %g fps, crop %d around (%g, %g)\n", ds.frames.size(),
                 ds.frames.width, ds.frames.height, double(ds.frames.encoded.size()) / 1024.0 / double(ds.frames.size()),

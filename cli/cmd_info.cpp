@@ -143,7 +143,7 @@ static void print_model_text(const nlohmann::json& j) {
     std::printf("  drift      %s\n", j["drift_baseline"].get<bool>() ? "training baseline stored (plies run's drift check)"
                                                                      : "no training baseline (no drift check)");
   if (j["trained_rate_hz"].is_number())
-    std::printf("  rate       trained on readings at %g Hz (evaluate, predict and run note data at another rate)\n",
+    std::printf("  rate       trained on readings at %g Hz (for a deep model, evaluate, predict and run note data at another rate)\n",
                 j["trained_rate_hz"].get<double>());
   if (!j.contains("training")) return;
   const nlohmann::json& t = j["training"];

@@ -260,7 +260,6 @@ void add_predict(CLI::App& app) {
     bar.finish();
     commit_predictions(f, ao, decisions, *out);
     std::printf("wrote %s: %zu readings\n", out->c_str(), ds.num_readings());
-    note_rate_mismatch("predict", m.baseline, ds.rate_hz, *model, *data);
   });
 }
 

@@ -270,7 +270,7 @@ void run_replay(const RunOptions& given, Engine& eng) {
     j["realtime_setup_failed"] = rt;
     write_text_atomic(o.json, j.dump(2) + "\n");
   }
-  note_rate_mismatch("run", eng.model().baseline, ds.rate_hz, o.model, o.replay);
+  if (eng.model().deep) note_rate_mismatch("run", eng.model().baseline, ds.rate_hz, o.model, o.replay);
 }
 
 void run_port(const RunOptions& o, Engine& eng) {
@@ -427,7 +427,7 @@ void run_port(const RunOptions& o, Engine& eng) {
                 (unsigned long long)c.reconnects);
   }
   if (!jsonl && !o.json.empty()) write_text_atomic(o.json, j.dump(2) + "\n");
-  note_rate_mismatch("run", eng.model().baseline, o.rate, o.model, o.port + " (--rate)");
+  if (eng.model().deep) note_rate_mismatch("run", eng.model().baseline, o.rate, o.model, o.port + " (--rate)");
 }
 
 void run(const RunOptions& o) {

@@ -142,8 +142,9 @@ inline void note_classes_in_one_group(const char* command, const Dataset& ds, co
     std::fprintf(stderr, "plies %s: note: %s\n", command, n.c_str());
 }
 
-// After a command's work: the note that the data's rate is not the model's
-// training rate (infer/training_baseline.hpp), if it is not.
+// After a command's work with a deep model: the note that the data's rate is
+// not its training rate (infer/training_baseline.hpp), if it is not. Not for
+// a classical model, which reads each reading alone.
 inline void note_rate_mismatch(const char* command, const TrainingBaseline& b, double data_hz,
                                const std::string& model, const std::string& data) {
   const std::string n = rate_mismatch_note(b, data_hz, model, data);

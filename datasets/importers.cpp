@@ -269,7 +269,7 @@ Dataset import_csv_dir(const std::string& dir, const CsvDirOptions& opt) {
   // silently smaller data set.
   auto excluded = [&](const std::string& name) {
     for (const auto& pat : opt.exclude_patterns)
-      if (fnmatch(pat.c_str(), name.c_str(), 0) == 0) return true;
+      if (fnmatch(pat.c_str(), name.c_str(), FNM_CASEFOLD) == 0) return true;  // any case, as *.csv is found
     return false;
   };
   for (std::size_t e = 0; e < files.size(); ++e)

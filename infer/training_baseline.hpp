@@ -22,7 +22,7 @@ struct TrainingBaseline {
   std::size_t episodes = 0;           // episodes it was taken from
   // The training data's sampling rate (Hz; 0 = not recorded, files from
   // before 2026-12-24): data at another rate is noted by evaluate, predict
-  // and run, since a deep model's windows and state span other times there.
+  // and run for a deep model, whose windows and state span other times there.
   double rate_hz = 0;
   bool empty() const { return centre.empty(); }
 
@@ -43,7 +43,9 @@ struct TrainingBaseline {
     b.centre = j.at("centre").get<std::vector<float>>();
     b.episodes = j.value("episodes", std::size_t(0));
     if (j.contains("rate_hz")) {
-      if (!j["rate_hz"].is_number() || !(j["rate_hz"].get<double>() > 0) || !(j["rate_hz"].get<double>() < 1e9))
+      // Any rate a dataset may have (positive, finite): a bound of its own had
+      // made a model trained at 2e9 Hz unreadable.
+      if (!j["rate_hz"].is_number() || !(j["rate_hz"].get<double>() > 0) || !std::isfinite(j["rate_hz"].get<double>()))
         throw std::runtime_error("baseline.rate_hz is not a sampling rate in Hz");
       b.rate_hz = j["rate_hz"].get<double>();
     }

@@ -4,7 +4,10 @@
 // (132 s), after the model file was written: the user believed the run had
 // stopped. For the call, SIGINT sets plies' stop flag (src/interrupt.hpp)
 // instead; the loops throw Interrupted at their next batch, fold or tree, and
-// the call raises KeyboardInterrupt with no output written.
+// the call raises KeyboardInterrupt (or what the user's own SIGINT handler
+// raises) with no output written. The flag is the process's: a Ctrl-C also
+// stops a plies.train or plies.cv running in another Python thread at that
+// moment, which then raises KeyboardInterrupt in its thread.
 #pragma once
 
 #include <pybind11/pybind11.h>
@@ -24,9 +27,13 @@ class SigintStops {
     namespace py = pybind11;
     const py::module_ threading = py::module_::import("threading");
     if (!threading.attr("current_thread")().is(threading.attr("main_thread")())) return;
+    // SIGINT ignored (nohup, a background job, signal.signal(SIGINT, SIG_IGN)) stays ignored.
+    struct sigaction now {};
+    if (::sigaction(SIGINT, nullptr, &now) != 0 || now.sa_handler == SIG_IGN) return;
     stop_requested() = false;
     struct sigaction sa {};
     sa.sa_handler = [](int) { stop_requested() = true; };
+    sa.sa_flags = SA_ONSTACK;  // as Python's own handler
     sigemptyset(&sa.sa_mask);
     installed_ = ::sigaction(SIGINT, &sa, &previous_) == 0;
   }

@@ -372,7 +372,11 @@ PYBIND11_MODULE(_train, m) {
     } catch (const UsageError& e) {
       PyErr_SetString(usage_error.ptr(), keyword_spelling(e.what()).c_str());
     } catch (const Interrupted&) {  // Ctrl-C in train or cv (python/sigint_stop.hpp)
-      PyErr_SetNone(PyExc_KeyboardInterrupt);
+      // Through Python's signal machinery, so a handler of the user's
+      // (signal.signal(SIGINT, f)) runs as for any Ctrl-C; KeyboardInterrupt
+      // when it raises nothing else.
+      PyErr_SetInterrupt();
+      if (PyErr_CheckSignals() == 0 && !PyErr_Occurred()) PyErr_SetNone(PyExc_KeyboardInterrupt);
     }
   });
 

@@ -153,10 +153,14 @@ int main(int argc, char** argv) {
   };
   rule_name = plies::episode_rule_name(plies::kDefaultEpisodeRule);
   precision_name = "fp32";
+  std::string reskin = "/reskin", commands = "/classifier_commands", output = "/classifier_output",
+              proba = "/classifier_proba";
   if (!typed("rule", rule_name, "a string") ||
       !typed("vote_length", vote_length, "an integer (a number of predictions, e.g. 160)") ||
       !typed("precision", precision_name, "a string") ||
-      !typed("drop_temperatures", drop_temperatures, "true or false"))
+      !typed("drop_temperatures", drop_temperatures, "true or false") ||
+      !typed("reskin_topic", reskin, "a string") || !typed("commands_topic", commands, "a string") ||
+      !typed("output_topic", output, "a string") || !typed("proba_topic", proba, "a string"))
     return 1;
   plies::EpisodeRule rule;
   if (!plies::parse_episode_rule(rule_name, rule)) {
@@ -179,10 +183,6 @@ int main(int argc, char** argv) {
                 model.c_str(), engine.channels());
       return 1;
     }
-    const std::string reskin = pnh.param<std::string>("reskin_topic", "/reskin");
-    const std::string commands = pnh.param<std::string>("commands_topic", "/classifier_commands");
-    const std::string output = pnh.param<std::string>("output_topic", "/classifier_output");
-    const std::string proba = pnh.param<std::string>("proba_topic", "/classifier_proba");
     std::string deep;  // what only a deep model has: weight precision, bilstm's trailing window
     if (engine.model().deep) deep = ", " + precision_name + " weights";
     if (engine.streaming_window()) deep += ", trailing window " + std::to_string(engine.streaming_window());

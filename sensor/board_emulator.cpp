@@ -170,7 +170,10 @@ bool BoardEmulator::wait_reader(const std::atomic<bool>* stop) {
       on_status_("a reader opened " + device_ + ": streaming");
       return true;
     }
-    if (monotonic_s() > give_up) return false;
+    if (monotonic_s() > give_up) {
+      gave_up_ = true;
+      return false;
+    }
   }
   return false;
 }
@@ -358,8 +361,10 @@ bool BoardEmulator::send(std::size_t first, uint64_t count, const std::atomic<bo
     out.clear();
     batch.clear();
   }
-  if (!out.empty() && write_all(out.data(), out.size(), stop)) log(batch);  // a merge still held at the end
-  return true;
+  // A merge still held at the end (not after giving up on a reader: that
+  // would wait wait_reader_s again).
+  if (!gave_up_ && !out.empty() && write_all(out.data(), out.size(), stop)) log(batch);
+  return !gave_up_;  // a reader that closed and none came back within wait_reader_s: false, as at the start
 }
 
 void BoardEmulator::log(const std::vector<Packet>& batch) {

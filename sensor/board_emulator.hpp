@@ -75,7 +75,8 @@ class BoardEmulator {
   BoardEmulator& operator=(const BoardEmulator&) = delete;
 
   // Streams until done, or *stop becomes true (checked at least every 50 ms).
-  // Returns false when no reader opened the port within wait_reader_s.
+  // Returns false when no reader had the port open within wait_reader_s (at
+  // the start, or after a reader closed it) or when stopped.
   bool run(const std::atomic<bool>* stop = nullptr);
   // Streams readings first, first + 1, ... (count of them, wrapping), with
   // the faults; successive calls continue the fault and disconnect schedule
@@ -110,6 +111,7 @@ class BoardEmulator {
   std::vector<double> sent_times_;
   Rng rng_{0};
   bool reader_seen_ = false;
+  bool gave_up_ = false;  // no reader within wait_reader_s: run() returns false, nothing more is sent
   std::size_t next_disconnect_ = 0;
   double streamed_s_ = 0;
   std::vector<float> chip_offset_;

@@ -399,14 +399,21 @@ void write_bar_chart(const std::string& png_path, const std::vector<std::string>
 
 ChannelLayout channel_panels(const std::vector<std::string>& channels) {
   const std::size_t C = channels.size();
-  // A triple is <prefix>x, <prefix>y, <prefix>z with one prefix (any case).
+  // A triple is three names that differ in one place only, where they read
+  // x, y, z (any case): m0_x m0_y m0_z, Bx0 By0 Bz0. The chip's name is the
+  // name without that letter (m0, B0).
   auto triple_prefix = [&](std::size_t c0, std::string& prefix) {
-    for (std::size_t j = 0; j < 3; ++j) {
-      const std::string& n = channels[c0 + j];
-      if (n.empty() || std::tolower(static_cast<unsigned char>(n.back())) != "xyz"[j]) return false;
-      if (j == 0) prefix = n.substr(0, n.size() - 1);
-      else if (n.compare(0, n.size() - 1, prefix) != 0) return false;
-    }
+    const std::string &a = channels[c0], &b = channels[c0 + 1], &c = channels[c0 + 2];
+    if (a.size() != b.size() || a.size() != c.size()) return false;
+    std::size_t at = std::string::npos;
+    for (std::size_t i = 0; i < a.size(); ++i)
+      if (a[i] != b[i] || a[i] != c[i]) {
+        if (at != std::string::npos) return false;  // a second difference
+        at = i;
+      }
+    const auto low = [](char ch) { return char(std::tolower(static_cast<unsigned char>(ch))); };
+    if (at == std::string::npos || low(a[at]) != 'x' || low(b[at]) != 'y' || low(c[at]) != 'z') return false;
+    prefix = a.substr(0, at) + a.substr(at + 1);
     return true;
   };
   ChannelLayout out;
@@ -416,6 +423,7 @@ ChannelLayout channel_panels(const std::vector<std::string>& channels) {
     std::string prefix;
     out.magnetometer = triple_prefix(c0, prefix);
     while (!prefix.empty() && (prefix.back() == '_' || prefix.back() == '-' || prefix.back() == '.')) prefix.pop_back();
+    while (!prefix.empty() && (prefix.front() == '_' || prefix.front() == '-' || prefix.front() == '.')) prefix.erase(0, 1);
     chips.push_back({prefix.empty() ? "chip " + std::to_string(c0 / 3) : prefix, c0, 3});
   }
   if (out.magnetometer) {

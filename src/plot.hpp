@@ -57,8 +57,8 @@ void write_bar_chart(const std::string& png_path, const std::vector<std::string>
                      const std::vector<BarGroup>& groups, const std::string& title, const std::string& ylabel);
 
 // How a dataset's channels are split into panels. A magnetometer's channels
-// come as triples named <prefix>x, <prefix>y, <prefix>z (m0_x m0_y m0_z, or
-// b1_m4_x ...): one panel per chip, titled by the prefix ("m0"). Any other
+// come as triples whose names differ only in an x, y, z (m0_x m0_y m0_z,
+// b1_m4_x ..., Bx0 By0 Bz0): one panel per chip, titled by the rest ("m0"). Any other
 // channels (a microphone's cepstra, a force sensor's axes) are drawn as they
 // are, at most 4 to a panel, titled by the first and last name: a panel
 // titled "chip" and an axis in uT had been drawn for them too.

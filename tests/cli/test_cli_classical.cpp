@@ -423,27 +423,39 @@ TEST(CliClassical, OneClassIsRefused) {
 }
 
 // The model records its training data's rate; data at another rate is noted
-// after the work by evaluate, predict and run (the scores are still given).
-TEST(CliClassical, DataAtAnotherRateIsNoted) {
+// after the work by evaluate, predict and run for a deep model (its windows
+// and state span time), not for a classical one (each reading alone).
+TEST(CliClassical, DataAtAnotherRateIsNotedForADeepModel) {
   const auto dir = fresh_dir("rate");
-  const auto model = (dir / "knn.plies").string(), slow = (dir / "slip50.h5").string();
-  ASSERT_EQ(run(plies_bin() + " train --model knn " + slip_h5().string() + " --train-frac 1 -o " + model).exit_code, 0);
-  auto r = run(plies_bin() + " info " + model);
+  const auto knn = (dir / "knn.plies").string(), mlp = (dir / "mlp.plies").string();
+  const auto slow = (dir / "slip50.h5").string();
+  ASSERT_EQ(run(plies_bin() + " train --model knn " + slip_h5().string() + " --train-frac 1 -o " + knn).exit_code, 0);
+  ASSERT_EQ(run(plies_bin() + " train --model mlp:hidden=4 --epochs 1 " + slip_h5().string() + " --train-frac 1 -o " + mlp)
+                .exit_code,
+            0);
+  auto r = run(plies_bin() + " info " + mlp);
   EXPECT_NE(r.output.find("rate       trained on readings at 100 Hz"), std::string::npos) << r.output;
-  r = run(plies_bin() + " evaluate " + model + " " + slip_h5().string());
+  r = run(plies_bin() + " evaluate " + mlp + " " + slip_h5().string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_EQ(r.output.find("note"), std::string::npos) << r.output;  // the same rate: nothing said
   plies::Dataset ds = plies::read_dataset(slip_h5().string());
   ds.rate_hz = 50;
   plies::write_dataset(ds, slow);
-  const std::string said = model + " was trained on readings at 100 Hz, " + slow + " is at 50 Hz";
-  r = run(plies_bin() + " evaluate " + model + " " + slow);
+  const std::string said = mlp + " was trained on readings at 100 Hz, " + slow + " is at 50 Hz";
+  r = run(plies_bin() + " evaluate " + mlp + " " + slow);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("plies evaluate: note: " + said), std::string::npos) << r.output;
-  r = run(plies_bin() + " predict " + model + " " + slow + " -o " + (dir / "p.csv").string());
+  r = run(plies_bin() + " predict " + mlp + " " + slow + " -o " + (dir / "p.csv").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("plies predict: note: " + said), std::string::npos) << r.output;
-  r = run(plies_bin() + " run --model " + model + " --replay " + slow + " --rate 2000 --duration 0.2");
+  r = run(plies_bin() + " run --model " + mlp + " --replay " + slow + " --rate 2000 --duration 0.2");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("plies run: note: " + said), std::string::npos) << r.output;
+  // A kNN reads each reading alone: no note.
+  for (const std::string cmd : {" evaluate " + knn + " " + slow, " run --model " + knn + " --replay " + slow +
+                                                                  " --rate 2000 --duration 0.2"}) {
+    r = run(plies_bin() + cmd);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_EQ(r.output.find("note: "), std::string::npos) << cmd << ": " << r.output;
+  }
 }

@@ -290,6 +290,20 @@ TEST(CliSensor, BadPortsAndStreamsAreOneLineErrors) {
             std::string::npos)
       << alone.output;
   EXPECT_FALSE(fs::exists(fs::symlink_status(lonely))) << "the link is left behind";
+  // ... and after its reader closed the link: the same error, after S seconds, not 2 S and exit 0.
+  Child em({"/bin/sh", "-c", plies_bin() + " emulate --replay " + data + " --link " + lonely + " --loop --wait-reader 0.5 2>&1"});
+  for (int i = 0; i < 1000 && !fs::exists(lonely); ++i) ::usleep(20000);
+  {
+    const int fd = ::open(lonely.c_str(), O_RDONLY | O_NOCTTY);
+    ASSERT_GE(fd, 0);
+    ::usleep(300000);
+    ::close(fd);
+  }
+  std::string said;
+  for (std::string l; !(l = em.line(20)).empty();) said += l + "\n";  // to its exit (EOF)
+  EXPECT_NE(said.find("plies: error: no reader had " + lonely + " open for 0.5 s (--wait-reader)"), std::string::npos)
+      << said;
+  EXPECT_EQ(em.wait_exit(), 1) << said;
 }
 
 namespace {

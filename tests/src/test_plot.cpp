@@ -131,6 +131,10 @@ TEST(Plot, ChannelPanelsFollowTheChannelNames) {
   EXPECT_EQ(ten.panels[0].count + ten.panels[1].count + ten.panels[2].count, 10u);
   EXPECT_EQ(ten.panels[2].count, 3u);
   EXPECT_EQ(ten.panels[2].first, 7u);
+  // Bx0 By0 Bz0: the axis letter inside the name.
+  const auto inner = channel_panels({"Bx0", "By0", "Bz0", "Bx1", "By1", "Bz1"});
+  EXPECT_TRUE(inner.magnetometer);
+  EXPECT_EQ(inner.panels.at(1).title, "B1");
   // A triple whose prefixes differ is not a chip.
   EXPECT_FALSE(channel_panels({"m0_x", "m1_y", "m0_z"}).magnetometer);
   EXPECT_EQ(channel_panels({"force"}).panels.at(0).title, "force");
