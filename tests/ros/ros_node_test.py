@@ -145,28 +145,25 @@ def main():
     master = rosgraph.Master("/plies_ros_test", master_uri=env["ROS_MASTER_URI"])
     wait_for(master.is_online, 30, f"roscore on port {port}", [logs["roscore"]])
 
-    # A bad model path: ROS_FATAL, one line naming the file, exit 1.
-    bad = start([a.node, "__name:=plies_bad", "_model:=/nonexistent/knn.plies"], logs["node_bad"], env)
-    try:
-        rc = bad.wait(20)
-    except subprocess.TimeoutExpired:
-        fail("the node with a bad ~model did not exit", [logs["node_bad"]])
-    with open(logs["node_bad"]) as f:
-        out = [l for l in f.read().splitlines() if l.strip()]
-    if rc != 1 or len(out) != 1 or "FATAL" not in out[0] or "/nonexistent/knn.plies" not in out[0]:
-        fail(f"bad ~model: exit {rc}, expected 1 and one FATAL line naming the file", [logs["node_bad"]])
-    print("bad model: exit 1, " + re.sub(r"\x1b\[[0-9;]*m", "", out[0]).strip())  # without rosconsole's colours
+    def expect_fatal(args, what, needle):
+        """The node with `args` exits 1 with one ROS_FATAL line holding `needle`; returns that line."""
+        bad = start([a.node, *args], logs["node_bad"], env)
+        try:
+            rc = bad.wait(20)
+        except subprocess.TimeoutExpired:
+            fail(f"the node with {what} did not exit", [logs["node_bad"]])
+        with open(logs["node_bad"]) as f:
+            out = [l for l in f.read().splitlines() if l.strip()]
+        if rc != 1 or len(out) != 1 or "FATAL" not in out[0] or needle not in out[0]:
+            fail(f"{what}: exit {rc}, expected 1 and one FATAL line with '{needle}'", [logs["node_bad"]])
+        return re.sub(r"\x1b\[[0-9;]*m", "", out[0]).strip()  # without rosconsole's colours
 
-    # A parameter of the wrong type: one FATAL line naming it, exit 1 (it had run with the default).
-    bad = start([a.node, "__name:=plies_bad_vote", f"_model:={models['a']}", "_vote_length:=abc"], logs["node_bad"], env)
-    try:
-        rc = bad.wait(20)
-    except subprocess.TimeoutExpired:
-        fail("the node with _vote_length:=abc did not exit", [logs["node_bad"]])
-    with open(logs["node_bad"]) as f:
-        out = [l for l in f.read().splitlines() if l.strip()]
-    if rc != 1 or len(out) != 1 or "~vote_length is not an integer" not in out[0]:
-        fail(f"_vote_length:=abc: exit {rc}, expected 1 and one FATAL line naming it", [logs["node_bad"]])
+    # A bad model path: ROS_FATAL, one line naming the file, exit 1.
+    line = expect_fatal(["__name:=plies_bad", "_model:=/nonexistent/knn.plies"], "a bad ~model", "/nonexistent/knn.plies")
+    print("bad model: exit 1, " + line)
+    # A parameter of the wrong type: one FATAL line naming it (it had run with the default).
+    expect_fatal(["__name:=plies_bad_vote", f"_model:={models['a']}", "_vote_length:=abc"], "_vote_length:=abc",
+                 "~vote_length is not an integer")
 
     start([a.node, "__name:=plies_a", f"_model:={models['a']}", "_rule:=mode", "_vote_length:=300"], logs["node_a"], env)
     start([a.node, "__name:=plies_b", f"_model:={models['b']}", "_rule:=log-proba", "_vote_length:=300",
