@@ -508,6 +508,12 @@ TEST(Vote, CApiGivesTheSameDecisions) {
 
 // ---- C API ------------------------------------------------------------------
 
+// The library's version is the one plies --version prints. A PliesRun case:
+// it runs the CLI, which the thread and realtime sanitizer builds do not build.
+TEST(PliesRun, VersionIsTheLibrarys) {
+  EXPECT_EQ(test::run(test::plies_bin() + " --version").output, "plies " + std::string(plies_version()) + "\n");
+}
+
 TEST(EngineCApi, OpenPushResetClose) {
   const auto arch = test::make_arch(DeepKind::CnnLstm, 6, 3, 16, 1, 2, 3);
   const auto m = test::random_deep_model(arch, 4);
@@ -515,8 +521,6 @@ TEST(EngineCApi, OpenPushResetClose) {
   save_deep_model(m, path);
   EXPECT_EQ(plies_open(tmp("missing.plies").c_str()), nullptr);
   EXPECT_NE(std::string(plies_last_error()).find("missing.plies"), std::string::npos) << plies_last_error();
-  // The library's version is the one plies --version prints.
-  EXPECT_EQ(test::run(test::plies_bin() + " --version").output, "plies " + std::string(plies_version()) + "\n");
   EXPECT_EQ(plies_open_precision(path.c_str(), "fp8"), nullptr);
   plies_engine* e = plies_open(path.c_str());
   ASSERT_NE(e, nullptr) << plies_last_error();
