@@ -27,8 +27,6 @@ plies_target_defaults(plies_torch)
 target_compile_definitions(plies_torch PRIVATE PLIES_CLI_WITH_TORCH=1)
 target_link_libraries(plies_torch PRIVATE plies_cli_base plies::train plies::train_deep plies::sweep plies::reproduce)
 
-# --version: the project's (CMakeLists.txt), as plies_version() and plies.__version__ say.
-set_source_files_properties(main.cpp PROPERTIES COMPILE_DEFINITIONS PLIES_VERSION="${PROJECT_VERSION}")
 set_target_properties(plies plies_torch PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 set_target_properties(plies_torch PROPERTIES OUTPUT_NAME plies-torch)
 add_dependencies(plies plies_torch)  # building plies builds the binary it hands off to

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <cmath>
+#include <numeric>
 #include <string>
 #include <vector>
 
@@ -36,12 +37,11 @@ std::vector<std::string> comma_list(const std::string& flag, const std::string& 
 
 static void report(const Dataset& ds, const std::string& out) {
   // The labelled share, when some readings are outside the grasp (reskin's 0, --labelled-column).
+  const std::vector<std::size_t> sizes = labelled_sizes(ds);
   const std::string labelled =
       ds.reading_labels.empty()
           ? ""
-          : " (" + std::to_string(std::count_if(ds.reading_labels.begin(), ds.reading_labels.end(),
-                                                [](int32_t y) { return y != kUnlabelled; })) +
-                " labelled)";
+          : " (" + std::to_string(std::accumulate(sizes.begin(), sizes.end(), std::size_t(0))) + " labelled)";
   std::printf("wrote %s: %s, %s%s, %s, %s, %g Hz\n", out.c_str(), count_of((long long)ds.num_episodes(), "episode").c_str(),
               count_of((long long)ds.num_readings(), "reading").c_str(), labelled.c_str(),
               count_of((long long)ds.num_channels(), "channel").c_str(),
@@ -61,7 +61,7 @@ static void report(const Dataset& ds, const std::string& out) {
     std::fprintf(stderr, "plies import: note: %s of one reading (the first: episode %zu)\n",
                  count_of((long long)single, "episode").c_str(), first_single);
   // Episodes with no labelled reading (--labelled-column all 0, reskin's label 0 throughout).
-  const std::vector<std::size_t> none = unlabelled_episodes(labelled_sizes(ds));
+  const std::vector<std::size_t> none = unlabelled_episodes(sizes);
   if (!none.empty())
     std::fprintf(stderr, "plies import: note: %s of %zu with no labelled reading (train, cv and evaluate leave them "
                          "out; the first: episode %zu)\n",

@@ -20,6 +20,7 @@
 
 #include "cli/commands.hpp"
 #include "infer/engine.hpp"
+#include "infer/plies_infer.h"
 #include "src/dead_temporaries.hpp"
 #include "src/error.hpp"
 
@@ -89,7 +90,7 @@ int main(int argc, char** argv) {
       "Run 'plies SUBCOMMAND --help' for each subcommand's options.",
       "plies"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", "plies " PLIES_VERSION);
+  app.set_version_flag("--version", std::string("plies ") + plies_version());  // the library's (infer/plies_infer.h)
   plies::cli::add_import(app);
   plies::cli::add_info(app);
   plies::cli::add_simulate(app);

@@ -36,25 +36,25 @@ void require_cpu_features() {
   // built on an AVX-512 workstation and copied to a robot's PC without it
   // must say so at open, not die of SIGILL at the first push.
   const char* missing = nullptr;
-#define PLIES_NEEDS(macro_defined, feature) \
-  if (!missing && (macro_defined) && !__builtin_cpu_supports(feature)) missing = feature;
+#define PLIES_NEEDS(feature) \
+  if (!missing && !__builtin_cpu_supports(feature)) missing = feature;
 #ifdef __AVX2__
-  PLIES_NEEDS(true, "avx2")
+  PLIES_NEEDS("avx2")
 #endif
 #ifdef __FMA__
-  PLIES_NEEDS(true, "fma")
+  PLIES_NEEDS("fma")
 #endif
 #ifdef __AVX512F__
-  PLIES_NEEDS(true, "avx512f")
+  PLIES_NEEDS("avx512f")
 #endif
 #ifdef __AVX512BW__
-  PLIES_NEEDS(true, "avx512bw")
+  PLIES_NEEDS("avx512bw")
 #endif
 #ifdef __AVX512VL__
-  PLIES_NEEDS(true, "avx512vl")
+  PLIES_NEEDS("avx512vl")
 #endif
 #ifdef __AVX512VNNI__
-  PLIES_NEEDS(true, "avx512vnni")
+  PLIES_NEEDS("avx512vnni")
 #endif
 #undef PLIES_NEEDS
   if (missing)

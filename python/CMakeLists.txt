@@ -13,7 +13,6 @@ configure_file(plies/__init__.py ${_pkg}/__init__.py COPYONLY)
 pybind11_add_module(plies_py_engine MODULE engine_module.cpp)
 plies_target_defaults(plies_py_engine)
 target_link_libraries(plies_py_engine PRIVATE plies::infer plies::core)
-target_compile_definitions(plies_py_engine PRIVATE PLIES_VERSION="${PROJECT_VERSION}")
 set_target_properties(plies_py_engine PROPERTIES OUTPUT_NAME _engine LIBRARY_OUTPUT_DIRECTORY ${_pkg})
 
 pybind11_add_module(plies_py_train MODULE train_module.cpp)

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "infer/engine.hpp"
+#include "infer/plies_infer.h"
 #include "infer/vote.hpp"
 #include "src/dataset.hpp"
 #include "src/error.hpp"
@@ -271,7 +272,7 @@ PYBIND11_MODULE(_engine, m) {
   using namespace plies;
   using namespace plies::python;
   m.doc() = "plies' engine, episode vote and dataset store (the C++ library, no LibTorch). Use the package `plies`.";
-  m.attr("__version__") = PLIES_VERSION;  // the project's version, as plies --version and plies_version() say
+  m.attr("__version__") = plies_version();  // the library's (infer/plies_infer.h), as plies --version says
 
   // plies::Error -> plies.Error (RuntimeError), UsageError -> plies.UsageError (ValueError): the same one-line message.
   static py::exception<Error> error(m, "Error", PyExc_RuntimeError);
