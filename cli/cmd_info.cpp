@@ -105,6 +105,7 @@ static nlohmann::json model_info_json(const ModelFile& m, const std::string& pat
   j["kind"] = m.kind == "deep" ? c.value("arch", nlohmann::json::object()).value("arch", "deep") : m.kind;
   j["family"] = m.kind == "deep" ? "deep" : m.kind == "resnet18" ? "image" : "classical";
   j["spec"] = c.value("spec", "");
+  j["written_by"] = m.written_by.empty() ? nlohmann::json() : nlohmann::json(m.written_by);  // null: before 2026-12-25
   j["classes"] = c.value("classes", nlohmann::json::array());
   j["channels"] = c.value("channels", nlohmann::json::array());
   std::size_t values = 0, tensors = 0;
@@ -139,6 +140,8 @@ static void print_model_text(const nlohmann::json& j) {
   else
     std::printf("  channels   %zu, in the order it reads them: %s\n", j["channels"].size(), joined(j["channels"]).c_str());
   std::printf("  weights    %zu tensors, %zu values\n", j["tensors"].get<std::size_t>(), j["values"].get<std::size_t>());
+  std::printf("  written by %s\n", j["written_by"].is_string() ? j["written_by"].get<std::string>().c_str()
+                                                               : "(not recorded: a file from before plies recorded it)");
   if (!image)
     std::printf("  drift      %s\n", j["drift_baseline"].get<bool>() ? "training baseline stored (plies run's drift check)"
                                                                      : "no training baseline (no drift check)");

@@ -1,5 +1,6 @@
 // safetensors reader/writer for the native model file (layout in the header).
 #include "infer/model_file.hpp"
+#include "infer/plies_infer.h"  // plies_version(), for written_by
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -134,7 +135,8 @@ void write_model_file(const ModelFile& m, const std::string& given) {
   header["__metadata__"] = {{"format", kModelFormat},
                             {"format_version", std::to_string(kModelFormatVersion)},
                             {"kind", m.kind},
-                            {"config", m.config.dump()}};
+                            {"config", m.config.dump()},
+                            {"written_by", std::string("plies ") + plies_version()}};
   std::size_t offset = 0;
   for (const auto& [name, t] : m.tensors) {
     if (name == "__metadata__" || name == kModelChecksumTensor)
@@ -243,9 +245,14 @@ ModelFile read_model_file(const std::string& path, const std::string& expected_k
   } catch (const std::logic_error&) {
     throw Error(path + ": format_version '" + meta_str("format_version") + "' is not a number");
   }
+  // Optional: files from before 2026-12-25 do not say which plies wrote them.
+  const auto writer = meta->find("written_by");
+  const std::string written_by = writer != meta->end() && writer->is_string() ? writer->get<std::string>() : "";
   if (version < 1 || version > kModelFormatVersion)
-    throw Error(path + ": model format version " + std::to_string(version) + ", this plies reads versions 1.." +
-                std::to_string(kModelFormatVersion) + (version > kModelFormatVersion ? " (update plies)" : ""));
+    throw Error(path + ": model format version " + std::to_string(version) +
+                (written_by.empty() ? "" : " (written by " + written_by + ")") + ", plies " + plies_version() +
+                " reads versions 1.." + std::to_string(kModelFormatVersion) +
+                (version > kModelFormatVersion ? " (update plies)" : ""));
   // From version 2 on a file must be sealed; only version 1 predates the seal.
   if ((version >= 2) != sealed)
     throw Error(path + (sealed ? ": a version 1 model file with a checksum (not written by plies)"
@@ -253,6 +260,7 @@ ModelFile read_model_file(const std::string& path, const std::string& expected_k
                                      " file without a valid checksum; copy it again or retrain"));
   ModelFile m;
   m.path = path;
+  m.written_by = written_by;
   m.kind = meta_str("kind");
   if (!expected_kind.empty() && m.kind != expected_kind)
     throw Error(path + ": a " + m.kind + " model, expected " + expected_kind);

@@ -64,12 +64,16 @@ TEST(Cli, InfoOnAModelFileShowsItsClassesAndChannels) {
   EXPECT_NE(r.output.find("classes    2, in the engine's label order:\n    0    0\n    1    1\n"), std::string::npos)
       << r.output;
   EXPECT_NE(r.output.find("channels   30, in the order it reads them: "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("  written by plies "), std::string::npos) << r.output;
   r = run(plies_bin() + " info --json " + model);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto j = nlohmann::json::parse(r.output);
   const auto ds = nlohmann::json::parse(run(plies_bin() + " info --json " + (d / "slip.h5").string()).output);
   EXPECT_EQ(j["family"], "classical");
   EXPECT_EQ(j["kind"], "knn");
+  // Which release wrote it: the one that trained it, as --version names it.
+  const auto version = run(plies_bin() + " --version").output;
+  EXPECT_EQ(j["written_by"].get<std::string>() + "\n", version);
   EXPECT_EQ(j["classes"], nlohmann::json::array({"0", "1"}));
   ASSERT_EQ(j["channels"].size(), 30u);
   for (std::size_t c = 0; c < 30; ++c) EXPECT_EQ(j["channels"][c], ds["channel_stats"][c]["name"]);

@@ -11,6 +11,7 @@
 
 #include "infer/classical.hpp"
 #include "infer/model_file.hpp"
+#include "infer/plies_infer.h"
 #include "src/error.hpp"
 
 #include "infer/detail/xxh3.hpp"
@@ -85,6 +86,8 @@ TEST(ModelFile, IsPlainSafetensors) {
   const auto j = nlohmann::json::parse(b.substr(8, hl));
   EXPECT_EQ(j["__metadata__"]["format"], "plies-model");
   EXPECT_EQ(j["__metadata__"]["format_version"], "2");
+  EXPECT_EQ(j["__metadata__"]["written_by"], std::string("plies ") + plies_version());
+  EXPECT_EQ(read_model_file(p.string()).written_by, std::string("plies ") + plies_version());
   // The seal (issue 20): the last 8 data bytes, an ordinary U8 tensor to safetensors.
   EXPECT_EQ(j["__checksum__"]["dtype"], "U8");
   EXPECT_EQ(j["__checksum__"]["data_offsets"][1].get<std::size_t>() + 8 + hl, b.size());
@@ -138,7 +141,10 @@ TEST(ModelFile, RejectsDamagedAndForeignFiles) {
   const uint64_t sum = XXH3_64bits(newer.data(), newer.size() - 8);
   std::memcpy(newer.data() + newer.size() - 8, &sum, 8);
   write_bytes(bad, newer);
-  EXPECT_NE(error_of(bad).find("version 9"), std::string::npos) << error_of(bad);
+  EXPECT_NE(error_of(bad).find("version 9 (written by plies " + std::string(plies_version()) + "), plies "),
+            std::string::npos)
+      << error_of(bad);
+  EXPECT_NE(error_of(bad).find("(update plies)"), std::string::npos) << error_of(bad);
   // Another kind than expected.
   EXPECT_NE(error_of(good.string(), "svm").find("a knn model, expected svm"), std::string::npos);
   // Every message names the file.
