@@ -94,6 +94,37 @@ Setter option(T& dst) {
             [&dst](py::handle v) { dst = py::module_::import("os").attr("fspath")(v).cast<std::string>(); }};
 }
 
+// A named argument of train or cv (seed, train_frac, folds, ...) read from its
+// Python value (pybind gives each its default), a wrong type answered as a
+// keyword option's is ("seed takes a whole number in 0..2^64-1, not -1"):
+// typed pybind arguments had answered it with the overload list. None is
+// nullopt where the default is None (threads, folds, vote), else refused.
+template <class T>
+std::optional<T> argument(const char* name, py::handle v, bool none_allowed = false) {
+  T out{};
+  Setter s;
+  if constexpr (std::is_same_v<T, uint64_t> || std::is_same_v<T, long long>)
+    s = {std::is_same_v<T, uint64_t> ? "a whole number in 0..2^64-1" : "a whole number", [&out](py::handle x) {
+           if (py::isinstance<py::bool_>(x)) throw py::cast_error();  // True is not a seed
+           out = x.cast<T>();
+         }};
+  else if constexpr (std::is_same_v<T, std::string>)
+    s = {"a str", [&out](py::handle x) {
+           if (!py::isinstance<py::str>(x)) throw py::cast_error();
+           out = x.cast<std::string>();
+         }};
+  else
+    s = option(out);
+  if (v.is_none() && none_allowed) return std::nullopt;
+  try {
+    if (v.is_none()) throw py::cast_error();
+    s.set(v);
+  } catch (const py::cast_error&) {
+    throw UsageError(std::string(name) + " takes " + s.takes + ", not " + std::string(py::repr(v)));
+  }
+  return out;
+}
+
 // Applies each keyword with its setter (from `set`, then `extra`); an
 // unknown one is a UsageError with message(key, the known names), a value
 // of another type one that names the keyword and what it takes.
@@ -211,9 +242,14 @@ nlohmann::json held_out_json(const Evaluation& ev, std::size_t episodes) {
 
 // `plies train`: the split, fit, held-out score and model file of
 // cli/cmd_train.cpp, returning what it prints.
-py::object train(const std::string& spec, py::object data, py::object output_path, double train_frac,
-                 uint64_t seed, const std::string& group_column, std::optional<int> threads, bool progress,
+py::object train(const std::string& spec, py::object data, py::object output_path, py::object train_frac_arg,
+                 py::object seed_arg, py::object group_column_arg, py::object threads_arg, py::object progress_arg,
                  const py::kwargs& kw) {
+  const double train_frac = *argument<double>("train_frac", train_frac_arg);
+  const uint64_t seed = *argument<uint64_t>("seed", seed_arg);
+  const std::string group_column = *argument<std::string>("group_column", group_column_arg);
+  const std::optional<long long> threads = argument<long long>("threads", threads_arg, true);
+  const bool progress = *argument<bool>("progress", progress_arg);
   const ModelSpec ms = ModelSpec::parse(spec);
   check_model_spec(spec);
   const bool image = is_image_model(ms.name);
@@ -254,7 +290,7 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
     r["output"] = output;
     if (image) {  // as `plies train --model resnet18`
       img.seed = seed;
-      img.threads = threads ? *threads : 0;
+      img.threads = threads ? int(*threads) : 0;
       const ImageModel m = train_image_model(ds, split.train, img);
       r["spec"] = ms.str();
       r["deep"] = true;
@@ -272,7 +308,7 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
     } else if (is_deep_model(ms.name)) {
       deep.seed = seed;
       deep.group_column = group_column;
-      deep.threads = threads ? *threads : 0;
+      deep.threads = threads ? int(*threads) : 0;
       const DeepArch arch = deep_arch_from_spec(ms, int(ds.num_channels()), int(ds.num_classes()));
       DeepModel m = train_deep(ds, split.train, arch, deep, ms.str());
       record_left_out(m, unlabelled_episodes(sizes));
@@ -284,7 +320,7 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
       throw_if_stop_requested();
       save_deep_model(m, output);
     } else {
-      ClassicalModel m = fit_classical_model(ds, split.train, spec, seed, threads ? *threads : 1);
+      ClassicalModel m = fit_classical_model(ds, split.train, spec, seed, threads ? int(*threads) : 1);
       m.baseline = training_baseline(ds, split.train);  // as plies train: for the live loop's drift check
       std::size_t n_train = 0;
       for (auto e : split.train) n_train += sizes[e];
@@ -300,15 +336,27 @@ py::object train(const std::string& spec, py::object data, py::object output_pat
 }
 
 // `plies cv`: run_cv with the deep fold function cli/cmd_cv.cpp installs.
-py::object cv(const std::string& spec, py::object data, std::optional<std::size_t> folds, const std::string& scheme,
-              double train_frac, uint64_t seed, const std::string& group_column, const std::string& rule,
-              std::optional<long long> vote, int threads, bool progress, const py::kwargs& kw) {
+py::object cv(const std::string& spec, py::object data, py::object folds_arg, py::object scheme_arg,
+              py::object train_frac_arg, py::object seed_arg, py::object group_column_arg, py::object rule_arg,
+              py::object vote_arg, py::object threads_arg, py::object progress_arg, const py::kwargs& kw) {
+  const std::optional<long long> folds = argument<long long>("folds", folds_arg, true);
+  const std::string scheme = *argument<std::string>("scheme", scheme_arg);
+  const double train_frac = *argument<double>("train_frac", train_frac_arg);
+  const uint64_t seed = *argument<uint64_t>("seed", seed_arg);
+  const std::string group_column = *argument<std::string>("group_column", group_column_arg);
+  const std::string rule = *argument<std::string>("rule", rule_arg);
+  const std::optional<long long> vote = argument<long long>("vote", vote_arg, true);
+  const long long threads_given = *argument<long long>("threads", threads_arg);
+  check_threads(threads_given);
+  const int threads = int(threads_given);
+  const bool progress = *argument<bool>("progress", progress_arg);
   CvOptions opt;
   opt.spec = spec;
   opt.split.scheme = parse_split_scheme(scheme);
-  opt.split.folds = folds ? *folds : (opt.split.scheme == SplitScheme::Paper ? 100 : 5);
-  if (opt.split.folds < 1 || opt.split.folds > kMaxFolds)
-    throw UsageError("folds must be in [1, " + std::to_string(kMaxFolds) + "], not " + std::to_string(opt.split.folds));
+  const long long n_folds = folds ? *folds : (opt.split.scheme == SplitScheme::Paper ? 100 : 5);
+  if (n_folds < 1 || std::size_t(n_folds) > kMaxFolds)
+    throw UsageError("folds must be in [1, " + std::to_string(kMaxFolds) + "], not " + std::to_string(n_folds));
+  opt.split.folds = std::size_t(n_folds);
   opt.split.train_frac = train_frac;
   opt.split.seed = seed;
   opt.group_column = group_column;
@@ -317,7 +365,6 @@ py::object cv(const std::string& spec, py::object data, std::optional<std::size_
   if (vote && (*vote < 1 || std::size_t(*vote) > kMaxVoteWindow))
     throw UsageError("vote must be 1.." + std::to_string(kMaxVoteWindow) + " predictions, not " + std::to_string(*vote));
   opt.vote_window = vote ? std::size_t(*vote) : 0;
-  check_threads(threads);
   opt.threads = threads;
   opt.progress = progress;
   check_model_spec(spec);
@@ -380,8 +427,14 @@ PYBIND11_MODULE(_train, m) {
     }
   });
 
+  // train and cv take their named arguments as Python objects (argument<T>
+  // above, for its messages), so pybind's own signature would call each an
+  // `object`: each docstring opens with the real one instead.
+  py::options options;
+  options.disable_function_signatures();
   m.def("train", &train, "spec"_a, "data"_a, "output"_a, py::kw_only(), "train_frac"_a = 0.95, "seed"_a = 0,
-        "group_column"_a = "", "threads"_a = py::none(), "progress"_a = false, R"doc(
+        "group_column"_a = "", "threads"_a = py::none(), "progress"_a = false, R"doc(train(spec: str, data, output, *, train_frac: float = 0.95, seed: int = 0, group_column: str = '', threads: int | None = None, progress: bool = False, **options) -> dict
+
 Trains a model and writes its native file, as `plies train --model SPEC DATA -o OUTPUT`.
 
 spec: a model SPEC, classical ("knn:k=10,weights=distance", "svm:C=1", "logreg",
@@ -411,7 +464,8 @@ Releases the GIL while it runs. Raises plies.UsageError for a bad SPEC or option
 )doc");
   m.def("cv", &cv, "spec"_a, "data"_a, py::kw_only(), "folds"_a = py::none(), "scheme"_a = "paper",
         "train_frac"_a = 0.8, "seed"_a = 0, "group_column"_a = "", "rule"_a = episode_rule_name(kDefaultEpisodeRule),
-        "vote"_a = py::none(), "threads"_a = 0, "progress"_a = false, R"doc(
+        "vote"_a = py::none(), "threads"_a = 0, "progress"_a = false, R"doc(cv(spec: str, data, *, folds: int | None = None, scheme: str = 'paper', train_frac: float = 0.8, seed: int = 0, group_column: str = '', rule: str = 'log-proba', vote: int | None = None, threads: int = 0, progress: bool = False, **options) -> dict
+
 Cross-validates a model with episode-grouped splits, as `plies cv --model SPEC DATA --json FILE`.
 
 spec: a model SPEC (see plies.train). data: a dataset file name or a plies.Dataset.

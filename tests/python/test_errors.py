@@ -204,3 +204,32 @@ def test_data_of_another_type_and_the_version_are_named():
     code, out, _ = plies_cli("--version")
     assert code == 0 and out.split() == ["plies", plies.__version__]
     assert repr(plies.Vote(5, 3)) == "<plies.Vote 0 of the last 5 predictions, 3 classes>"
+
+
+def test_named_arguments_of_the_wrong_type_are_named():
+    """train's and cv's own arguments of the wrong type get the keyword
+    options' one line (they had got pybind's overload list), before any
+    data is read; their signatures are in the docstrings."""
+    slip = fixture_file("slip.h5")
+    for kw, msg in [({"seed": -1}, "seed takes a whole number in 0..2^64-1, not -1"),
+                    ({"seed": 1.5}, "seed takes a whole number in 0..2^64-1, not 1.5"),
+                    ({"seed": True}, "seed takes a whole number in 0..2^64-1, not True"),
+                    ({"seed": None}, "seed takes a whole number in 0..2^64-1, not None"),
+                    ({"train_frac": "x"}, "train_frac takes a number, not 'x'"),
+                    ({"group_column": 3}, "group_column takes a str, not 3"),
+                    ({"threads": "2"}, "threads takes a whole number, not '2'"),
+                    ({"progress": 1}, "progress takes True or False, not 1")]:
+        with pytest.raises(plies.UsageError) as e:
+            plies.train("knn", slip, "never.plies", **kw)
+        assert one_line(e) == msg, kw
+    for kw, msg in [({"folds": "5"}, "folds takes a whole number, not '5'"),
+                    ({"folds": -3}, "folds must be in [1, 100000], not -3"),
+                    ({"vote": 2.5}, "vote takes a whole number, not 2.5"),
+                    ({"rule": None}, "rule takes a str, not None"),
+                    ({"scheme": 5}, "scheme takes a str, not 5")]:
+        with pytest.raises(plies.UsageError) as e:
+            plies.cv("knn", slip, **kw)
+        assert one_line(e) == msg, kw
+    assert not os.path.exists("never.plies")
+    assert plies.train.__doc__.startswith("train(spec: str, data, output, *, train_frac: float = 0.95, seed: int = 0,")
+    assert f"rule: str = '{plies.default_episode_rule}'" in plies.cv.__doc__
