@@ -431,7 +431,7 @@ Pct percentiles(std::vector<uint32_t> v) {  // a copy: sorted here, after the lo
   return p;
 }
 json pct_json(const Pct& p) {
-  return {{"p50_us", p.p50}, {"p99_us", p.p99}, {"p99_9_us", p.p999}, {"max_us", p.max}, {"mean_us", p.mean}};
+  return {{"p50_us", p.p50}, {"p99_us", p.p99}, {"p999_us", p.p999}, {"max_us", p.max}, {"mean_us", p.mean}};
 }
 
 inline uint32_t sat32(int64_t ns) { return ns < 0 ? 0u : (ns > int64_t(UINT32_MAX) ? UINT32_MAX : uint32_t(ns)); }

@@ -16,6 +16,7 @@
 #include "src/number_text.hpp"
 #include "src/progress.hpp"
 #include "src/rng.hpp"
+#include "src/splits.hpp"
 #include "train/deep_trainer.hpp"
 #include "train/trainer_detail.hpp"
 
@@ -285,9 +286,8 @@ ImageModel train_image_model(const Dataset& ds, const std::vector<std::size_t>& 
       throw Error(*file + ": folder " + dir.string() + " does not exist");
   }
   const int threads = set_torch_threads(o.threads);
+  require_two_classes(ds);  // 2..32 classes with labelled readings, naming the file (src/splits.hpp)
   const std::size_t K = ds.num_classes();
-  if (K < 2 || K > kMaxClasses)
-    throw Error("data: " + std::to_string(K) + " classes; the image model takes 2.." + std::to_string(kMaxClasses));
   const ImageGeometry g = image_geometry(ds.frames, o.input);
 
   std::vector<std::size_t> fit_eps, val_eps;

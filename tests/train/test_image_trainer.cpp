@@ -329,6 +329,12 @@ TEST(ImageTrainer, BadFramesAreRefusedClearly) {
   Dataset other = frames_dataset(1, 3, 48);
   EXPECT_EQ(error_of([&] { evaluate_image(m, other, {0}, kDefaultEpisodeRule, "y.h5"); }),
             "model: trained on 32 x 32 frames, y.h5 has 48 x 48");
+  // One class (or more than the engine's 32) is refused before training, naming the file.
+  Dataset one = frames_dataset(2, 3, 32, 1);
+  one.file = "one.h5";
+  EXPECT_EQ(error_of([&] { train_image_model(one, {0, 1}, tiny()); }),
+            "one.h5: every labelled reading is of class '0 layers'; a classifier needs labelled readings of at least 2 "
+            "classes");
   auto o = tiny();
   o.batch = 1;
   EXPECT_EQ(error_of([&] { train_image_model(data(), {0}, o); }),
