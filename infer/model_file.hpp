@@ -10,7 +10,7 @@
 // plies keeps in __metadata__: "format" = "plies-model", "format_version",
 // "kind" (knn, svm, logreg, forest, cnn-lstm, ...), "config" (a JSON
 // string: spec, classes, channels, hyper-parameters) and "written_by"
-// ("plies 0.4.0": which release wrote it; absent in files from before
+// ("plies 0.1.0": which release wrote it; absent in files from before
 // 2026-12-25, optional on read).
 // Version 2 seals the file: the last tensor, "__checksum__" (U8 [8]), holds
 // the XXH3-64 (little-endian) of every byte before it, header included, so a
@@ -58,7 +58,7 @@ struct ModelFile {
   const Tensor& tensor(const std::string& name) const;  // throws if missing
 
   std::string path;        // where it was read from, for messages ("" if built in memory)
-  std::string written_by;  // read: "plies 0.4.0", or "" for a file from before it was recorded.
+  std::string written_by;  // read: "plies 0.1.0", or "" for a file from before it was recorded.
                            // write_model_file always records this plies.
 };
 

@@ -211,6 +211,20 @@ std::vector<T> to_vector(py::handle h, const char* what) {
   return std::vector<T>(a.data(), a.data() + a.size());
 }
 
+// The cast to float32 turns a float64 value past 3.4e38 into Inf, which the
+// dataset check would then call "not finite": name it as what it was.
+void name_values_past_float32(py::handle given, const std::vector<float>& cast, const std::vector<std::string>& channels) {
+  std::size_t i = 0;
+  while (i < cast.size() && std::isfinite(cast[i])) ++i;
+  if (i == cast.size()) return;
+  const auto wide = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(given);
+  if (!wide || std::size_t(wide.size()) != cast.size() || !std::isfinite(wide.data()[i])) return;  // a real NaN/Inf
+  const std::size_t C = channels.size();
+  throw UsageError("readings: row " + std::to_string(i / C) + " channel " + channels[i % C] + ": " +
+                   std::string(py::str(py::float_(wide.data()[i]))) +
+                   " is too large for a 32-bit float reading (at most 3.4e38 in magnitude)");
+}
+
 Dataset make_dataset(py::object readings, py::object episode_offsets, py::object labels,
                      std::vector<std::string> classes, std::vector<std::string> channels, double rate_hz,
                      py::object timestamps, py::object reading_labels, py::object groups, py::dict episode_meta,
@@ -225,6 +239,7 @@ Dataset make_dataset(py::object readings, py::object episode_offsets, py::object
     throw UsageError("readings: expected an array [N, " + std::to_string(ds.channels.size()) +
                      "] (one column per channel name), got " + shape_text(r));
   ds.readings.assign(r.data(), r.data() + r.size());
+  if (!FloatArray::check_(readings)) name_values_past_float32(readings, ds.readings, ds.channels);
   ds.episode_offsets = to_vector<int64_t>(episode_offsets, "episode_offsets");
   ds.labels = to_vector<int32_t>(labels, "labels");
   if (!timestamps.is_none()) ds.timestamps = to_vector<double>(timestamps, "timestamps");

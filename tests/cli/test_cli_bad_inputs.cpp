@@ -210,6 +210,12 @@ void make_fixtures(const fs::path& d) {
   const auto v = newer.find("\"format_version\":\"2\"");
   ASSERT_NE(v, std::string::npos);
   newer[v + 18] = '9';
+  // ... by a later release: this plies' version with every digit a 9 (the same length, so no offset moves).
+  const std::string by = "\"written_by\":\"plies ";
+  auto i = newer.find(by);
+  ASSERT_NE(i, std::string::npos);
+  for (i += by.size(); i < newer.size() && newer[i] != '"'; ++i)
+    if (newer[i] >= '0' && newer[i] <= '8') newer[i] = '9';
   const uint64_t sum = XXH3_64bits(newer.data(), newer.size() - 8);
   std::memcpy(newer.data() + newer.size() - 8, &sum, 8);
   write(d / "newer.plies", newer);

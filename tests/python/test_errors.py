@@ -174,6 +174,16 @@ def test_dataset_labels_must_be_integers_and_meta_columns_one_kind(tmp_path):
         a["groups"] = np.array([0, big, 1, 1], np.uint64)
         with pytest.raises(plies.UsageError, match=rf"^groups: {big} does not fit a 64-bit integer$"):
             plies.Dataset(**a)
+    # A float64 value past float32's range is named as too large, not as NaN or Inf (the cast made it Inf).
+    a = small_arrays()
+    a["readings"] = a["readings"].astype(np.float64)
+    a["readings"][5, 1] = -1e300
+    with pytest.raises(plies.UsageError, match=r"^readings: row 5 channel by: -1e\+300 is too large for a 32-bit "
+                                               r"float reading \(at most 3.4e38 in magnitude\)$"):
+        plies.Dataset(**a)
+    a["readings"][5, 1] = np.inf  # a real Inf is still called one
+    with pytest.raises(plies.Error, match=r"reading 5 channel by is not finite$"):
+        plies.Dataset(**a)
     # Time runs forward within an episode; a metadata column has a name.
     a = small_arrays()
     a["timestamps"][2], a["timestamps"][3] = 0.5, 0.25
