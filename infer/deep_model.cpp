@@ -112,11 +112,23 @@ const std::vector<float>& DeepModel::weight(const std::string& name) const {
   return it->second;
 }
 
+nlohmann::json training_record_for_file(nlohmann::json t) {
+  static const char* const kTimings[] = {"readings_per_s",       "images_per_s",  "step_images_per_s",
+                                         "augment_ms_per_image", "train_seconds", "seconds"};
+  if (!t.is_object()) return t;
+  for (const char* k : kTimings) t.erase(k);
+  if (const auto h = t.find("history"); h != t.end() && h->is_array())
+    for (auto& row : *h)
+      if (row.is_object())
+        for (const char* k : kTimings) row.erase(k);
+  return t;
+}
+
 ModelFile deep_model_to_file(const DeepModel& m) {
   ModelFile f;
   f.kind = "deep";
   f.config = {{"spec", m.spec},       {"classes", m.classes}, {"channels", m.channels},
-              {"arch", m.arch.to_json()}, {"training", m.training}};
+              {"arch", m.arch.to_json()}, {"training", training_record_for_file(m.training)}};
   const auto C = int64_t(m.scaler.mean.size());
   f.put_f32("scaler.mean", m.scaler.mean.data(), {C});
   f.put_f32("scaler.scale", m.scaler.scale.data(), {C});

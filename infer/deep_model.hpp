@@ -92,4 +92,10 @@ DeepModel load_deep_model(const std::string& path);
 DeepModel deep_model_from_file(const ModelFile& f);
 ModelFile deep_model_to_file(const DeepModel& m);
 
+// A training record as a model file keeps it (deep and image models): without
+// its wall-clock figures (readings_per_s, seconds, ...; top level and each
+// epoch's row), so the same seed gives the same file byte for byte. They stay
+// in the metrics log and in the in-memory record the trainer returns.
+nlohmann::json training_record_for_file(nlohmann::json training);
+
 }  // namespace plies

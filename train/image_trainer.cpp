@@ -452,20 +452,6 @@ ImageModel train_image_model(const Dataset& ds, const std::vector<std::size_t>& 
 
 // ------------------------------------------------------------------ model file
 
-// The training record without its wall-clock figures: the same seed gives
-// the same file, byte for byte (a rerun or a resumed run publishes the
-// model it published before). Throughput stays in the metrics log and in
-// the in-memory record that train_image_model returns.
-static nlohmann::json training_record_for_file(nlohmann::json t) {
-  static const char* kTimings[] = {"images_per_s", "step_images_per_s", "augment_ms_per_image", "train_seconds",
-                                   "seconds"};
-  for (const char* k : kTimings) t.erase(k);
-  if (t.contains("history") && t["history"].is_array())
-    for (auto& row : t["history"])
-      for (const char* k : kTimings) row.erase(k);
-  return t;
-}
-
 ModelFile image_model_to_file(const ImageModel& m) {
   ModelFile f;
   f.kind = kImageModelKind;

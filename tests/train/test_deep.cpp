@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <set>
 
 #include "infer/deep_model.hpp"
@@ -97,6 +98,22 @@ TEST(Deep, SameSeedSameWeights) {
   const auto a = train_tiny(data(), "cnn-lstm:conv=2,hidden=12,rnn=1");
   const auto b = train_tiny(data(), "cnn-lstm:conv=2,hidden=12,rnn=1");
   for (const auto& [name, w] : a.weights) EXPECT_EQ(w, b.weights.at(name)) << name;
+  // ... and the same file, byte for byte: the wall-clock figures of training
+  // (readings_per_s, each epoch's seconds) stay in memory and the metrics log.
+  ASSERT_TRUE(a.training.contains("readings_per_s"));
+  ASSERT_TRUE(a.training["history"].at(0).contains("seconds"));
+  const auto pa = tmp("same_a.plies"), pb = tmp("same_b.plies");
+  save_deep_model(a, pa.string());
+  save_deep_model(b, pb.string());
+  const auto bytes = [](const fs::path& p) {
+    std::ifstream f(p, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(f), {});
+  };
+  EXPECT_EQ(bytes(pa), bytes(pb));
+  EXPECT_FALSE(load_deep_model(pa.string()).training["history"].at(0).contains("seconds"));
+  EXPECT_EQ(load_deep_model(pa.string()).training["history"].at(0)["val_bacc"], a.training["history"][0]["val_bacc"]);
+  fs::remove(pa);
+  fs::remove(pb);
   auto o = tiny_options();
   o.seed = 8;
   const auto c = train_tiny(data(), "cnn-lstm:conv=2,hidden=12,rnn=1", o);
