@@ -452,7 +452,7 @@ TEST(CliClassical, DataAtAnotherRateIsNotedForADeepModel) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("plies run: note: " + said), std::string::npos) << r.output;
   // A kNN reads each reading alone: no note.
-  for (const std::string cmd : {" evaluate " + knn + " " + slow, " run --model " + knn + " --replay " + slow +
+  for (const std::string& cmd : {" evaluate " + knn + " " + slow, " run --model " + knn + " --replay " + slow +
                                                                   " --rate 2000 --duration 0.2"}) {
     r = run(plies_bin() + cmd);
     ASSERT_EQ(r.exit_code, 0) << r.output;
