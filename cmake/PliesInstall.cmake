@@ -4,6 +4,7 @@
 # What a controller project gets:
 #   bin/plies, bin/plies-torch                  the CLI (plies execs plies-torch from its own folder)
 #   lib/libplies_infer.a                        the engine (static: nothing to find at run time)
+#   lib/libplies_infer_c.so                     the C API alone, shared: for ctypes, Julia, Rust (an FFI)
 #   include/plies/infer/*.hpp, plies_infer.h    C++ and C API, as in the tree
 #   include/plies/src/error.hpp                 plies::Error, which Engine::open throws
 #   lib/cmake/plies/pliesConfig*.cmake          find_package(plies) -> plies::infer
@@ -28,6 +29,9 @@ install(TARGETS plies_infer EXPORT pliesTargets
 # Every header of infer/: engine.hpp pulls in classical, deep_model, model_file
 # and stream_kernels; vote, realtime_loop and latency_json are for controllers.
 file(GLOB _plies_infer_headers CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/infer/*.hpp" "${PROJECT_SOURCE_DIR}/infer/*.h")
+# Not in pliesTargets: C and C++ projects link the static plies::infer; an FFI
+# opens the .so by name (libplies_infer_c.so, the namelink, or its soname).
+install(TARGETS plies_infer_c LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(FILES ${_plies_infer_headers} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/plies/infer)
 install(FILES "${PROJECT_SOURCE_DIR}/src/error.hpp" DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/plies/src)
 install(FILES "${PROJECT_SOURCE_DIR}/infer/examples/controller.c" DESTINATION ${CMAKE_INSTALL_DATADIR}/plies/examples)

@@ -72,6 +72,10 @@ const char* plies_class_name(const plies_engine* e, int k) {
   if (!e || k < 0 || std::size_t(k) >= e->engine.classes()) return nullptr;
   return e->engine.class_names()[std::size_t(k)].c_str();
 }
+const char* plies_channel_name(const plies_engine* e, int c) {
+  if (!e || c < 0 || std::size_t(c) >= e->engine.channels()) return nullptr;
+  return e->engine.model().channels[std::size_t(c)].c_str();
+}
 const char* plies_kind(const plies_engine* e) { return e ? e->engine.kind().c_str() : nullptr; }
 int plies_window(const plies_engine* e) { return e ? int(e->engine.streaming_window()) : 0; }
 

@@ -2,11 +2,12 @@
  *
  * For controllers written in C, or reached through an FFI (Python ctypes,
  * Rust, Julia...). Link libplies_infer (C++ inside; link with a C++ linker or
- * add -lstdc++ -lm -lpthread).
+ * add -lstdc++ -lm -lpthread), or open the shared libplies_infer_c.so, which
+ * exports these functions alone (an FFI; tests/install/ffi_check.py).
  *
  *   plies_engine* e = plies_open("cnn_lstm.plies");
  *   if (!e) { fprintf(stderr, "%s\n", plies_last_error()); return 1; }
- *   int C = plies_channels(e), K = plies_classes(e);
+ *   int C = plies_channels(e), K = plies_classes(e);  // names: plies_channel_name, plies_class_name
  *   float proba[PLIES_MAX_CLASSES];
  *   plies_reset(e);                                   // at grasp onset
  *   for (;;) {                                        // every reading, 400 Hz
@@ -87,6 +88,9 @@ void plies_close(plies_engine* e); /* NULL is fine */
 int plies_channels(const plies_engine* e);            /* C: floats per reading */
 int plies_classes(const plies_engine* e);             /* K */
 const char* plies_class_name(const plies_engine* e, int k); /* NULL if out of range */
+/* Channel c's name, in the order plies_push reads a reading's values ("m0_x",
+ * ...): check a sensor driver's order against it at start-up. NULL if out of range. */
+const char* plies_channel_name(const plies_engine* e, int c);
 const char* plies_kind(const plies_engine* e);        /* "cnn-lstm", "knn", ... */
 int plies_window(const plies_engine* e);              /* bilstm's trailing window, 0 for streaming models */
 

@@ -70,6 +70,8 @@ int main(int argc, char** argv) {
   if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
     fprintf(stderr, "controller: no mlockall (not privileged, or RLIMIT_MEMLOCK?): running without\n");
   printf("model %s: %d channels, %d classes, window %d\n", plies_kind(e), C, K, plies_window(e));
+  /* The order read_sensor must deliver: a driver that swaps two chips' axes gets confident nonsense. */
+  printf("channels %s .. %s\n", plies_channel_name(e, 0), plies_channel_name(e, C - 1));
 
   const long period_ns = 1000000000L / RATE_HZ, ticks = (long)(seconds * RATE_HZ);
   struct timespec next, now;

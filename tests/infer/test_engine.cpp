@@ -530,6 +530,11 @@ TEST(EngineCApi, OpenPushResetClose) {
   EXPECT_STREQ(plies_class_name(e, 2), "class2");
   EXPECT_EQ(plies_class_name(e, 3), nullptr);
   Engine ref = Engine::open(path);
+  ASSERT_EQ(ref.model().channels.size(), 6u);
+  for (int c = 0; c < 6; ++c) EXPECT_STREQ(plies_channel_name(e, c), ref.model().channels[std::size_t(c)].c_str());
+  EXPECT_EQ(plies_channel_name(e, 6), nullptr);
+  EXPECT_EQ(plies_channel_name(e, -1), nullptr);
+  EXPECT_EQ(plies_channel_name(nullptr, 0), nullptr);
   Prediction p;
   float proba[PLIES_MAX_CLASSES];
   const float nan_reading[6] = {1, 2, std::numeric_limits<float>::quiet_NaN(), 4, 5, 6};

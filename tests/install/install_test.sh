@@ -8,7 +8,9 @@
 #   4. the installed `plies` (handing off to the installed plies-torch) trains
 #      a kNN on real eFlesh recordings, two episodes held out (tests/util/eflesh_heldout.sh);
 #   5. both programs run on it and must agree with `plies predict`: per reading
-#      (label and probabilities) and per episode (every rule).
+#      (label and probabilities) and per episode (every rule);
+#   6. Python's ctypes over the installed libplies_infer_c.so (ffi_check.py)
+#      must print what engine_check prints, and the library exports plies_* alone.
 # Usage: install_test.sh BUILD_DIR SOURCE_DIR DATA_DIR
 set -euo pipefail
 BUILD=$1 SRC=$2 DATA=$3
@@ -20,7 +22,7 @@ PREFIX=$T/prefix
 
 echo "== cmake --install $BUILD --prefix $PREFIX"
 cmake --install "$BUILD" --prefix "$PREFIX" >"$T/install.log"
-for f in bin/plies bin/plies-torch lib/libplies_infer.a include/plies/infer/plies_infer.h include/plies/infer/engine.hpp \
+for f in bin/plies bin/plies-torch lib/libplies_infer.a lib/libplies_infer_c.so include/plies/infer/plies_infer.h include/plies/infer/engine.hpp \
          include/plies/infer/vote.hpp include/plies/infer/model_file.hpp include/plies/src/error.hpp \
          lib/cmake/plies/pliesConfig.cmake lib/cmake/plies/pliesConfigVersion.cmake lib/cmake/plies/pliesTargets.cmake \
          lib/pkgconfig/plies-infer.pc share/plies/examples/controller.c; do
@@ -31,6 +33,14 @@ for h in "$PREFIX"/include/plies/infer/*; do
   for inc in $(sed -n 's/^#include "\([^"]*\)".*/\1/p' "$h"); do
     [ -e "$PREFIX/include/plies/$inc" ] || fail "$h includes $inc, which is not installed"
   done
+done
+# The shared C API exports the plies_* functions and nothing of the C++ inside.
+exported=$(nm -D --defined-only "$PREFIX/lib/libplies_infer_c.so" | awk '$2 ~ /^[TtWwDdBbRrVv]$/ { print $3 }' | sort)
+[ -n "$exported" ] || fail "libplies_infer_c.so exports nothing"
+other=$(echo "$exported" | grep -v '^plies_' || true)
+[ -z "$other" ] || fail "libplies_infer_c.so exports more than plies_*: $(echo $other | head -c 300)"
+for fn in $(sed -n 's/^[a-z_][a-z_ *]*[ *]\(plies_[a-z_]*\)(.*/\1/p' "$SRC/infer/plies_infer.h"); do
+  echo "$exported" | grep -qx "$fn" || fail "libplies_infer_c.so does not export $fn (plies_infer.h declares it)"
 done
 # The installed plies-torch runs from the prefix (its libraries resolve there).
 "$PREFIX/bin/plies-torch" --version | grep -q "plies $(sed -n 's/^project(plies VERSION \([0-9.]*\).*/\1/p' "$SRC/CMakeLists.txt")" \
@@ -80,6 +90,9 @@ for model in knn logreg; do
   for f in seq_003.csv seq_090.csv; do  # held.h5's episodes 0 and 1
     # engine_check picks the model's channels (b0_*) from the raw 30-column recording by name.
     "$T/consumer/engine_check" "m/$model.plies" run "m/held/$f" >"check_$e.txt"
+    python3 "$SRC/tests/install/ffi_check.py" "$PREFIX/lib/libplies_infer_c.so" "m/$model.plies" "m/held/$f" \
+      >"ffi_$e.txt" || fail "ffi_check.py $model $f"
+    cmp -s "check_$e.txt" "ffi_$e.txt" || { diff "check_$e.txt" "ffi_$e.txt" | head -5; fail "$model, $f: ctypes differs from engine_check"; }
     for rule in mode log-proba mean-proba last; do
       want=$(awk -F, -v e=$e 'NR > 1 && $1 == e { print $4 }' "ep_$rule.csv")
       got=$(sed -n "s/^decision $rule //p" "check_$e.txt")
@@ -92,7 +105,7 @@ for model in knn logreg; do
     [ "$n" -eq 300 ] || fail "plies predict wrote $n readings for $f, expected 300"
     cmp -s "pred_$e.csv" "readings_$e.csv" || { diff "pred_$e.csv" "readings_$e.csv" | head -5; fail "$model, $f: per-reading outputs differ"; }
     distinct=$(cut -d, -f3 "readings_$e.csv" | sort -u | wc -l)
-    echo "   $model, $f: all four rules decide class $got as plies predict; $n readings identical ($distinct distinct p_0)"
+    echo "   $model, $f: all four rules decide class $got as plies predict; $n readings identical ($distinct distinct p_0), through ctypes too"
     e=$((e + 1))
   done
   # The two episodes are of different classes: a constant answer cannot pass.
@@ -114,9 +127,14 @@ for rule in mode log-proba; do
   "$PLIES" predict "$MODEL" synth.h5 -o "spred_$rule.csv" --episodes "sep_$rule.csv" --rule "$rule" >/dev/null
 done
 want="mode $(tail -n 1 sep_mode.csv | cut -d, -f4), log-proba $(tail -n 1 sep_log-proba.csv | cut -d, -f4)"
+# The channel order it prints (plies_channel_name) is the one plies info names.
+chans=$("$PLIES" info "$MODEL" | sed -n 's/^  channels   [0-9]*, in the order it reads them: //p')
+[ -n "$chans" ] || fail "plies info $MODEL names no channels"
 for c in "$T/consumer/controller" "$T/controller_pc"; do
   out=$("$c" "$MODEL" 0.4 2>/dev/null)
   echo "$out" | grep -q "^160 readings" || fail "$c: expected 160 readings: $out"
+  echo "$out" | grep -qxF "channels ${chans%%, *} .. ${chans##*, }" \
+    || fail "$c: expected 'channels ${chans%%, *} .. ${chans##*, }' (plies info), got: $out"
   got=$(echo "$out" | sed -n 's/.*over the last 160 predictions: //p')
   [ "$got" = "$want" ] || fail "$c decided '$got', plies predict '$want'"
   echo "   $(basename "$c"): $got (plies predict: $want)"
