@@ -34,7 +34,8 @@
  *                         frame): no prediction, state untouched, proba[0..K) NaN
  *   PLIES_BAD_WIDTH (-2)  n != plies_channels(e): refused, state untouched, proba[0..K) NaN
  *   PLIES_BAD_ARG (-3)    e or reading is NULL, or proba_cap < K with proba non-NULL:
- *                         nothing written
+ *                         nothing written (checked before the width: a call wrong
+ *                         in both returns -3)
  * plies_push sets no error text (it must not allocate): its return code is the error.
  *
  * Timing: plies_open allocates every buffer; plies_reset and plies_push never
@@ -85,6 +86,8 @@ plies_engine* plies_open_options(const char* path, const char* precision, int cl
 plies_engine* plies_open_shared(const plies_engine* e);
 void plies_close(plies_engine* e); /* NULL is fine */
 
+/* A NULL e gives 0 (counts) or NULL (names). Every name is the engine's own:
+ * valid until plies_close(e). */
 int plies_channels(const plies_engine* e);            /* C: floats per reading */
 int plies_classes(const plies_engine* e);             /* K */
 const char* plies_class_name(const plies_engine* e, int k); /* NULL if out of range */
@@ -106,7 +109,9 @@ void plies_vote_free(plies_vote* v); /* NULL is fine */
 void plies_vote_reset(plies_vote* v);
 /* Adds one prediction (label and proba[0..n), n = classes); returns 1 if
  * counted, 0 if skipped (label out of range, NULL, n != classes, or a
- * probability that is negative, NaN or Inf). Never allocates. */
+ * probability that is negative, NaN or Inf). Never allocates. It takes proba
+ * as given (not checked to sum to 1, nor to agree with label): pass what
+ * plies_push wrote. */
 int plies_vote_add(plies_vote* v, int label, const float* proba, int n);
 /* The decision under rule (PLIES_RULE_*): a class, or -1 while empty or for an unknown rule. */
 int plies_vote_decide(const plies_vote* v, int rule);
@@ -114,7 +119,7 @@ int plies_vote_decide(const plies_vote* v, int rule);
 int plies_rule_from_name(const char* name);
 
 /* The message of this thread's last failed plies_open, plies_open_precision,
- * plies_open_shared or plies_vote_new ("" if the last of those calls
+ * plies_open_options, plies_open_shared or plies_vote_new ("" if the last of those calls
  * succeeded). Other calls neither set nor clear it. The pointer is valid until
  * the next of those calls on this thread: copy the text to keep it. */
 const char* plies_last_error(void);
